@@ -1,0 +1,183 @@
+"""The race controller: planner, heading, risk-aware speed and the cascaded loops, stepped at
+the control rate on a state (true or estimated) and producing a RateCommand.
+
+Pure: no clock, no threads, no I/O. `step` is called once per control period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from racer.atmosphere import SEA_LEVEL_DENSITY_KGPM3, isa_air_density_kgpm3
+from racer.control.loops import (
+    PitchForAltitudeLoop,
+    ThrustLoop,
+    TiltCommand,
+    attitude_to_rates,
+    body_attitude,
+    limit_tilt,
+    rate_limit,
+    velocity_to_tilt,
+)
+from racer.control.planner import GateSequence, choose_camera_sign, plan
+from racer.control.speed import SpeedPolicy, predicted_pass_offset_m
+from racer.control.tuning import Tuning
+from racer.flight.messages import RateCommand, StateSample
+from racer.geometry import rot_z, wrap_angle
+from racer.track import Track
+
+
+@dataclass(frozen=True)
+class ControlInternals:
+    """What the controller decided, for the log."""
+
+    t_s: float
+    phase: str  # boost | takeoff | race | dive | done
+    gate_index: int
+    target_ned_m: list[float]
+    speed_mode: str
+    speed_cmd_mps: float
+    lateral_cmd_mps: float
+    predicted_offset_m: float
+    tilt_cmd_rad: list[float]  # flight frame pitch, roll
+    attitude_cmd_rad: list[float]  # body roll, pitch, yaw
+    bank_reduction_rad: float
+    throttle_saturated: bool
+
+    def to_record(self) -> dict:
+        return dict(self.__dict__)
+
+
+class RaceController:
+    def __init__(self, track: Track, tuning: Tuning) -> None:
+        self.track = track
+        self.tuning = tuning
+        self.dt_s = 1.0 / tuning.control_rate_hz
+        self.camera_sign = choose_camera_sign(track, tuning.heading.camera)
+        self.camera_yaw_rad = self.camera_sign * math.radians(tuning.heading.camera_yaw_deg)
+        self.gates = GateSequence(track, tuning.planner.passage_window_m)
+        self.speed_policy = SpeedPolicy(tuning.speed)
+        density = isa_air_density_kgpm3(track.density_altitude_m)
+        hover = tuning.thrust.hover_throttle_frac * SEA_LEVEL_DENSITY_KGPM3 / density
+        self.thrust = ThrustLoop(tuning.thrust, hover_throttle_frac=hover)
+        self.p4a = PitchForAltitudeLoop(tuning.pitch_for_altitude, tuning.additions.pitch_for_altitude)
+        self.altitude_m = track.altitude_m if tuning.planner.altitude_source == "track" else tuning.planner.fixed_altitude_m
+        self._flight_yaw_cmd: float | None = None
+        self._yaw_rate_cmd = 0.0
+        self._tilt_prev: TiltCommand | None = None
+        self._euler_cmd_prev: tuple[float, float, float] | None = None
+        self._boosting = tuning.additions.boost
+        self._taking_off = not tuning.additions.boost
+        self.internals: ControlInternals | None = None
+
+    @property
+    def active_camera(self) -> str:
+        return "right" if self.camera_sign > 0 else "left"
+
+    def _heading(self, state: StateSample, distance_m: float) -> float:
+        """Flight (camera) yaw command: towards the gate, rate limited, frozen when close."""
+        t = self.tuning.heading
+        gate = self.gates.gate
+        d = gate.center_ned_m[:2] - state.position_ned_m[:2]
+        bearing = math.atan2(float(d[1]), float(d[0]))
+        if self._flight_yaw_cmd is None:
+            self._flight_yaw_cmd = state.euler_rad[2] + self.camera_yaw_rad
+        if distance_m < t.no_realign_distance_m or self._boosting or self._taking_off:
+            # Close to the gate, and during the open-loop boost, the heading is held.
+            self._yaw_rate_cmd = 0.0
+            return self._flight_yaw_cmd
+        # Rate- and acceleration-limited pursuit of the bearing: the rate that would stop on
+        # the bearing at the acceleration limit, bounded by both limits.
+        max_rate = math.radians(t.max_yaw_rate_degps)
+        max_accel = math.radians(t.max_yaw_accel_degps2)
+        error = wrap_angle(bearing - self._flight_yaw_cmd)
+        stopping_rate = math.copysign(math.sqrt(2.0 * max_accel * abs(error)), error)
+        wanted = float(np.clip(stopping_rate, -max_rate, max_rate))
+        dv = max_accel * self.dt_s
+        self._yaw_rate_cmd = float(np.clip(wanted, self._yaw_rate_cmd - dv, self._yaw_rate_cmd + dv))
+        if abs(error) < abs(self._yaw_rate_cmd) * self.dt_s:
+            self._yaw_rate_cmd = error / self.dt_s
+        self._flight_yaw_cmd = wrap_angle(self._flight_yaw_cmd + self._yaw_rate_cmd * self.dt_s)
+        return self._flight_yaw_cmd
+
+    def step(self, state: StateSample) -> RateCommand:
+        tu, add = self.tuning, self.tuning.additions
+        self.gates.update(state.position_ned_m)
+        gate = self.gates.gate
+        roll, pitch, yaw = state.euler_rad
+        flight_yaw = yaw + self.camera_yaw_rad
+        to_gate = gate.center_ned_m - state.position_ned_m
+        distance_m = float(np.linalg.norm(to_gate[:2]))
+
+        if self._boosting and (state.t_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
+            self._boosting = False
+        target = plan(gate, state.position_ned_m, self.altitude_m, tu.planner, add.gate_centerline)
+        flight_yaw_cmd = self._heading(state, distance_m)
+        # Velocities and tilts live in the commanded flight frame, so that a heading still
+        # being reached does not turn forward speed into a lateral error.
+        flat_from_world = rot_z(flight_yaw_cmd).T
+        v_f = flat_from_world @ state.velocity_ned_mps
+
+        # Lateral velocity: towards the target, mixed with the centre-line (paper eq.).
+        dp_f = flat_from_world @ (target.target_ned_m - state.position_ned_m)
+        dc_f = flat_from_world @ target.centerline_offset_ned_m
+        alpha = tu.lateral.alpha_center if add.gate_centerline else 0.0
+        v_lat = (1 - alpha) * tu.lateral.kp1_per_s * dp_f[1] + alpha * tu.lateral.kp2_per_s * dc_f[1]
+        v_lat = float(np.clip(v_lat, -tu.lateral.max_lateral_speed_mps, tu.lateral.max_lateral_speed_mps))
+
+        bearing_off = abs(wrap_angle(math.atan2(float(to_gate[1]), float(to_gate[0])) - flight_yaw))
+        in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)
+        offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
+        speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, float(v_f[0]))
+
+        altitude_err = self.altitude_m - state.height_m
+        climb = -float(state.velocity_ned_mps[2])
+        reduction = self.p4a.reduction_rad(self.thrust.saturated_high, altitude_err, climb, self.dt_s)
+        tilt = velocity_to_tilt((speed.speed_mps, v_lat), (float(v_f[0]), float(v_f[1])), tu.velocity)
+        tilt = limit_tilt(tilt, tu.velocity, add.coupled_saturation, reduction)
+
+        phase = "race"
+        if self.gates.done:
+            phase = "done"
+        if self._boosting:
+            phase = "boost"
+            tilt = TiltCommand(-math.radians(tu.boost.pitch_down_deg), 0.0)
+        elif self._taking_off:
+            if state.height_m >= tu.takeoff.level_until_height_m:
+                self._taking_off = False
+            else:
+                phase = "takeoff"
+                tilt = TiltCommand(0.0, 0.0)
+        elif add.final_dive and self.gates.is_last and distance_m < tu.final_dive.distance_m and offset < tu.speed.aligned_within_m:
+            phase = "dive"
+            tilt = TiltCommand(-math.radians(tu.velocity.max_bank_deg), 0.0)
+        tilt = rate_limit(self._tilt_prev, tilt, math.radians(tu.velocity.attitude_rate_limit_degps), self.dt_s)
+        self._tilt_prev = tilt
+
+        euler_cmd = body_attitude(tilt, flight_yaw_cmd, self.camera_yaw_rad)
+        rates = attitude_to_rates(euler_cmd, self._euler_cmd_prev, (roll, pitch, yaw), tu.attitude, math.radians(tu.heading.max_yaw_rate_degps), self.dt_s)
+        self._euler_cmd_prev = euler_cmd
+
+        cos_bank = float(state.world_from_body[2, 2])
+        throttle = self.thrust.step(self.altitude_m, state.height_m, climb, cos_bank, self.dt_s)
+        if phase == "boost":
+            throttle = tu.boost.throttle_frac
+
+        self.internals = ControlInternals(
+            t_s=state.t_s,
+            phase=phase,
+            gate_index=self.gates.index,
+            target_ned_m=target.target_ned_m.tolist(),
+            speed_mode=speed.mode,
+            speed_cmd_mps=speed.speed_mps,
+            lateral_cmd_mps=v_lat,
+            predicted_offset_m=offset if math.isfinite(offset) else -1.0,
+            tilt_cmd_rad=[tilt.pitch_rad, tilt.roll_rad],
+            attitude_cmd_rad=list(euler_cmd),
+            bank_reduction_rad=reduction,
+            throttle_saturated=self.thrust.saturated,
+        )
+        return RateCommand(state.t_s, rates[0], rates[1], rates[2], throttle)

@@ -1,0 +1,139 @@
+"""Controller tuning: every gain with its paper default, unit and range in one place, and the
+paper's additions S.2–S.5 as switches (`racer/data/tuning/s1.yaml` … `s5.yaml`).
+
+Where the paper gives no number, the default is ours and says so in its description.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field
+
+from racer.config import StrictModel, load_model, resolve, shipped_names
+
+
+def _p(default: float, lo: float, hi: float, doc: str):  # noqa: ANN202 - pydantic field factory
+    return Field(default=default, ge=lo, le=hi, description=doc)
+
+
+class Additions(StrictModel):
+    """The paper's controller additions (Fig. 4). All off is S.1, the classical scheme."""
+
+    coupled_saturation: bool = Field(True, description="S.2: one bank limit keeping the pitch/roll ratio (else separate limits)")
+    pitch_for_altitude: bool = Field(True, description="S.2: bank reduction when thrust saturates")
+    boost: bool = Field(True, description="S.3: open-loop full-throttle nose-down take-off")
+    final_dive: bool = Field(True, description="S.3: saturating pitch down before the last gate when aligned")
+    gate_centerline: bool = Field(True, description="S.4: target on the gate centre-line and alpha_center mixing")
+    risk_aware_speed: bool = Field(True, description="S.5: speed from distance, alignment and visibility")
+
+
+class Planner(StrictModel):
+    altitude_source: Annotated[str, Field(pattern="^(track|fixed)$")] = "track"
+    fixed_altitude_m: float = _p(1.75, 0.3, 20.0, "paper: constant 1.75 m (used when altitude_source is fixed)")
+    centerline_offset_m: float = _p(6.0, 0.0, 30.0, "paper: first target 6 m before the gate on its centre-line")
+    carrot_distance_m: float = _p(7.0, 0.5, 30.0, "paper: the target then stays 7 m ahead, sliding to the gate centre")
+    passage_window_m: float = _p(3.0, 0.5, 20.0, "ours: a plane crossing within this lateral distance counts as passing the gate")
+
+
+class Heading(StrictModel):
+    camera_yaw_deg: float = _p(30.0, 0.0, 90.0, "paper: forward stereo pairs at +-30 deg yaw; the active one's yaw")
+    camera: Annotated[str, Field(pattern="^(auto|left|right)$")] = "auto"
+    max_yaw_rate_degps: float = _p(180.0, 1.0, 1000.0, "paper: yaw rate limited to 180 deg/s")
+    max_yaw_accel_degps2: float = _p(360.0, 1.0, 100000.0, "ours: heading command's yaw acceleration bound; yaw torque is the weakest axis and saturating it costs thrust")
+    no_realign_distance_m: float = _p(2.2, 0.0, 20.0, "paper: stop aligning the camera closer than 2.2 m")
+    camera_half_fov_deg: float = _p(45.0, 5.0, 90.0, "ours: half field of view of the 720x720 crop, for 'out of sight'")
+
+
+class Lateral(StrictModel):
+    kp1_per_s: float = _p(0.45, 0.0, 10.0, "paper: k_p1, lateral position error to velocity")
+    kp2_per_s: float = _p(0.45, 0.0, 10.0, "paper: k_p2, centre-line distance to velocity")
+    alpha_center: float = _p(0.6, 0.0, 1.0, "paper: alpha_center = 60 %")
+    max_lateral_speed_mps: float = _p(5.0, 0.0, 30.0, "ours: bound on the lateral velocity command")
+
+
+class Speed(StrictModel):
+    cruise_mps: float = _p(7.5, 0.0, 30.0, "speed without risk-aware control (S.1-S.4); paper: 7.5 m/s far from the gate")
+    far_mps: float = _p(7.5, 0.0, 30.0, "paper: 7.5 m/s beyond far_distance_m")
+    far_distance_m: float = _p(10.0, 0.0, 50.0, "paper: > 10 m is far")
+    align_mps: float = _p(5.5, 0.0, 30.0, "paper: alignment speed 5.5 m/s")
+    full_mps: float = _p(14.0, 0.0, 40.0, "paper: 'as much as possible' once aligned; ours: 14 m/s, about top speed")
+    aligned_within_m: float = _p(0.8, 0.0, 5.0, "paper: predicted to pass within 0.8 m of the centre")
+    aligned_release_factor: float = _p(1.5, 1.0, 5.0, "ours: hysteresis, aligned until the predicted miss exceeds this times aligned_within_m")
+    gate_crossing_mps: float = _p(7.5, 0.0, 30.0, "paper: at least 7.5 m/s when the gate is out of sight")
+
+
+class Velocity(StrictModel):
+    feedforward_rad_per_mps: float = _p(0.009, 0.0, 1.0, "paper: 0.009 rad per m/s")
+    feedback_rad_per_mps: float = _p(0.4, 0.0, 5.0, "paper: 0.4 rad per m/s")
+    min_pitch_down_deg: float = _p(14.0, -45.0, 89.0, "paper: pitch limited to -45..-14 deg")
+    max_pitch_down_deg: float = _p(45.0, 0.0, 89.0, "paper: pitch limited to -45..-14 deg")
+    max_bank_deg: float = _p(45.0, 0.0, 89.0, "paper: coupled bank saturation at 45 deg")
+    max_roll_deg: float = _p(45.0, 0.0, 89.0, "separate roll limit when coupled saturation is off (S.1)")
+    attitude_rate_limit_degps: float = _p(160.0, 1.0, 5000.0, "paper: 320 deg/s; ours 160: on this airframe faster tilt changes take the motor range airmode needs for thrust (sweep in the issue note)")
+
+
+class Thrust(StrictModel):
+    hover_throttle_frac: float = _p(0.67, 0.05, 0.95, "paper: hover feed-forward 67 % at sea level (scaled by air density)")
+    kp_per_m: float = _p(0.25, 0.0, 5.0, "ours: throttle per metre of altitude error")
+    ki_per_ms: float = _p(0.1, 0.0, 5.0, "ours: throttle per metre-second")
+    kd_per_mps: float = _p(0.2, 0.0, 5.0, "ours: throttle per m/s of climb-rate error")
+    max_altitude_error_m: float = _p(2.0, 0.0, 20.0, "paper: altitude error saturated at +-2 m")
+    min_throttle_frac: float = _p(0.15, 0.0, 1.0, "paper: thrust 15-100 %")
+    max_throttle_frac: float = _p(1.0, 0.0, 1.0, "paper: thrust 15-100 %")
+
+
+class PitchForAltitude(StrictModel):
+    gain_deg_per_m: float = _p(30.0, 0.0, 90.0, "ours: bank reduction per metre below the altitude target")
+    max_reduction_deg: float = _p(30.0, 0.0, 90.0, "ours: largest bank reduction")
+    time_constant_s: float = _p(0.2, 0.0, 5.0, "ours: low-pass on the reduction, so that it does not chatter with the saturation")
+    lookahead_s: float = _p(1.0, 0.0, 5.0, "ours: the error used is the one predicted this far ahead from the climb rate")
+
+
+class Attitude(StrictModel):
+    kp: float = _p(0.12, 0.0, 1.0, "paper: k_p = 0.12, read as the fraction of the error corrected per 20 ms step")
+    max_feedback_radps: float = _p(4.0, 0.0, 35.0, "ours: bound on the feedback part")
+    yaw_feedforward: bool = Field(True, description="ours: feed-forward of the rate-limited yaw command as well (the paper's equation has none)")
+
+
+class Boost(StrictModel):
+    pitch_down_deg: float = _p(15.0, 0.0, 60.0, "ours: the nose-down attitude of the open-loop take-off")
+    throttle_frac: float = _p(1.0, 0.0, 1.0, "paper: 100 % thrust")
+    end_height_m: float = _p(1.0, 0.1, 10.0, "ours: hand over to closed loop above this height")
+    max_duration_s: float = _p(0.9, 0.0, 5.0, "ours: or after this long")
+
+
+class TakeOff(StrictModel):
+    """Classical closed-loop take-off, used when boost is off: level until this height."""
+
+    level_until_height_m: float = _p(0.8, 0.0, 10.0, "ours: climb level before tilting forward")
+
+
+class FinalDive(StrictModel):
+    distance_m: float = _p(4.0, 0.0, 30.0, "ours: dive when the last gate is this close and aligned")
+
+
+class Tuning(StrictModel):
+    name: str = "custom"
+    control_rate_hz: float = _p(50.0, 10.0, 500.0, "paper: commands to Betaflight at 50 Hz")
+    additions: Additions = Additions()
+    planner: Planner = Planner()
+    heading: Heading = Heading()
+    lateral: Lateral = Lateral()
+    speed: Speed = Speed()
+    velocity: Velocity = Velocity()
+    thrust: Thrust = Thrust()
+    pitch_for_altitude: PitchForAltitude = PitchForAltitude()
+    attitude: Attitude = Attitude()
+    boost: Boost = Boost()
+    takeoff: TakeOff = TakeOff()
+    final_dive: FinalDive = FinalDive()
+
+
+def load_tuning(name_or_path: str | Path = "s5") -> Tuning:
+    return load_model(resolve(str(name_or_path), "tuning"), Tuning)
+
+
+def shipped_tunings() -> list[str]:
+    return shipped_names("tuning")

@@ -1,0 +1,26 @@
+"""racer's exceptions. Every one derives from RacerError, which the compiled module defines so
+that errors raised in Rust and in Python share one base."""
+
+from __future__ import annotations
+
+from racer._native import ParameterError, RacerError
+
+__all__ = ["RacerError", "ParameterError", "ConfigError", "LogError"]
+
+
+class ConfigError(RacerError):
+    """A file a person edits (track, vehicle, tuning) is unreadable or invalid.
+
+    The message is one line: the file, the field and what was expected.
+    """
+
+    def __init__(self, path: str, field: str, expected: str) -> None:
+        self.path = path
+        self.field = field
+        self.expected = expected
+        where = f"{path}: {field}" if field else path
+        super().__init__(f"{where}: {expected}")
+
+
+class LogError(RacerError):
+    """A flight log cannot be written or read."""

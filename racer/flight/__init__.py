@@ -1,0 +1,1 @@
+"""Flight: the messages between modules, the lockstep runner and the flight log."""

@@ -1,0 +1,1 @@
+"""The simulated Racer AI: vehicle parameters, the native lockstep simulator, the referee."""

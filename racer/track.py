@@ -1,0 +1,183 @@
+"""Race tracks: the approximate map the organisers hand out (paper: "Path planning").
+
+A track file is YAML; see racer/data/tracks/demo.yaml for a commented example. Positions are
+NED metres (z negative up), yaw is the direction of flight through the gate, clockwise from
+north in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from racer.config import StrictModel, load_model, resolve, shipped_names
+from racer.geometry import matrix_from_euler
+
+PositiveM = Annotated[float, Field(gt=0)]
+Vec3 = tuple[float, float, float]
+
+
+class GateGeometry(StrictModel):
+    inner_size_m: PositiveM
+    outer_size_m: PositiveM
+    depth_m: PositiveM
+    leg_width_m: PositiveM = 0.15
+
+    @model_validator(mode="after")
+    def _outer_larger(self) -> GateGeometry:
+        if self.outer_size_m <= self.inner_size_m:
+            raise ValueError("outer_size_m must be larger than inner_size_m")
+        return self
+
+
+class GateSpec(StrictModel):
+    name: Annotated[str, Field(min_length=1)]
+    position_ned_m: Vec3
+    yaw_deg: float
+    pitch_deg: float = 0.0
+    roll_deg: float = 0.0
+
+
+class PodiumSpec(StrictModel):
+    position_ned_m: Vec3
+    yaw_deg: float
+
+
+class TrackSpec(StrictModel):
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ""
+    gate: GateGeometry
+    gates: Annotated[list[GateSpec], Field(min_length=1)]
+    order: list[str] | None = None
+    podium: PodiumSpec
+    altitude_m: Annotated[float, Field(gt=0, le=20)]
+    density_altitude_m: Annotated[float, Field(ge=-500, le=5000)] = 0.0
+    time_limit_s: Annotated[float, Field(gt=0)] = 60.0
+
+    @field_validator("gates")
+    @classmethod
+    def _unique_names(cls, gates: list[GateSpec]) -> list[GateSpec]:
+        seen: set[str] = set()
+        for g in gates:
+            if g.name in seen:
+                raise ValueError(f"duplicate gate name {g.name!r}")
+            seen.add(g.name)
+        return gates
+
+    @model_validator(mode="after")
+    def _order_names_gates(self) -> TrackSpec:
+        if self.order is None:
+            return self
+        names = {g.name for g in self.gates}
+        if not self.order:
+            raise ValueError("order: must list at least one gate")
+        for n in self.order:
+            if n not in names:
+                raise ValueError(f"order: unknown gate {n!r}")
+        if len(set(self.order)) != len(self.order):
+            raise ValueError("order: a gate is listed twice")
+        return self
+
+
+@dataclass(frozen=True)
+class Gate:
+    """One gate in race order. The gate frame: x through the opening in the flight direction,
+    y to the right, z down; its origin is the centre of the opening."""
+
+    index: int
+    name: str
+    center_ned_m: np.ndarray
+    world_from_gate: np.ndarray
+    inner_size_m: float
+    outer_size_m: float
+    depth_m: float
+    leg_width_m: float
+
+    @property
+    def normal_ned(self) -> np.ndarray:
+        return self.world_from_gate[:, 0]
+
+    @property
+    def yaw_rad(self) -> float:
+        n = self.normal_ned
+        return math.atan2(float(n[1]), float(n[0]))
+
+    def to_gate(self, points_ned_m: np.ndarray) -> np.ndarray:
+        """Points (N, 3) in NED to the gate frame."""
+        return (np.asarray(points_ned_m) - self.center_ned_m) @ self.world_from_gate
+
+
+@dataclass(frozen=True)
+class Track:
+    name: str
+    description: str
+    gates: tuple[Gate, ...]
+    podium_ned_m: np.ndarray
+    podium_yaw_rad: float
+    altitude_m: float
+    density_altitude_m: float
+    time_limit_s: float
+    source: str
+
+    @cached_property
+    def length_m(self) -> float:
+        """Straight-line length from the podium through every gate centre."""
+        pts = [self.podium_ned_m] + [g.center_ned_m for g in self.gates]
+        return float(sum(np.linalg.norm(b[:2] - a[:2]) for a, b in zip(pts, pts[1:])))
+
+    def turn_angles_rad(self) -> list[float]:
+        """Signed heading change at each gate along podium → gates (positive: right turn)."""
+        pts = [self.podium_ned_m] + [g.center_ned_m for g in self.gates]
+        headings = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(pts, pts[1:])]
+        turns = []
+        for h0, h1 in zip(headings, headings[1:]):
+            turns.append((h1 - h0 + math.pi) % (2 * math.pi) - math.pi)
+        return turns
+
+
+def build_track(spec: TrackSpec, source: str) -> Track:
+    by_name = {g.name: g for g in spec.gates}
+    names = spec.order if spec.order is not None else [g.name for g in spec.gates]
+    gates = []
+    for i, n in enumerate(names):
+        g = by_name[n]
+        rot = matrix_from_euler(math.radians(g.roll_deg), math.radians(g.pitch_deg), math.radians(g.yaw_deg))
+        gates.append(
+            Gate(
+                index=i,
+                name=g.name,
+                center_ned_m=np.array(g.position_ned_m, dtype=float),
+                world_from_gate=rot,
+                inner_size_m=spec.gate.inner_size_m,
+                outer_size_m=spec.gate.outer_size_m,
+                depth_m=spec.gate.depth_m,
+                leg_width_m=spec.gate.leg_width_m,
+            )
+        )
+    return Track(
+        name=spec.name,
+        description=spec.description,
+        gates=tuple(gates),
+        podium_ned_m=np.array(spec.podium.position_ned_m, dtype=float),
+        podium_yaw_rad=math.radians(spec.podium.yaw_deg),
+        altitude_m=spec.altitude_m,
+        density_altitude_m=spec.density_altitude_m,
+        time_limit_s=spec.time_limit_s,
+        source=source,
+    )
+
+
+def load_track(name_or_path: str | Path) -> Track:
+    """A shipped track name ('austin') or a path; raises ConfigError on a bad file."""
+    path = resolve(str(name_or_path), "tracks")
+    return build_track(load_model(path, TrackSpec), str(path))
+
+
+def shipped_tracks() -> list[str]:
+    return shipped_names("tracks")

@@ -1,0 +1,14 @@
+//! racer._native: thin pyo3 bindings over the pure crates in rust/. No algorithm lives here.
+
+use pyo3::prelude::*;
+
+mod errors;
+mod sim;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<sim::PyQuadSimulator>()?;
+    m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
+    Ok(())
+}
