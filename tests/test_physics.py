@@ -12,6 +12,7 @@ G = 9.80665
 
 
 def airborne(params, height_m=50.0, seed=1):
+    params["environment"]["gust_std_mps"] = 0.0  # still air for the invariants
     return QuadSimulator(params, [0.0, 0.0, -height_m], 0.0, seed, on_ground=False)
 
 
@@ -42,8 +43,10 @@ def test_free_fall_at_g(sim_params):
     sim.set_command(0.0, 0.0, 0.0, 0.0)
     sim.advance_to(0.3)
     row = sim.state_row()[0]
-    # No thrust, little speed, so little drag: v = g t to within drag's share.
-    assert row[6] == pytest.approx(G * 0.3, rel=0.01)
+    # Falling level with no thrust: g less quadratic drag, v = sqrt(g/k) tanh(sqrt(g k) t).
+    k = 0.5 * 1.225 * sim_params["airframe"]["body_drag_area_m2"][2] / sim_params["airframe"]["mass_kg"]
+    assert row[6] == pytest.approx(math.sqrt(G / k) * math.tanh(math.sqrt(G * k) * 0.3), rel=1e-3)
+    assert row[6] == pytest.approx(G * 0.3, rel=0.02)
 
 
 def test_terminal_speed_from_body_drag(sim_params):

@@ -1,0 +1,128 @@
+"""Controller units: limits, saturations, anti-windup, pitch-for-altitude, rate commands."""
+
+import math
+
+import numpy as np
+import pytest
+
+from racer.control.loops import (
+    PitchForAltitudeLoop,
+    ThrustLoop,
+    TiltCommand,
+    attitude_to_rates,
+    body_attitude,
+    limit_tilt,
+    rate_limit,
+    velocity_to_tilt,
+)
+from racer.control.planner import plan
+from racer.control.speed import SpeedPolicy
+from racer.control.tuning import Attitude, PitchForAltitude, Planner, Speed, Thrust, Velocity, load_tuning
+from racer.track import load_track
+
+D = math.radians
+
+
+def test_velocity_loop_uses_paper_gains():
+    t = velocity_to_tilt((10.0, 0.0), (9.0, 1.0), Velocity())
+    assert t.pitch_rad == pytest.approx(-(0.009 * 10 + 0.4 * 1.0))
+    assert t.roll_rad == pytest.approx(0.4 * -1.0)
+
+
+def test_pitch_stays_between_minus_45_and_minus_14_deg():
+    p = Velocity()
+    assert limit_tilt(TiltCommand(D(5), 0), p, True, 0).pitch_rad == pytest.approx(-D(14))
+    assert limit_tilt(TiltCommand(-D(80), 0), p, False, 0).pitch_rad == pytest.approx(-D(45))
+
+
+def test_coupled_saturation_keeps_ratio_and_bank():
+    t = limit_tilt(TiltCommand(-D(40), D(40)), Velocity(), coupled=True, bank_reduction_rad=0.0)
+    assert math.hypot(t.pitch_rad, t.roll_rad) == pytest.approx(D(45))
+    assert t.pitch_rad == pytest.approx(-t.roll_rad)
+
+
+def test_separate_limits_allow_42_percent_more_bank():
+    t = limit_tilt(TiltCommand(-D(60), D(60)), Velocity(), coupled=False, bank_reduction_rad=0.0)
+    assert math.hypot(t.pitch_rad, t.roll_rad) / D(45) == pytest.approx(math.sqrt(2), rel=1e-6)
+
+
+def test_pitch_for_altitude_pitches_up_and_reduces_bank():
+    loop = PitchForAltitudeLoop(PitchForAltitude(time_constant_s=0.0), enabled=True)
+    assert loop.reduction_rad(False, 1.0, 0.0, 0.02) == 0.0
+    r = loop.reduction_rad(True, 0.5, 0.0, 0.02)
+    assert r == pytest.approx(D(30 * 0.5))
+    t = limit_tilt(TiltCommand(-D(30), D(40)), Velocity(), True, r)
+    assert math.hypot(t.pitch_rad, t.roll_rad) == pytest.approx(D(45) - r)
+    forward = limit_tilt(TiltCommand(-D(30), 0.0), Velocity(), True, r)
+    assert forward.pitch_rad == pytest.approx(-D(30) + r)
+    off = PitchForAltitudeLoop(PitchForAltitude(), enabled=False)
+    assert off.reduction_rad(True, 2.0, 0.0, 0.02) == 0.0
+
+
+def test_attitude_rate_limiter():
+    t = rate_limit(TiltCommand(0.0, 0.0), TiltCommand(-1.0, 1.0), D(320), 0.02)
+    assert t.pitch_rad == pytest.approx(-D(320) * 0.02)
+    assert t.roll_rad == pytest.approx(D(320) * 0.02)
+
+
+def test_thrust_feedforward_over_cos_bank_and_limits():
+    loop = ThrustLoop(Thrust(), hover_throttle_frac=0.67)
+    assert loop.step(1.75, 1.75, 0.0, math.cos(D(30)), 0.02) == pytest.approx(0.67 / math.cos(D(30)))
+    low = ThrustLoop(Thrust(kp_per_m=1.0), hover_throttle_frac=0.67)
+    assert low.step(0.0, 10.0, 0.0, 1.0, 0.02) == pytest.approx(0.15)
+    # The altitude error is saturated at 2 m: 5 m and 2 m below give the same P term.
+    a = ThrustLoop(Thrust(ki_per_ms=0.0, kp_per_m=0.1), 0.5).step(5.0, 0.0, 0.0, 1.0, 0.02)
+    b = ThrustLoop(Thrust(ki_per_ms=0.0, kp_per_m=0.1), 0.5).step(2.0, 0.0, 0.0, 1.0, 0.02)
+    assert a == pytest.approx(b)
+
+
+def test_no_integration_while_thrust_saturated():
+    loop = ThrustLoop(Thrust(), hover_throttle_frac=0.67)
+    for _ in range(100):
+        assert loop.step(10.0, 0.0, 0.0, 0.5, 0.02) == 1.0
+    # Only the first step (before saturation was known) integrated.
+    assert loop.integral_ms == pytest.approx(2.0 * 0.02)
+
+
+def test_attitude_to_rates_feedforward_and_bounded_feedback():
+    p = Attitude(kp=0.12, max_feedback_radps=4.0, yaw_feedforward=False)
+    rates = attitude_to_rates((0.1, 0.0, 0.0), (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), p, math.pi, 0.02)
+    assert rates[0] == pytest.approx(0.1 / 0.02)  # pure feed-forward: no error
+    big = attitude_to_rates((1.5, 0.0, 0.0), (1.5, 0.0, 0.0), (0.0, 0.0, 0.0), p, math.pi, 0.02)
+    assert big[0] == pytest.approx(4.0)  # feedback bounded
+    yaw = attitude_to_rates((0.0, 0.0, 3.0), (0.0, 0.0, 3.0), (0.0, 0.0, 0.0), p, math.pi, 0.02)
+    assert yaw[2] == pytest.approx(math.pi)  # yaw rate limited to 180 deg/s
+
+
+def test_body_attitude_turns_tilt_by_camera_yaw():
+    roll, pitch, yaw = body_attitude(TiltCommand(-D(20), 0.0), flight_yaw_rad=D(30), camera_yaw_rad=D(30))
+    assert yaw == pytest.approx(0.0)
+    # Flying 30 deg right of the body axis: forward tilt shows as nose down and right roll.
+    assert pitch == pytest.approx(-D(20) * math.cos(D(30)))
+    assert roll == pytest.approx(D(20) * math.sin(D(30)))
+
+
+def test_centreline_target_6_m_before_gate_then_sliding_carrot():
+    gate = load_track("demo").gates[0]  # at (12, 0), yaw 0
+    far = plan(gate, np.array([-10.0, 3.0, -1.75]), 1.75, Planner(), centerline=True)
+    assert far.target_ned_m[:2] == pytest.approx([6.0, 0.0])
+    near = plan(gate, np.array([4.0, 0.0, -1.75]), 1.75, Planner(), centerline=True)
+    assert near.target_ned_m[:2] == pytest.approx([11.0, 0.0])  # 7 m ahead on the centre-line
+    direct = plan(gate, np.array([-10.0, 3.0, -1.75]), 1.75, Planner(), centerline=False)
+    assert direct.target_ned_m[:2] == pytest.approx([12.0, 0.0])
+
+
+def test_risk_aware_speed_modes():
+    s = SpeedPolicy(Speed())
+    assert s.step(True, 15.0, 3.0, True, 5.0).speed_mps == 7.5
+    assert s.step(True, 8.0, 3.0, True, 5.0).speed_mps == 5.5
+    assert s.step(True, 7.0, 0.5, True, 5.0).mode == "aligned"
+    assert s.step(True, 6.0, 1.0, True, 5.0).mode == "aligned"  # hysteresis keeps it
+    assert s.step(True, 1.5, 1.0, False, 6.0).speed_mps == 7.5  # out of sight: at least 7.5
+    assert s.step(False, 8.0, 3.0, True, 5.0).mode == "cruise"
+
+
+def test_shipped_tunings_switch_additions():
+    s1, s5 = load_tuning("s1").additions, load_tuning("s5").additions
+    assert not any(s1.model_dump().values())
+    assert all(s5.model_dump().values())

@@ -1,0 +1,91 @@
+"""Track files: the shipped ones load; every kind of bad field is one clear ConfigError."""
+
+import pytest
+import yaml
+
+from racer.config import DATA_DIR
+from racer.errors import ConfigError
+from racer.track import load_track, shipped_tracks
+
+GOOD = yaml.safe_load((DATA_DIR / "tracks" / "demo.yaml").read_text())
+
+
+def test_five_shipped_tracks_load():
+    assert {"demo", "washington", "baltimore", "littleton", "austin"} <= set(shipped_tracks())
+    for name in shipped_tracks():
+        t = load_track(name)
+        assert len(t.gates) >= 3 and t.altitude_m > 0
+
+
+def test_austin_is_about_74_m_with_close_gates():
+    t = load_track("austin")
+    assert t.length_m == pytest.approx(74, abs=2)
+    gaps = [((a.center_ned_m - b.center_ned_m)[:2] ** 2).sum() ** 0.5 for a, b in zip(t.gates, t.gates[1:])]
+    assert max(gaps) < 12
+
+
+def test_gate_frame_axes_follow_yaw():
+    g = load_track("demo").gates[1]  # yaw 30 deg
+    assert g.normal_ned[0] == pytest.approx(3**0.5 / 2)
+    assert g.normal_ned[1] == pytest.approx(0.5)
+
+
+def write(tmp_path, data):
+    p = tmp_path / "track.yaml"
+    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
+    return p
+
+
+def mutate(**changes):
+    data = yaml.safe_load(yaml.safe_dump(GOOD))
+    for path, value in changes.items():
+        node = data
+        keys = path.split("__")
+        for k in keys[:-1]:
+            node = node[int(k)] if k.isdigit() else node[k]
+        last = keys[-1]
+        if value is DELETE:
+            del node[last]
+        else:
+            node[last] = value
+    return data
+
+
+DELETE = object()
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "expected"),
+    [
+        ({"altitude_m": DELETE}, "altitude_m", "missing"),
+        ({"gate__inner_size_m": "wide"}, "gate.inner_size_m", "number"),
+        ({"gate__outer_size_m": -3.0}, "gate.outer_size_m", "greater than 0"),
+        ({"gates": []}, "gates", "at least 1"),
+        ({"colour": "blue"}, "colour", "unknown key"),
+        ({"gates__0__position_ned_m": [1.0, 2.0]}, "gates[0].position_ned_m", ""),
+        ({"gates__1__name": "g1"}, "gates", "duplicate gate name"),
+        ({"order": ["g1", "g9"]}, "", "unknown gate 'g9'"),
+        ({"gate__inner_size_m": 4.0}, "gate", "outer_size_m must be larger"),
+    ],
+)
+def test_bad_field_names_file_field_and_expectation(tmp_path, changes, field, expected):
+    path = write(tmp_path, mutate(**changes))
+    with pytest.raises(ConfigError) as err:
+        load_track(path)
+    msg = str(err.value)
+    assert msg.startswith(str(path))
+    assert field in msg and expected in msg
+    assert "\n" not in msg
+
+
+def test_unreadable_yaml_names_the_line(tmp_path):
+    path = write(tmp_path, "name: x\ngates: [\n")
+    with pytest.raises(ConfigError, match=r"line \d+.*unreadable YAML"):
+        load_track(path)
+
+
+def test_missing_file_and_unknown_name():
+    with pytest.raises(ConfigError, match="file not found"):
+        load_track("/nonexistent/track.yaml")
+    with pytest.raises(ConfigError, match="shipped: .*austin"):
+        load_track("no-such-track")
