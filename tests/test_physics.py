@@ -108,3 +108,13 @@ def test_non_finite_command_is_ignored(sim_params):
     sim.set_command(float("nan"), 0.0, 0.0, 0.67)
     sim.advance_to(0.5)
     assert np.all(np.isfinite(sim.state_row()))
+
+
+def test_stub_lists_what_the_module_has():
+    import racer._native as native
+
+    stub = (__import__("pathlib").Path(native.__file__).parent / "_native.pyi").read_text()
+    for name in ("QuadSimulator", "RacerError", "ParameterError", "TRUTH_COLUMNS"):
+        assert hasattr(native, name) and name in stub
+    for method in ("set_command", "advance_to", "state_row", "drain_imu", "drain_range", "drain_truth", "imu_biases"):
+        assert hasattr(native.QuadSimulator, method) and f"def {method}" in stub
