@@ -34,7 +34,7 @@ def predicted_pass_offset_m(gate: Gate, position_ned_m: np.ndarray, velocity_ned
 
 
 class SpeedPolicy:
-    """The decision above with one bit of memory: once aligned, the drone stays at full speed
+    """The risk-aware decision of this module, with one bit of memory: once aligned, the drone stays at full speed
     until the predicted miss grows past `aligned_release_factor` times the threshold (ours; a
     bare threshold switches between 5.5 and full speed at the control rate)."""
 

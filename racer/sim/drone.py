@@ -15,7 +15,8 @@ import numpy as np
 
 from racer._native import QuadSimulator
 from racer.flight.messages import RateCommand, StateSample
-from racer.sim.vehicle import Vehicle, isa_air_density_kgpm3, native_params
+from racer.atmosphere import isa_air_density_kgpm3
+from racer.sim.vehicle import Vehicle, native_params
 from racer.track import Track
 
 # Columns of a truth row (see src/sim.rs TRUTH_COLUMNS).

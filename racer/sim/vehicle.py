@@ -13,7 +13,6 @@ from typing import Annotated
 
 from pydantic import Field
 
-from racer.atmosphere import isa_air_density_kgpm3  # noqa: F401 - re-exported for the simulator
 from racer.config import StrictModel, load_model, resolve
 from racer.errors import ConfigError
 
