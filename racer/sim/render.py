@@ -1,0 +1,313 @@
+"""Renders what a Racer AI camera sees, with the exact gate mask and corner labels.
+
+How: every quad of the scene is moved into the camera frame, clipped against the near plane in
+3D, its edges cut into short pieces (a straight edge is a curve through the fisheye lens), each
+piece end projected through the calibration's distortion, and the resulting polygon filled with
+OpenCV at 1/16 pixel precision, far objects first (painter's algorithm). Because the polygons
+are drawn in the distorted image directly, there is no undistorted intermediate image and no
+remap: the mask is as exact as the polygon edges (see tests/test_render.py, IoU >= 0.99 against
+per-pixel ray casting).
+
+The id buffer holds, per pixel, 0 (no gate), the gate index + 1 of the frame seen there, or 255
+for a solid that is not a gate frame (feet, pillars). The gate mask is the frame of every gate.
+
+Then the camera effects, cheap ones only so that a frame takes a few milliseconds on one core:
+exposure (per quad colour, saturating: over-exposure), motion blur along the image motion during
+the exposure (a line kernel), vignetting and sensor noise (pre-drawn noise, shifted per frame).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from racer.camera import FisheyeCamera
+from racer.sim.scenery import QuadKind, Scene, gate_corners_gate_frame
+
+NEAR_M = 0.05
+SHIFT = 4  # fillPoly fractional bits: 1/16 pixel
+ONE = 1 << SHIFT
+MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
+NEAR_PIECES = 64  # pieces an edge for quads cut by the near plane
+OCCLUDER_ID = 255
+_EMPTY = np.zeros((0, 2), dtype=np.int32)
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    world_from_camera: np.ndarray  # 3x3
+    position_ned_m: np.ndarray
+    velocity_ned_mps: np.ndarray | None = None  # for motion blur
+    rate_camera_radps: np.ndarray | None = None  # angular velocity in the camera frame
+
+
+@dataclass(frozen=True)
+class Effects:
+    """Camera effects of one frame; all off gives the bare geometry (tests)."""
+
+    exposure: float = 1.0
+    blur: bool = True
+    noise: bool = True
+    vignette: bool = True
+    exposure_s: float = 0.004
+
+
+@dataclass(frozen=True)
+class Frame:
+    image: np.ndarray  # (H, W, 3) uint8 RGB
+    gate_ids: np.ndarray  # (H, W) uint8: 0 none, k + 1 gate k, 255 other solid
+    corners_px: np.ndarray  # (G, 8, 2): outer TL TR BR BL, inner TL TR BR BL
+    corners_visible: np.ndarray  # (G, 8) bool: in front, inside the image and not hidden
+    corners_in_front: np.ndarray  # (G, 8) bool
+    blur_px: float
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(H, W) uint8, 255 on the frame of every gate, 0 elsewhere."""
+        return cv2.inRange(self.gate_ids, 1, OCCLUDER_ID - 1)
+
+    def gates_in_view(self) -> list[int]:
+        return [int(g) for g in np.flatnonzero(self.corners_visible.any(axis=1))]
+
+
+def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
+    """Sutherland-Hodgman clip of a polygon (N, 3) in the camera frame against z >= near."""
+    out = []
+    n = len(poly_cam)
+    for k in range(n):
+        a, b = poly_cam[k], poly_cam[(k + 1) % n]
+        a_in, b_in = a[2] >= near, b[2] >= near
+        if a_in:
+            out.append(a)
+        if a_in != b_in:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out) if out else np.zeros((0, 3))
+
+
+def _subdivide(poly: np.ndarray, pieces: np.ndarray) -> np.ndarray:
+    """Points along the closed polygon (N, 3), `pieces[k]` pieces on edge k."""
+    nxt = np.roll(poly, -1, axis=0)
+    out = []
+    for k in range(len(poly)):
+        m = int(pieces[k])
+        t = (np.arange(m) / m)[:, None]
+        out.append(poly[k] + t * (nxt[k] - poly[k]))
+    return np.concatenate(out)
+
+
+class Renderer:
+    """Draws a scene through one camera. One instance per camera; not thread-safe."""
+
+    def __init__(self, camera: FisheyeCamera, scene: Scene, seed: int = 0) -> None:
+        self.camera = camera
+        self.scene = scene
+        h, w = camera.height_px, camera.width_px
+        rng = np.random.default_rng(seed)
+        self._rng = rng
+        self._noise_rows = h + 97
+        noise = rng.normal(0.0, scene.environment.noise_std, size=(self._noise_rows, w, 3))
+        self._noise_pos = np.clip(noise, 0, 255).astype(np.uint8)
+        self._noise_neg = np.clip(-noise, 0, 255).astype(np.uint8)
+        yy, xx = np.mgrid[0:h, 0:w]
+        r2 = ((xx - camera.cx_px) / (w / 2)) ** 2 + ((yy - camera.cy_px) / (w / 2)) ** 2
+        vig = np.clip(1.0 - 0.25 * r2, 0.4, 1.0)
+        self._vignette = np.repeat((vig * 255).astype(np.uint8)[:, :, None], 3, axis=2)
+        self._corners_world = np.concatenate(
+            [gate_corners_gate_frame(g) @ g.world_from_gate.T + g.center_ned_m for g in scene.gates]
+        ).reshape(-1, 3)
+        self._limit = (w * ONE, h * ONE)
+        # Every quad of the scene in one set of arrays; object k + 1 owns _obj_slices[k + 1]
+        # (slice 0 is the hall).
+        objs = (scene.background, *scene.objects)
+        self._verts = np.concatenate([o.verts for o in objs])
+        self._colour = np.concatenate([o.colour for o in objs])
+        self._normal = np.concatenate([o.normal for o in objs])
+        self._one_sided = np.concatenate([o.one_sided for o in objs])
+        self._min_px = np.concatenate([o.min_px for o in objs])
+        ids = []
+        for o in objs:
+            gate_id = o.gate_index + 1 if 0 <= o.gate_index < OCCLUDER_ID - 1 else OCCLUDER_ID
+            ids.append(np.where(o.kind == QuadKind.GATE_FRAME, gate_id, np.where(o.kind == QuadKind.OCCLUDER, OCCLUDER_ID, 0)))
+        self._id_value = np.concatenate(ids).astype(np.int64)
+        bounds = np.cumsum([0] + [len(o.verts) for o in objs])
+        self._obj_slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        self._obj_center = np.array([o.center_ned_m for o in scene.objects]).reshape(-1, 3)
+        self._obj_radius = np.array([max(o.radius_m, 0.1) for o in scene.objects])
+
+    # -- geometry -------------------------------------------------------------------------
+
+    def _project_polygons(self, verts_cam: np.ndarray) -> list[np.ndarray]:
+        """Fixed-point pixel polygons (int32, 1/16 px) of quads (n, 4, 3) in the camera frame,
+        vectorised for the quads wholly in front of the near plane; quads wholly behind give
+        an empty polygon."""
+        cam = self.camera
+        n = len(verts_cam)
+        polys: list[np.ndarray] = [_EMPTY] * n
+        if n == 0:
+            return polys
+        z = verts_cam[:, :, 2]
+        in_front = (z >= NEAR_M).all(axis=1)
+        straddle = (z >= NEAR_M).any(axis=1) & ~in_front
+        # Pieces per edge from the edge's angle seen from the camera (the lens maps about fx
+        # pixels to a radian), rounded up to a power of two so that quads can be cut together.
+        front = np.flatnonzero(in_front)
+        if len(front):
+            v = verts_cam[front]
+            a = v / np.linalg.norm(v, axis=2, keepdims=True)
+            cosang = np.einsum("nkc,nkc->nk", a, a[:, [1, 2, 3, 0]])
+            ang = np.arccos(np.clip(cosang, -1.0, 1.0)).max(axis=1)
+            need = np.clip(np.ceil(ang * cam.fx_px / MAX_SEGMENT_PX), 1, 64)
+            bucket = np.left_shift(1, np.ceil(np.log2(need)).astype(int))
+            for p in np.unique(bucket):
+                sel = front[bucket == p]
+                vv = verts_cam[sel]
+                if p == 1:
+                    pts = vv
+                else:
+                    t = (np.arange(p) / p)[None, None, :, None]
+                    nxt = vv[:, [1, 2, 3, 0]]
+                    pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(len(sel), 4 * p, 3)
+                uv, _ = cam.project(pts.reshape(-1, 3))
+                fixed = np.round(uv * ONE).astype(np.int32).reshape(len(sel), -1, 2)
+                lo, hi = fixed.min(axis=1), fixed.max(axis=1)
+                onscreen = (hi[:, 0] >= 0) & (lo[:, 0] < self._limit[0]) & (hi[:, 1] >= 0) & (lo[:, 1] < self._limit[1])
+                for j in np.flatnonzero(onscreen):
+                    polys[sel[j]] = fixed[j]
+        # Quads through the near plane: clipped one by one (3 to 5 corners, padded to 5 by
+        # repeating the last), then cut and projected together, 64 pieces an edge: they are
+        # close to the camera, where edges bend most.
+        clipped = []
+        for q in np.flatnonzero(straddle):
+            poly = clip_near(verts_cam[q])
+            if len(poly) >= 3:
+                clipped.append((q, np.concatenate([poly, np.repeat(poly[-1:], 5 - len(poly), axis=0)])))
+        if clipped:
+            vv = np.stack([c[1] for c in clipped])
+            nxt = vv[:, [1, 2, 3, 4, 0]]
+            t = (np.arange(NEAR_PIECES) / NEAR_PIECES)[None, None, :, None]
+            pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(-1, 3)
+            uv, _ = cam.project(pts)
+            fixed = np.round(uv * ONE).astype(np.int32).reshape(len(clipped), -1, 2)
+            for j, (q, _poly) in enumerate(clipped):
+                polys[q] = fixed[j]
+        return polys
+
+    # -- drawing ----------------------------------------------------------------------------
+
+    def render(self, pose: CameraPose, effects: Effects = Effects()) -> Frame:
+        cam = self.camera
+        h, w = cam.height_px, cam.width_px
+        rot = np.asarray(pose.world_from_camera, dtype=float)
+        pos = np.asarray(pose.position_ned_m, dtype=float)
+        gain = effects.exposure
+        image = np.empty((h, w, 3), dtype=np.uint8)
+        sky = np.clip(np.asarray(self.scene.environment.ceiling, dtype=float) * gain, 0, 255)
+        cv2.rectangle(image, (0, 0), (w - 1, h - 1), sky.tolist(), -1)
+        ids = np.zeros((h, w), dtype=np.uint8)
+
+        # Draw order: the hall, then objects from far to near, each in its own quad order.
+        dist = np.linalg.norm(self._obj_center - pos, axis=1)
+        size_px = cam.fx_px * self._obj_radius / np.maximum(dist, 1e-3)
+        order = [self._obj_slices[0]] + [self._obj_slices[k + 1] for k in np.argsort(-dist)]
+        idx = np.concatenate([np.arange(s.start, s.stop) for s in order])
+        obj_size = np.concatenate([np.full(self._obj_slices[0].stop, np.inf)] + [np.full(s.stop - s.start, size_px[k]) for k, s in zip(np.argsort(-dist), order[1:])])
+        keep = self._min_px[idx] <= obj_size
+        one = self._one_sided[idx]
+        facing = np.einsum("nk,nk->n", self._normal[idx], pos - self._verts[idx, 0]) > 0
+        keep &= facing | ~one
+        idx = idx[keep]
+        polys = self._project_polygons((self._verts[idx] - pos) @ rot)
+        colours = np.clip(self._colour[idx] * gain, 0, 255).tolist()
+        id_values = self._id_value[idx].tolist()
+        for poly, colour, id_value in zip(polys, colours, id_values):
+            if len(poly) < 3:
+                continue
+            cv2.fillPoly(image, [poly], colour, cv2.LINE_8, SHIFT)
+            if id_value:
+                cv2.fillPoly(ids, [poly], id_value, cv2.LINE_8, SHIFT)
+
+        corners_px, in_front, visible = self._corners(rot, pos, ids)
+        blur_px = 0.0
+        if effects.blur:
+            blur_px = self._motion_blur(image, pose, effects.exposure_s)
+        if effects.vignette:
+            cv2.multiply(image, self._vignette, dst=image, scale=1.0 / 255.0)
+        if effects.noise:
+            r = int(self._rng.integers(0, self._noise_rows - h))
+            cv2.add(image, self._noise_pos[r : r + h], dst=image)
+            cv2.subtract(image, self._noise_neg[r : r + h], dst=image)
+        return Frame(image, ids, corners_px, visible, in_front, blur_px)
+
+    def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels of every gate's 8 corners; a corner is visible when it is in front, inside
+        the image and its own gate's frame is drawn within one pixel of it (not hidden)."""
+        h, w = ids.shape
+        g = len(self.scene.gates)
+        pc = (self._corners_world - pos) @ rot
+        uv, imaged = self.camera.project(pc)
+        front = (pc[:, 2] > NEAR_M) & imaged
+        ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+        inside = front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        own = np.repeat(np.arange(1, g + 1), 8)
+        visible = np.zeros(len(pc), dtype=bool)
+        for dv in (-1, 0, 1):
+            for du in (-1, 0, 1):
+                vs, us = np.clip(vi + dv, 0, h - 1), np.clip(ui + du, 0, w - 1)
+                visible |= inside & (ids[vs, us] == own)
+        return uv.reshape(g, 8, 2), front.reshape(g, 8), visible.reshape(g, 8)
+
+    def _motion_blur(self, image: np.ndarray, pose: CameraPose, exposure_s: float) -> float:
+        """Blurs along the image motion of the image centre during the exposure; returns the
+        blur length in pixels (0 when under 1.5 px, then nothing is done)."""
+        cam = self.camera
+        flow = np.zeros(2)
+        if pose.rate_camera_radps is not None:
+            wx, wy, _wz = pose.rate_camera_radps
+            # A point on the axis moves opposite to the rotation: du = -fx wy... (OpenCV frame)
+            flow += np.array([cam.fx_px * wy, -cam.fy_px * wx])
+        if pose.velocity_ned_mps is not None:
+            v_cam = np.asarray(pose.velocity_ned_mps) @ pose.world_from_camera
+            # Sideways motion seen at a typical gate distance of 4 m.
+            flow += np.array([-cam.fx_px * v_cam[0], -cam.fy_px * v_cam[1]]) / 4.0
+        length = float(np.linalg.norm(flow) * exposure_s)
+        if length < 1.5:
+            return 0.0
+        _line_blur(image, flow / np.linalg.norm(flow), length)
+        return length
+
+
+def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> None:
+    """In place: averages the image along `direction` over `length_px` pixels, by repeated
+    halving (average with a copy shifted by 1, 2, 4, ... steps), which builds a uniform line
+    kernel of 2^k taps in k passes instead of a dense n x n convolution."""
+    passes = max(1, math.ceil(math.log2(length_px)))
+    step = length_px / 2**passes
+    shifted = np.empty_like(image)
+    for k in range(passes):
+        dx, dy = (int(round(c * step * 2**k)) for c in direction)
+        _shift_into(shifted, image, dx, dy)
+        cv2.addWeighted(image, 0.5, shifted, 0.5, 0.0, dst=image)
+
+
+def _shift_into(dst: np.ndarray, src: np.ndarray, dx: int, dy: int) -> None:
+    """dst = src moved by (dx, dy) pixels, edges repeated from src."""
+    h, w = src.shape[:2]
+    if abs(dx) >= w or abs(dy) >= h:
+        dst[:] = src
+        return
+    # The strips the shift uncovers keep the source pixels there.
+    if dy > 0:
+        dst[:dy] = src[:dy]
+    elif dy < 0:
+        dst[h + dy :] = src[h + dy :]
+    if dx > 0:
+        dst[:, :dx] = src[:, :dx]
+    elif dx < 0:
+        dst[:, w + dx :] = src[:, w + dx :]
+    ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+    xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+    dst[yd, xd] = src[ys, xs]

@@ -1,0 +1,407 @@
+"""What the simulated cameras look at: the race hall and its gates as flat quads.
+
+Everything is a quad (four world points, a colour, a kind). The renderer draws them with the
+painter's algorithm: the hall first (nothing is ever behind it), then objects (gates, pillars)
+from far to near, each object's quads in the order they are listed here.
+
+The gates copy the real AIRR gates (look at ../shared/eval/real-gates): a dark blue frame with
+depth, white checker blocks in the corners, white "AIRR" lettering top and bottom, white arrows
+on the sides, two small feet. The hall copies the race halls: shiny light floor, dark ceiling
+with bright lamps, truss and coloured light strips, a crowd along a wall, banners, some printed
+with gate-like frames and checkers that GateNet must learn to ignore.
+
+The environments differ in colours, lighting and clutter; their `split` keeps the test
+environments out of training (see racer.vision.dataset).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from racer.track import Gate, Track
+
+Rgb = tuple[int, int, int]
+
+
+class QuadKind(IntEnum):
+    BACKGROUND = 0  # the hall, banners, lamps: never in the mask, never occlude gates
+    GATE_FRAME = 1  # the frame of a gate: in the mask (its gate id in the id buffer)
+    GATE_DECOR = 2  # printed on a gate frame: colour only, the mask is the frame under it
+    OCCLUDER = 3  # solid objects that are not gate frame (feet, pillars): clear the mask
+
+
+@dataclass(frozen=True)
+class Environment:
+    name: str
+    split: str  # "train", "val" or "test"
+    floor: Rgb
+    floor_patches: tuple[Rgb, ...]
+    wall: Rgb
+    ceiling: Rgb
+    lamp: Rgb
+    light_strip: Rgb
+    gate_blue: Rgb
+    ambient: float
+    exposure: tuple[float, float]  # range of the exposure gain drawn per frame
+    banners: int
+    distractors: int  # banners printed with gate-like frames and checkers
+    crowd: bool
+    noise_std: float
+    lamp_rows: int = 3
+
+
+# Seven environments for training and validation would be the paper's count; we add two test
+# environments that never appear in training or validation.
+ENVIRONMENTS: tuple[Environment, ...] = (
+    Environment("washington_hall", "train", (196, 184, 160), ((170, 160, 140), (210, 200, 185)), (70, 72, 80),
+                (25, 25, 35), (255, 255, 250), (40, 60, 255), (20, 40, 140), 0.55, (0.9, 1.3), 6, 1, True, 3.0),
+    Environment("baltimore_arena", "train", (120, 120, 125), ((90, 90, 95), (150, 150, 150)), (30, 30, 32),
+                (15, 15, 18), (255, 250, 235), (255, 255, 255), (25, 45, 150), 0.45, (0.8, 1.2), 4, 1, True, 4.0),
+    Environment("littleton_dome", "train", (70, 120, 70), ((60, 100, 60), (200, 200, 200)), (150, 150, 155),
+                (200, 200, 210), (255, 255, 255), (255, 240, 200), (15, 35, 130), 0.7, (0.9, 1.4), 5, 2, False, 2.5),
+    Environment("austin_center", "train", (60, 55, 60), ((90, 40, 110), (40, 40, 50)), (40, 30, 55),
+                (20, 15, 30), (240, 220, 255), (150, 60, 255), (25, 50, 160), 0.5, (0.8, 1.3), 8, 2, True, 4.0),
+    Environment("warehouse", "train", (140, 130, 115), ((110, 100, 90), (160, 150, 120)), (110, 100, 90),
+                (60, 55, 50), (255, 200, 140), (255, 160, 80), (20, 40, 120), 0.5, (0.6, 1.0), 3, 1, False, 5.0),
+    Environment("gymnasium", "train", (190, 140, 90), ((220, 220, 220), (160, 60, 50)), (220, 220, 215),
+                (230, 230, 230), (255, 255, 255), (255, 255, 255), (30, 55, 170), 0.8, (1.1, 1.8), 4, 1, False, 2.0),
+    Environment("studio_dark", "val", (35, 35, 40), ((60, 60, 70), (25, 25, 30)), (20, 20, 25),
+                (10, 10, 12), (255, 255, 255), (80, 120, 255), (25, 45, 150), 0.35, (0.9, 1.6), 4, 1, True, 6.0),
+    Environment("sunlit_atrium", "test", (225, 222, 215), ((190, 190, 185), (240, 235, 225)), (170, 185, 210),
+                (240, 240, 245), (255, 255, 255), (200, 220, 255), (30, 55, 165), 0.85, (1.3, 2.2), 5, 2, True, 2.5),
+    Environment("night_expo", "test", (50, 48, 58), ((30, 30, 80), (90, 30, 30)), (35, 30, 45),
+                (12, 10, 18), (255, 240, 220), (60, 80, 255), (25, 50, 155), 0.4, (0.8, 1.5), 8, 3, True, 5.0),
+)
+
+
+def environment(name: str) -> Environment:
+    for env in ENVIRONMENTS:
+        if env.name == name:
+            return env
+    raise KeyError(f"no environment {name!r}; have {', '.join(e.name for e in ENVIRONMENTS)}")
+
+
+def environments(split: str) -> tuple[Environment, ...]:
+    return tuple(e for e in ENVIRONMENTS if e.split == split)
+
+
+@dataclass
+class QuadList:
+    """Quads in world NED coordinates: verts (N, 4, 3), colour (N, 3) 0..255 after static
+    shading, kind, object id, one-sided flag (normal = (v1 - v0) x (v3 - v0), seen from the side
+    it points to) and the least projected size in pixels of its object for it to be drawn."""
+
+    verts: list[np.ndarray] = field(default_factory=list)
+    colour: list[tuple[float, float, float]] = field(default_factory=list)
+    kind: list[int] = field(default_factory=list)
+    one_sided: list[bool] = field(default_factory=list)
+    min_px: list[float] = field(default_factory=list)
+
+    def add(self, verts: np.ndarray, colour: Rgb, kind: QuadKind, one_sided: bool, min_px: float = 0.0) -> None:
+        self.verts.append(np.asarray(verts, dtype=float))
+        self.colour.append(tuple(float(c) for c in colour))  # type: ignore[arg-type]
+        self.kind.append(int(kind))
+        self.one_sided.append(one_sided)
+        self.min_px.append(min_px)
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """A group of quads drawn together, ordered by the distance of `center_ned_m`."""
+
+    center_ned_m: np.ndarray
+    radius_m: float
+    gate_index: int  # -1 for objects that are not gates
+    verts: np.ndarray  # (N, 4, 3)
+    colour: np.ndarray  # (N, 3)
+    kind: np.ndarray  # (N,)
+    one_sided: np.ndarray  # (N,)
+    normal: np.ndarray  # (N, 3)
+    min_px: np.ndarray  # (N,)
+
+
+def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, light_dir: np.ndarray, ambient: float) -> SceneObject:
+    verts = np.stack(q.verts) if q.verts else np.zeros((0, 4, 3))
+    normal = np.cross(verts[:, 1] - verts[:, 0], verts[:, 3] - verts[:, 0]) if len(verts) else np.zeros((0, 3))
+    norm = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = normal / np.maximum(norm, 1e-12)
+    # Static Lambert shading from one overhead key light plus ambient; faces lit from both sides.
+    lambert = np.abs(normal @ light_dir)
+    shade = ambient + (1.0 - ambient) * lambert
+    colour = np.asarray(q.colour, dtype=float).reshape(-1, 3) * shade[:, None]
+    return SceneObject(center, radius, gate_index, verts, colour, np.asarray(q.kind, dtype=np.int8),
+                       np.asarray(q.one_sided, dtype=bool), normal, np.asarray(q.min_px, dtype=float))
+
+
+def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Quad origin, origin+u, origin+u+v, origin+v (normal u x v)."""
+    return np.array([origin, origin + u, origin + u + v, origin + v])
+
+
+def gate_corners_gate_frame(gate: Gate) -> np.ndarray:
+    """The 8 labelled corners in the gate frame: outer TL, TR, BR, BL then inner TL, TR, BR,
+    BL, as seen on approach, on the approach face (x = -depth/2)."""
+    x = -gate.depth_m / 2
+    pts = []
+    for s in (gate.outer_size_m / 2, gate.inner_size_m / 2):
+        pts += [(x, -s, -s), (x, s, -s), (x, s, s), (x, -s, s)]
+    return np.array(pts)
+
+
+def _gate_quads(gate: Gate, env: Environment) -> QuadList:
+    """Gate frame in its own frame (x through the opening, y right, z down)."""
+    q = QuadList()
+    o, i, d = gate.outer_size_m / 2, gate.inner_size_m / 2, gate.depth_m / 2
+    blue = env.gate_blue
+    side = tuple(int(c * 0.75) for c in blue)
+    ex, ey, ez = np.eye(3)
+
+    def p(x: float, y: float, z: float) -> np.ndarray:
+        return np.array([x, y, z])
+
+    # Sides of the frame solid: outer faces (normals outward) and inner faces of the opening
+    # (normals towards the axis). Drawn before the faces, which may cover them.
+    for (a, b, n_out) in (((-o, -o), (o, -o), -ez), ((o, -o), (o, o), ey), ((o, o), (-o, o), ez), ((-o, o), (-o, -o), -ey)):
+        v = np.array([p(-d, a[0], a[1]), p(-d, b[0], b[1]), p(d, b[0], b[1]), p(d, a[0], a[1])])
+        n = np.cross(v[1] - v[0], v[3] - v[0])
+        q.add(v if n @ n_out > 0 else v[::-1], side, QuadKind.GATE_FRAME, True)
+    for (a, b, n_in) in (((-i, -i), (i, -i), ez), ((i, -i), (i, i), -ey), ((i, i), (-i, i), -ez), ((-i, i), (-i, -i), ey)):
+        v = np.array([p(-d, a[0], a[1]), p(-d, b[0], b[1]), p(d, b[0], b[1]), p(d, a[0], a[1])])
+        n = np.cross(v[1] - v[0], v[3] - v[0])
+        q.add(v if n @ n_in > 0 else v[::-1], side, QuadKind.GATE_FRAME, True)
+
+    # The two faces: each as four bars (trapezoids), then what is printed on it.
+    for x, facing in ((-d, -ex), (d, ex)):
+        outer = [p(x, -o, -o), p(x, o, -o), p(x, o, o), p(x, -o, o)]
+        inner = [p(x, -i, -i), p(x, i, -i), p(x, i, i), p(x, -i, i)]
+        for k in range(4):
+            v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
+            n = np.cross(v[1] - v[0], v[3] - v[0])
+            q.add(v if n @ facing > 0 else v[::-1], blue, QuadKind.GATE_FRAME, True)
+        xe = x + (-0.002 if x < 0 else 0.002)  # printed a hair in front of the face
+        _gate_print(q, xe, facing, o, i)
+    # Feet: two small boxes under the frame (only the faces, as occluders).
+    foot_h = max(0.0, -gate.center_ned_m[2] - o)  # frame bottom above the floor, if any
+    for y0 in (-o + 0.1, o - 0.1 - gate.leg_width_m):
+        top = o
+        h = max(foot_h, 0.05)
+        for x, facing in ((-d - 0.15, -ex), (d + 0.15, ex)):
+            v = np.array([p(x, y0, top), p(x, y0 + gate.leg_width_m, top), p(x, y0 + gate.leg_width_m, top + h), p(x, y0, top + h)])
+            n = np.cross(v[1] - v[0], v[3] - v[0])
+            q.add(v if n @ facing > 0 else v[::-1], (60, 60, 65), QuadKind.OCCLUDER, True, 8.0)
+    return q
+
+
+def _gate_print(q: QuadList, x: float, facing: np.ndarray, o: float, i: float) -> None:
+    """White checker blocks in the corners, AIRR letters top and bottom, arrows on the sides."""
+    band = o - i
+    cell = band / 3
+
+    def add(y0: float, z0: float, w: float, h: float, colour: Rgb, min_px: float) -> None:
+        v = np.array([[x, y0, z0], [x, y0 + w, z0], [x, y0 + w, z0 + h], [x, y0, z0 + h]])
+        n = np.cross(v[1] - v[0], v[3] - v[0])
+        q.add(v if n @ facing > 0 else v[::-1], colour, QuadKind.GATE_DECOR, True, min_px)
+
+    white: Rgb = (235, 235, 235)
+    # Checker blocks: an L of squares along each arm at every corner, alternating on the rows.
+    for sy in (-1, 1):
+        for sz in (-1, 1):
+            for k in range(4):
+                for row in range(2):
+                    if (k + row) % 2:
+                        continue
+                    # along the horizontal bar
+                    y = sy * (o - (k + 1) * cell) if sy > 0 else -o + k * cell
+                    z = sz * (o - (row + 1) * cell) if sz > 0 else -o + row * cell
+                    add(y, z, cell, cell, white, 20.0)
+                    # along the vertical bar (skip the shared corner square)
+                    if k == 0:
+                        continue
+                    y2 = sy * (o - (row + 1) * cell) if sy > 0 else -o + row * cell
+                    z2 = sz * (o - (k + 1) * cell) if sz > 0 else -o + k * cell
+                    add(y2, z2, cell, cell, white, 20.0)
+    # "AIRR": four letters from bars, centred on the top and bottom bars.
+    lh = band * 0.5
+    lw = lh * 0.55
+    t = lh * 0.16
+    for zc in (-(o + i) / 2, (o + i) / 2):
+        z0 = zc - lh / 2
+        y = -2.2 * lw
+        for letter in "AIRR":
+            if letter == "A":
+                add(y, z0, t, lh, white, 60.0)
+                add(y + lw - t, z0, t, lh, white, 60.0)
+                add(y, z0, lw, t, white, 60.0)
+                add(y, z0 + lh * 0.45, lw, t, white, 60.0)
+            elif letter == "I":
+                add(y + lw / 2 - t / 2, z0, t, lh, white, 60.0)
+            else:  # R
+                add(y, z0, t, lh, white, 60.0)
+                add(y, z0, lw, t, white, 60.0)
+                add(y + lw - t, z0, t, lh * 0.5, white, 60.0)
+                add(y, z0 + lh * 0.45, lw, t, white, 60.0)
+                add(y + lw * 0.55, z0 + lh * 0.5, t, lh * 0.5, white, 60.0)
+            y += lw * 1.1
+    # Arrows: a thin white line along each side bar.
+    for yc in (-(o + i) / 2, (o + i) / 2):
+        add(yc - 0.015, -i * 0.6, 0.03, i * 1.2, white, 40.0)
+
+
+def gate_object(gate: Gate, env: Environment, light_dir: np.ndarray) -> SceneObject:
+    q = _gate_quads(gate, env)
+    for n, v in enumerate(q.verts):
+        q.verts[n] = v @ gate.world_from_gate.T + gate.center_ned_m
+    return _freeze(q, gate.center_ned_m, gate.outer_size_m, gate.index, light_dir, env.ambient)
+
+
+@dataclass(frozen=True)
+class Hall:
+    """Bounds of the hall in NED: x and y from min to max, floor at z = 0, ceiling at -height."""
+
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+    height_m: float
+
+
+def hall_around(track: Track, margin_m: float = 8.0, height_m: float = 9.0) -> Hall:
+    pts = np.array([track.podium_ned_m] + [g.center_ned_m for g in track.gates])
+    return Hall((float(pts[:, 0].min() - margin_m), float(pts[:, 0].max() + margin_m)),
+                (float(pts[:, 1].min() - margin_m), float(pts[:, 1].max() + margin_m)), height_m)
+
+
+def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator) -> QuadList:
+    q = QuadList()
+    (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
+    ex, ey, ez = np.eye(3)
+    # Floor in tiles so that near-plane clipping stays local; then patches and lamp reflections.
+    nx, ny = 6, 6
+    xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
+    for a in range(nx):
+        for b in range(ny):
+            q.add(_rect(np.array([xs[a], ys[b], 0.0]), (xs[a + 1] - xs[a]) * ex, (ys[b + 1] - ys[b]) * ey), env.floor, QuadKind.BACKGROUND, False)
+    for _ in range(10):
+        w, l = rng.uniform(1.0, 6.0, size=2)
+        cx, cy = rng.uniform(x0, x1 - w), rng.uniform(y0, y1 - l)
+        colour = env.floor_patches[int(rng.integers(len(env.floor_patches)))]
+        q.add(_rect(np.array([cx, cy, -0.002]), w * ex, l * ey), colour, QuadKind.BACKGROUND, False)
+    # Ceiling and walls.
+    q.add(_rect(np.array([x0, y0, -h]), (x1 - x0) * ex, (y1 - y0) * ey), env.ceiling, QuadKind.BACKGROUND, False)
+    wall_h = np.array([0.0, 0.0, -h])
+    for a, b in (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))):
+        pa, pb = np.array([a[0], a[1], 0.0]), np.array([b[0], b[1], 0.0])
+        for s in range(4):  # split along the wall so that clipping stays local
+            qa, qb = pa + (pb - pa) * s / 4, pa + (pb - pa) * (s + 1) / 4
+            q.add(np.array([qa, qb, qb + wall_h, qa + wall_h]), env.wall, QuadKind.BACKGROUND, False)
+    # Crowd along two walls: a band of person-sized blocks in random clothes.
+    if env.crowd:
+        for a, b, inward in (((x0, y0), (x1, y0), ey), ((x0, y1), (x1, y1), -ey)):
+            pa, pb = np.array([a[0], a[1], 0.0]) + 0.05 * inward, np.array([b[0], b[1], 0.0]) + 0.05 * inward
+            n = 40
+            for k in range(n):
+                if rng.random() < 0.3:
+                    continue
+                t0 = k / n
+                width = rng.uniform(0.5, 1.0) * np.linalg.norm(pb - pa) / n
+                base = pa + (pb - pa) * t0
+                height = rng.uniform(1.4, 1.9)
+                colour = tuple(int(c) for c in rng.integers(20, 200, size=3))
+                q.add(_rect(base, (pb - pa) / np.linalg.norm(pb - pa) * width, -height * ez), colour, QuadKind.BACKGROUND, False)
+    # Banners on the walls, some printed with gate-like frames and checkers (distractors).
+    walls = (((x0, y0), (x1, y0), ey), ((x1, y0), (x1, y1), -ex), ((x1, y1), (x0, y1), -ey), ((x0, y1), (x0, y0), ex))
+    for k in range(env.banners + env.distractors):
+        a, b, inward = walls[int(rng.integers(4))]
+        pa, pb = np.array([a[0], a[1], 0.0]), np.array([b[0], b[1], 0.0])
+        along = (pb - pa) / np.linalg.norm(pb - pa)
+        length = np.linalg.norm(pb - pa)
+        w, hh = rng.uniform(2.0, 5.0), rng.uniform(1.0, 2.5)
+        s = rng.uniform(0, max(length - w, 0.1))
+        bottom = rng.uniform(2.0, h - hh - 0.5)
+        origin = pa + along * s + inward * 0.08 - ez * bottom
+        if k < env.distractors:
+            # A gate-like print: a blue square frame with white checkers, on a light banner.
+            size = min(w, hh)
+            q.add(_rect(origin, along * w, -ez * hh), (225, 225, 225), QuadKind.BACKGROUND, False)
+            o0 = origin + inward * 0.01 + along * (w - size) / 2
+            band = size * 0.14
+            fb = env.gate_blue
+            for u0, v0, uu, vv in ((0, 0, size, band), (0, size - band, size, band), (0, 0, band, size), (size - band, 0, band, size)):
+                q.add(_rect(o0 + along * u0 - ez * v0, along * uu, -ez * vv), fb, QuadKind.BACKGROUND, False)
+            c = band / 2
+            for u0, v0 in ((0, 0), (size - c, 0), (0, size - c), (size - c, size - c)):
+                q.add(_rect(o0 + inward * 0.01 + along * u0 - ez * v0, along * c, -ez * c), (240, 240, 240), QuadKind.BACKGROUND, False)
+        else:
+            colour = tuple(int(c) for c in rng.integers(30, 255, size=3))
+            q.add(_rect(origin, along * w, -ez * hh), colour, QuadKind.BACKGROUND, False)
+            stripe = tuple(int(c) for c in rng.integers(0, 255, size=3))
+            q.add(_rect(origin + inward * 0.01 - ez * hh * 0.35, along * w, -ez * hh * 0.3), stripe, QuadKind.BACKGROUND, False)
+    # Ceiling: coloured light strips, truss, bright lamps, and their reflections on the floor.
+    for k in range(2):
+        y = y0 + (y1 - y0) * (k + 1) / 3
+        q.add(_rect(np.array([x0, y - 0.15, -h + 0.02]), (x1 - x0) * ex, 0.3 * ey), env.light_strip, QuadKind.BACKGROUND, False)
+        truss = np.array([x0, y + 1.0, -h + 2.0])
+        q.add(_rect(truss, (x1 - x0) * ex, 0.4 * ez), (170, 170, 175), QuadKind.BACKGROUND, False)
+    for r in range(env.lamp_rows):
+        y = y0 + (y1 - y0) * (r + 0.5) / env.lamp_rows
+        for x in np.arange(x0 + 3.0, x1 - 1.0, 7.0):
+            q.add(_rect(np.array([x - 0.4, y - 0.4, -h + 0.05]), 0.8 * ex, 0.8 * ey), env.lamp, QuadKind.BACKGROUND, False)
+            glare = tuple(min(255, int(0.5 * f + 0.6 * lc)) for f, lc in zip(env.floor, env.lamp))
+            q.add(_rect(np.array([x - 0.8, y - 0.6, -0.004]), 1.6 * ex, 1.2 * ey), glare, QuadKind.BACKGROUND, False)
+    return q
+
+
+@dataclass(frozen=True)
+class Scene:
+    track: Track
+    environment: Environment
+    hall: Hall
+    background: SceneObject
+    objects: tuple[SceneObject, ...]
+
+    @property
+    def gates(self) -> tuple[Gate, ...]:
+        return self.track.gates
+
+
+def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3) -> Scene:
+    """The hall around `track` dressed as `env`; the seed places patches, banners and pillars."""
+    rng = np.random.default_rng(seed)
+    hall = hall_around(track)
+    light_dir = np.array([0.3, 0.2, -1.0])
+    light_dir /= np.linalg.norm(light_dir)
+    background = _freeze(_hall_quads(hall, env, rng), np.zeros(3), 0.0, -1, light_dir, env.ambient)
+    objects = [gate_object(g, env, light_dir) for g in track.gates]
+    gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
+    for _ in range(pillars):
+        # A square pillar at least 4 m from any gate and from the podium.
+        for _try in range(20):
+            c = np.array([rng.uniform(*hall.x_m), rng.uniform(*hall.y_m)])
+            if np.min(np.linalg.norm(gate_xy - c, axis=1)) > 4.0:
+                break
+        else:
+            continue
+        q = QuadList()
+        w = 0.6
+        ex, ey, ez = np.eye(3)
+        corners = [np.array([c[0] - w, c[1] - w, 0.0]), np.array([c[0] + w, c[1] - w, 0.0]),
+                   np.array([c[0] + w, c[1] + w, 0.0]), np.array([c[0] - w, c[1] + w, 0.0])]
+        up = -hall.height_m * ez
+        for k in range(4):
+            a, b = corners[k], corners[(k + 1) % 4]
+            v = np.array([a, b, b + up, a + up])
+            n = np.cross(v[1] - v[0], v[3] - v[0])
+            outward = (a + b) / 2 - np.array([c[0], c[1], 0.0])
+            q.add(v if n @ outward > 0 else v[::-1], (150, 155, 165), QuadKind.OCCLUDER, True)
+        objects.append(_freeze(q, np.array([c[0], c[1], -hall.height_m / 2]), w * 1.5, -1, light_dir, env.ambient))
+    return Scene(track, env, hall, background, tuple(objects))
+
+
+def gate_size_px(distance_m: float, size_m: float, focal_px: float) -> float:
+    return focal_px * size_m / max(distance_m, 1e-3)
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12)))))
