@@ -121,3 +121,110 @@ def log_info_cmd(path: Path, as_json: bool) -> None:
     click.echo(f"{info.path}: {info.messages} messages over {info.duration_s:.2f} s")
     for topic, n in info.topics.items():
         click.echo(f"  {topic:24s} {n:7d}")
+
+
+@main.group()
+def dataset() -> None:
+    """Render GateNet data sets in the simulator."""
+
+
+@dataset.command("make")
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--n", "n", type=click.IntRange(min=1), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %).")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of poses, environments and noise.")
+@click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
+@_fails_cleanly
+def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
+    """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""
+    from racer.vision.dataset import make_dataset
+
+    with click.progressbar(length=n, label=f"rendering into {out}", file=sys.stderr) as bar:
+        counts = make_dataset(out, n, seed, calibration, progress=bar.update)
+    click.echo(f"{out}: {counts['made']} rendered, {counts['skipped']} already there, {counts['n']} in all")
+
+
+@main.command()
+@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Data set folder made by `racer dataset make`.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for checkpoints (last.pt, best.pt) and history.json.")
+@click.option("--config", default="lite", show_default=True, type=click.Choice(["lite", "paper"]), help="GateNet configuration.")
+@click.option("--epochs", default=20, show_default=True, type=click.IntRange(min=1))
+@click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1))
+@click.option("--lr", "learning_rate", default=2e-3, show_default=True, type=click.FloatRange(min=0, min_open=True))
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="torch CPU threads.")
+@click.option("--max-train", type=click.IntRange(min=1), default=None, help="Use only the first N training samples.")
+@click.option("--resume", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Continue from a checkpoint (last.pt).")
+@click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Fine-tune from a checkpoint's weights.")
+@_fails_cleanly
+def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, learning_rate: float, seed: int, threads: int,
+          max_train: int | None, resume: Path | None, init: Path | None) -> None:
+    """Train GateNet (weighted BCE + soft-Dice, the paper's augmentation), with checkpoints."""
+    try:
+        from racer.vision import train as training
+    except ImportError as exc:
+        raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
+    opts = training.TrainOptions(config=config, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
+                                 threads=threads, max_train=max_train)
+    state = {"bar": None}
+
+    def report(line: str) -> None:
+        if state["bar"] is not None:
+            state["bar"].render_finish()
+        click.echo(line, err=True)
+
+    def batch_progress(n: int, loss: float) -> None:
+        bar = state["bar"]
+        if bar is None or bar.pos >= bar.length:
+            if bar is not None:
+                bar.render_finish()
+            bar = click.progressbar(length=steps, label="training", file=sys.stderr, show_eta=True)
+            bar.render_progress()
+            state["bar"] = bar
+        bar.label = f"loss {loss:.4f}"
+        bar.update(n)
+
+    from racer.vision.dataset import list_pairs
+
+    steps = max(1, min(len(list_pairs(data, "train")), max_train or 10**9) // batch_size)
+    result = training.train(data, out, opts, resume=resume, init=init, report=report, batch_progress=batch_progress)
+    click.echo(f"best validation IoU {result['best_val_iou']:.3f}; checkpoint {result['checkpoint']}")
+
+
+@main.command("export")
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Checkpoint from `racer train` (best.pt).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("models/gatenet-lite.onnx"), show_default=True, help="ONNX file to write.")
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also write the bare torch weights here.")
+@_fails_cleanly
+def export_cmd(checkpoint: Path, out: Path, weights: Path | None) -> None:
+    """Export a GateNet checkpoint to ONNX (static shape, checked, parity with torch to 1e-4)."""
+    try:
+        from racer.vision.export import export_checkpoint
+    except ImportError as exc:
+        raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
+    result = export_checkpoint(checkpoint, out, weights)
+    click.echo(f"{result.onnx_path}: {result.input_size_px}x{result.input_size_px} input, onnxruntime vs torch max |diff| {result.max_abs_diff:.1e}")
+
+
+@main.group("eval")
+def eval_group() -> None:
+    """Measure racer's parts on data sets."""
+
+
+@eval_group.command("gatenet")
+@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="A racer data set or a folder with images/ and masks/.")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--split", default="test", show_default=True, type=click.Choice(["train", "val", "test"]), help="Split of a racer data set.")
+@click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: mean_iou, n_images, per_image.")
+@_fails_cleanly
+def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_json: bool) -> None:
+    """Mean IoU of GateNet's masks on a data set."""
+    from racer.vision.evaluate import evaluate
+    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+    runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
+    result = evaluate(runtime, data, split)
+    if as_json:
+        click.echo(json.dumps(result.to_dict()))
+        return
+    click.echo(f"{result.data}: mean IoU {result.mean_iou:.3f} over {result.n_images} images ({Path(result.model).name} on {result.backend})")

@@ -12,6 +12,8 @@ create_exception!(_native, ParameterError, RacerError, "A parameter is missing o
 pub enum NativeError {
     Param(quadsim::ParamError),
     Missing { field: String },
+    Raster(raster::RasterError),
+    Value(String),
 }
 
 impl From<quadsim::ParamError> for NativeError {
@@ -27,6 +29,8 @@ impl From<NativeError> for PyErr {
             NativeError::Missing { field } => {
                 ParameterError::new_err(format!("{field}: missing or not a number"))
             }
+            NativeError::Raster(r) => ParameterError::new_err(r.to_string()),
+            NativeError::Value(msg) => ParameterError::new_err(msg),
         }
     }
 }

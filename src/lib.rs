@@ -3,6 +3,7 @@
 use pyo3::prelude::*;
 
 mod errors;
+mod raster;
 mod sim;
 
 #[pymodule]
@@ -10,5 +11,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     m.add_class::<sim::PyQuadSimulator>()?;
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
+    m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     Ok(())
 }

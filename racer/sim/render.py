@@ -2,8 +2,9 @@
 
 How: every quad of the scene is moved into the camera frame, clipped against the near plane in
 3D, its edges cut into short pieces (a straight edge is a curve through the fisheye lens), each
-piece end projected through the calibration's distortion, and the resulting polygon filled with
-OpenCV at 1/16 pixel precision, far objects first (painter's algorithm). Because the polygons
+piece end projected through the calibration's distortion, and the resulting polygon filled by
+the pixel-centre rule (Rust, racer._native.fill_polygons), far objects first (painter's
+algorithm). Because the polygons
 are drawn in the distorted image directly, there is no undistorted intermediate image and no
 remap: the mask is as exact as the polygon edges (see tests/test_render.py, IoU >= 0.99 against
 per-pixel ray casting).
@@ -24,16 +25,15 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from racer._native import fill_polygons
 from racer.camera import FisheyeCamera
 from racer.sim.scenery import QuadKind, Scene, gate_corners_gate_frame
 
 NEAR_M = 0.05
-SHIFT = 4  # fillPoly fractional bits: 1/16 pixel
-ONE = 1 << SHIFT
 MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
 NEAR_PIECES = 64  # pieces an edge for quads cut by the near plane
 OCCLUDER_ID = 255
-_EMPTY = np.zeros((0, 2), dtype=np.int32)
+_EMPTY = np.zeros((0, 2))
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,15 @@ class Frame:
 
     def gates_in_view(self) -> list[int]:
         return [int(g) for g in np.flatnonzero(self.corners_visible.any(axis=1))]
+
+
+def _fill(image: np.ndarray, polys: list[np.ndarray], values: np.ndarray) -> None:
+    """Fills polygons in order with the pixel-centre rule (racer._native.fill_polygons)."""
+    if not polys:
+        return
+    starts = np.zeros(len(polys) + 1, dtype=np.int64)
+    np.cumsum([len(p) for p in polys], out=starts[1:])
+    fill_polygons(image, np.ascontiguousarray(np.concatenate(polys), dtype=np.float64), starts, np.ascontiguousarray(values))
 
 
 def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
@@ -119,7 +128,7 @@ class Renderer:
         self._corners_world = np.concatenate(
             [gate_corners_gate_frame(g) @ g.world_from_gate.T + g.center_ned_m for g in scene.gates]
         ).reshape(-1, 3)
-        self._limit = (w * ONE, h * ONE)
+        self._limit = (w - 0.5, h - 0.5)
         # Every quad of the scene in one set of arrays; object k + 1 owns _obj_slices[k + 1]
         # (slice 0 is the hall).
         objs = (scene.background, *scene.objects)
@@ -141,7 +150,7 @@ class Renderer:
     # -- geometry -------------------------------------------------------------------------
 
     def _project_polygons(self, verts_cam: np.ndarray) -> list[np.ndarray]:
-        """Fixed-point pixel polygons (int32, 1/16 px) of quads (n, 4, 3) in the camera frame,
+        """Pixel polygons (float64 x, y) of quads (n, 4, 3) in the camera frame,
         vectorised for the quads wholly in front of the near plane; quads wholly behind give
         an empty polygon."""
         cam = self.camera
@@ -172,11 +181,11 @@ class Renderer:
                     nxt = vv[:, [1, 2, 3, 0]]
                     pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(len(sel), 4 * p, 3)
                 uv, _ = cam.project(pts.reshape(-1, 3))
-                fixed = np.round(uv * ONE).astype(np.int32).reshape(len(sel), -1, 2)
-                lo, hi = fixed.min(axis=1), fixed.max(axis=1)
-                onscreen = (hi[:, 0] >= 0) & (lo[:, 0] < self._limit[0]) & (hi[:, 1] >= 0) & (lo[:, 1] < self._limit[1])
+                uv = uv.reshape(len(sel), -1, 2)
+                lo, hi = uv.min(axis=1), uv.max(axis=1)
+                onscreen = (hi[:, 0] >= -0.5) & (lo[:, 0] < self._limit[0]) & (hi[:, 1] >= -0.5) & (lo[:, 1] < self._limit[1])
                 for j in np.flatnonzero(onscreen):
-                    polys[sel[j]] = fixed[j]
+                    polys[sel[j]] = uv[j]
         # Quads through the near plane: clipped one by one (3 to 5 corners, padded to 5 by
         # repeating the last), then cut and projected together, 64 pieces an edge: they are
         # close to the camera, where edges bend most.
@@ -191,9 +200,9 @@ class Renderer:
             t = (np.arange(NEAR_PIECES) / NEAR_PIECES)[None, None, :, None]
             pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(-1, 3)
             uv, _ = cam.project(pts)
-            fixed = np.round(uv * ONE).astype(np.int32).reshape(len(clipped), -1, 2)
+            uv = uv.reshape(len(clipped), -1, 2)
             for j, (q, _poly) in enumerate(clipped):
-                polys[q] = fixed[j]
+                polys[q] = uv[j]
         return polys
 
     # -- drawing ----------------------------------------------------------------------------
@@ -221,14 +230,13 @@ class Renderer:
         keep &= facing | ~one
         idx = idx[keep]
         polys = self._project_polygons((self._verts[idx] - pos) @ rot)
-        colours = np.clip(self._colour[idx] * gain, 0, 255).tolist()
-        id_values = self._id_value[idx].tolist()
-        for poly, colour, id_value in zip(polys, colours, id_values):
-            if len(poly) < 3:
-                continue
-            cv2.fillPoly(image, [poly], colour, cv2.LINE_8, SHIFT)
-            if id_value:
-                cv2.fillPoly(ids, [poly], id_value, cv2.LINE_8, SHIFT)
+        drawn = np.array([len(p) >= 3 for p in polys], dtype=bool)
+        colours = np.clip(self._colour[idx[drawn]] * gain + 0.5, 0, 255).astype(np.uint8)
+        kept = [p for p, d in zip(polys, drawn) if d]
+        _fill(image, kept, colours)
+        id_values = self._id_value[idx[drawn]]
+        solid = np.flatnonzero(id_values)
+        _fill(ids, [kept[k] for k in solid], id_values[solid].astype(np.uint8)[:, None])
 
         corners_px, in_front, visible = self._corners(rot, pos, ids)
         blur_px = 0.0

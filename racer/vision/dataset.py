@@ -1,0 +1,243 @@
+"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S]`.
+
+Layout on disk (format 1):
+
+    OUT/dataset.json                 what was asked (n, seed, calibration) and the splits
+    OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95)
+    OUT/<split>/masks/NNNNNN.png     1200x720 uint8 mask, 255 on the frame of every gate
+    OUT/<split>/labels/NNNNNN.json   environment, track, camera, pose, and per gate the 8
+                                     corner pixels (outer TL TR BR BL, inner TL TR BR BL) with
+                                     in_front / visible flags
+
+<split> is train, val or test; a sample's split is fixed by its index, and each split renders
+only its own environments (racer.sim.scenery.ENVIRONMENTS), so test environments never appear
+in training. A sample is complete when its label exists (written last, atomically); `make` skips
+complete samples, so an interrupted run resumes where it stopped and gives the same data.
+
+Poses are those of a racing drone: approaching a gate from 1 to 20 m, off the centre line,
+camera roughly towards it, banked up to 60 deg, pitched down up to 45 deg, moving up to 12 m/s
+and turning (motion blur); one sample in ten is a random pose anywhere in the hall.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from racer.camera import CameraSet, FisheyeCamera, load_camera_set
+from racer.errors import RacerError
+from racer.geometry import matrix_from_euler
+from racer.sim.render import CameraPose, Effects, Renderer
+from racer.sim.scenery import Environment, build_scene, environments
+from racer.track import Track, load_track, shipped_tracks
+
+FORMAT = 1
+SPLITS = ("train", "val", "test")
+BLOCK = 50  # samples that share a track, environment and hall dressing
+
+
+class DatasetError(RacerError):
+    """A data set folder is missing, incomplete or not in racer's format."""
+
+
+def split_of(index: int) -> str:
+    """80 % train, 10 % validation, 10 % test, interleaved by blocks."""
+    k = (index // BLOCK) % 10
+    return "train" if k < 8 else ("val" if k == 8 else "test")
+
+
+@dataclass(frozen=True)
+class Sample:
+    index: int
+    split: str
+    image: np.ndarray
+    mask: np.ndarray
+    label: dict
+
+
+def _paths(root: Path, index: int) -> tuple[Path, Path, Path]:
+    split = split_of(index)
+    name = f"{index:06d}"
+    return root / split / "images" / f"{name}.jpg", root / split / "masks" / f"{name}.png", root / split / "labels" / f"{name}.json"
+
+
+def sample_pose(rng: np.random.Generator, track: Track, camera: FisheyeCamera, hall_x: tuple[float, float], hall_y: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """(world_from_body, body position, velocity, body rates, target gate or -1)."""
+    if rng.random() < 0.1:
+        pos = np.array([rng.uniform(*hall_x), rng.uniform(*hall_y), -rng.uniform(0.5, 4.0)])
+        rot = matrix_from_euler(rng.uniform(-0.6, 0.6), rng.uniform(-0.8, 0.1), rng.uniform(-math.pi, math.pi))
+        return rot, pos, rng.normal(0, 3.0, 3), rng.normal(0, 1.0, 3), -1
+    gi = int(rng.integers(len(track.gates)))
+    gate = track.gates[gi]
+    d = math.exp(rng.uniform(math.log(1.0), math.log(20.0)))
+    side = rng.uniform(-1, 1) * d * 0.6
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    pos = gate.center_ned_m - d * n + side * lateral
+    pos[2] = gate.center_ned_m[2] + rng.uniform(-1.0, 0.8)
+    pos[2] = min(pos[2], -0.3)
+    to_gate = gate.center_ned_m - pos
+    bearing = math.atan2(to_gate[1], to_gate[0])
+    cam_yaw = math.atan2(camera.body_from_camera[1, 2], camera.body_from_camera[0, 2])
+    yaw = bearing - cam_yaw + rng.normal(0, math.radians(15))
+    roll = float(np.clip(rng.normal(0, math.radians(25)), -math.radians(60), math.radians(60)))
+    pitch = rng.uniform(-math.radians(45), math.radians(5))
+    rot = matrix_from_euler(roll, pitch, yaw)
+    speed = rng.uniform(0, 12.0)
+    vel = speed * to_gate / max(np.linalg.norm(to_gate), 1e-6)
+    rates = rng.normal(0, 1.2, 3)
+    return rot, pos, vel, rates, gi
+
+
+def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict) -> Sample:
+    """Sample `index` of the data set with this seed: the same inputs give the same pixels."""
+    split = split_of(index)
+    block = index // BLOCK
+    brng = np.random.default_rng([seed, block])
+    envs = environments(split)
+    env: Environment = envs[int(brng.integers(len(envs)))]
+    track = tracks[int(brng.integers(len(tracks)))]
+    camera = cameras.cameras[int(brng.integers(len(cameras.cameras)))]
+    key = (block, env.name, track.name, camera.name)
+    if cache.get("key") != key:
+        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)))
+        cache["key"] = key
+        cache["renderer"] = Renderer(camera, scene, seed=int(brng.integers(1 << 31)))
+    renderer: Renderer = cache["renderer"]
+    rng = np.random.default_rng([seed, index, 1])
+    hall = renderer.scene.hall
+    rot_b, pos_b, vel, rates_b, target = sample_pose(rng, track, camera, hall.x_m, hall.y_m)
+    rot_c, pos_c = camera.world_from_camera(rot_b, pos_b)
+    rates_c = camera.body_from_camera.T @ rates_b
+    exposure = rng.uniform(*env.exposure)
+    if rng.random() < 0.1:
+        exposure *= rng.choice([0.5, 2.2])  # strong lighting changes, over-exposure included
+    frame = renderer.render(CameraPose(rot_c, pos_c, vel, rates_c), Effects(exposure=float(exposure), exposure_s=cameras.timing.exposure_s))
+    label = {
+        "format": FORMAT,
+        "index": index,
+        "environment": env.name,
+        "track": track.name,
+        "camera": camera.name,
+        "target_gate": target,
+        "world_from_camera": rot_c.tolist(),
+        "camera_position_ned_m": pos_c.tolist(),
+        "velocity_ned_mps": vel.tolist(),
+        "exposure": float(exposure),
+        "blur_px": frame.blur_px,
+        "gates": [
+            {
+                "index": g.index,
+                "name": g.name,
+                "corners_px": frame.corners_px[g.index].round(3).tolist(),
+                "in_front": frame.corners_in_front[g.index].tolist(),
+                "visible": frame.corners_visible[g.index].tolist(),
+            }
+            for g in track.gates
+            if frame.corners_in_front[g.index].any()
+        ],
+    }
+    return Sample(index, split, frame.image, frame.mask, label)
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", progress: Callable[[int], None] | None = None) -> dict:
+    """Renders samples 0..n-1 into `root`, skipping those already complete. Returns counts."""
+    root = Path(root)
+    meta_path = root / "dataset.json"
+    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "n": n,
+            "splits": {s: [e.name for e in environments(s)] for s in SPLITS}}
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if old.get("seed") != seed or old.get("format") != FORMAT or old.get("calibration") != calibration:
+            raise DatasetError(f"{meta_path}: made with seed {old.get('seed')} and calibration {old.get('calibration')!r}; "
+                               f"resuming needs the same (asked seed {seed}, {calibration!r}); choose another folder")
+        meta["n"] = max(n, int(old.get("n", 0)))
+    for s in SPLITS:
+        for sub in ("images", "masks", "labels"):
+            (root / s / sub).mkdir(parents=True, exist_ok=True)
+    _write_atomic(meta_path, json.dumps(meta, indent=1).encode())
+    cameras = load_camera_set(calibration)
+    tracks = [load_track(t) for t in shipped_tracks()]
+    cache: dict = {}
+    made = skipped = 0
+    for i in range(n):
+        img_p, mask_p, label_p = _paths(root, i)
+        if label_p.exists():
+            skipped += 1
+        else:
+            s = render_sample(i, seed, cameras, tracks, cache)
+            ok_i, jpg = cv2.imencode(".jpg", cv2.cvtColor(s.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])
+            ok_m, png = cv2.imencode(".png", s.mask)
+            if not (ok_i and ok_m):
+                raise DatasetError(f"{img_p}: could not encode the sample")
+            _write_atomic(img_p, jpg.tobytes())
+            _write_atomic(mask_p, png.tobytes())
+            _write_atomic(label_p, json.dumps(s.label).encode())
+            made += 1
+        if progress:
+            progress(1)
+    return {"made": made, "skipped": skipped, "n": n}
+
+
+@dataclass(frozen=True)
+class ImageMaskPair:
+    image_path: Path
+    mask_path: Path
+
+
+def list_pairs(root: Path, split: str | None = None) -> list[ImageMaskPair]:
+    """Image/mask pairs of a folder in racer's format (one split, or all with None) or in the
+    real-gate format (images/img_N.png with masks/mask_N.png)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: no such folder")
+    if (root / "dataset.json").exists():
+        pairs = []
+        for s in [split] if split else list(SPLITS):
+            for label in sorted((root / s / "labels").glob("*.json")):
+                pairs.append(ImageMaskPair(root / s / "images" / f"{label.stem}.jpg", root / s / "masks" / f"{label.stem}.png"))
+        return pairs
+    images = root / "images"
+    masks = root / "masks"
+    if images.is_dir() and masks.is_dir():
+        pairs = []
+        for img in sorted(images.glob("*.png"), key=lambda p: (len(p.stem), p.stem)):
+            m = masks / img.name.replace("img", "mask", 1)
+            if m.exists():
+                pairs.append(ImageMaskPair(img, m))
+        if not pairs:
+            raise DatasetError(f"{root}: images/ and masks/ hold no matching img_N.png / mask_N.png pairs")
+        return pairs
+    raise DatasetError(f"{root}: neither a racer data set (dataset.json) nor images/ + masks/ folders")
+
+
+def read_pair(pair: ImageMaskPair) -> tuple[np.ndarray, np.ndarray]:
+    """(RGB uint8 image, uint8 mask), or DatasetError naming the file."""
+    img = cv2.imread(str(pair.image_path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DatasetError(f"{pair.image_path}: not a readable image")
+    mask = cv2.imread(str(pair.mask_path), cv2.IMREAD_GRAYSCALE)
+    if mask is None:
+        raise DatasetError(f"{pair.mask_path}: not a readable mask")
+    if mask.shape != img.shape[:2]:
+        raise DatasetError(f"{pair.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, its image {img.shape[1]}x{img.shape[0]}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), mask
+
+
+def iter_pairs(pairs: list[ImageMaskPair]) -> Iterator[tuple[ImageMaskPair, np.ndarray, np.ndarray]]:
+    for p in pairs:
+        img, mask = read_pair(p)
+        yield p, img, mask

@@ -1,0 +1,211 @@
+"""Serving GateNet: the fastest backend present, chosen once and logged.
+
+Order of preference:
+1. TensorRT: an engine built from the ONNX file and cached next to it (`<cache>/<sha>-trt<v>.engine`),
+   when the `tensorrt` package, torch with CUDA (for the device buffers) and a GPU are present;
+2. onnxruntime with the CUDA execution provider;
+3. onnxruntime on the CPU (`threads` intra-op threads).
+A backend that cannot start says why; the reasons are kept in `fallbacks` and logged with the
+choice. A missing, corrupt or mismatched model file is a ModelError naming the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from racer.errors import RacerError
+from racer.vision.config import GateNetConfig
+from racer.vision.preprocess import to_network
+
+log = logging.getLogger("racer.vision")
+
+MODELS_DIR = Path(__file__).resolve().parent.parent.parent / "models"
+DEFAULT_MODEL = MODELS_DIR / "gatenet-lite.onnx"
+BACKENDS = ("auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu")
+
+
+class ModelError(RacerError):
+    """A GateNet model file is missing, unreadable or does not match what racer feeds it."""
+
+
+class BackendUnavailable(Exception):
+    """This backend cannot run here; the message says why (kept in the fallback log)."""
+
+
+def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int]:
+    """The ONNX bytes, the config from its metadata (if any) and the input size; every
+    problem becomes a ModelError naming the file."""
+    import onnx
+
+    if not path.is_file():
+        raise ModelError(f"{path}: no such model file")
+    data = path.read_bytes()
+    try:
+        proto = onnx.load_from_string(data)
+        onnx.checker.check_model(proto)
+    except Exception as exc:  # noqa: BLE001 - a corrupt file can fail in many ways
+        raise ModelError(f"{path}: not a valid ONNX model ({exc.__class__.__name__}: {str(exc).splitlines()[0][:120] if str(exc) else ''})") from None
+    inputs = [i for i in proto.graph.input if i.name not in {t.name for t in proto.graph.initializer}]
+    if len(inputs) != 1 or len(proto.graph.output) != 1:
+        raise ModelError(f"{path}: expected one input and one output, found {len(inputs)} and {len(proto.graph.output)}")
+    dims = [d.dim_value if d.HasField("dim_value") else None for d in inputs[0].type.tensor_type.shape.dim]
+    if len(dims) != 4 or dims[0] != 1 or dims[1] != 3 or dims[2] is None or dims[2] != dims[3]:
+        raise ModelError(f"{path}: input shape {dims}, expected a static [1, 3, S, S]")
+    out_dims = [d.dim_value if d.HasField("dim_value") else None for d in proto.graph.output[0].type.tensor_type.shape.dim]
+    if out_dims != [1, 1, dims[2], dims[3]]:
+        raise ModelError(f"{path}: output shape {out_dims}, expected [1, 1, {dims[2]}, {dims[3]}]")
+    meta = {p.key: p.value for p in proto.metadata_props}
+    config = None
+    if "racer.gatenet.config" in meta:
+        try:
+            config = GateNetConfig.from_dict(json.loads(meta["racer.gatenet.config"]))
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ModelError(f"{path}: metadata racer.gatenet.config is unreadable ({exc})") from None
+        if config.input_size_px != dims[2]:
+            raise ModelError(f"{path}: metadata says input {config.input_size_px} px, the graph takes {dims[2]} px")
+    return data, config, int(dims[2])
+
+
+class _OrtBackend:
+    def __init__(self, data: bytes, providers: list[str], threads: int) -> None:
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.log_severity_level = 3
+        self.session = ort.InferenceSession(data, so, providers=providers)
+        if self.session.get_providers()[0] != providers[0]:
+            raise BackendUnavailable(f"onnxruntime did not start {providers[0]}")
+        self.input_name = self.session.get_inputs()[0].name
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {self.input_name: x})[0]
+
+
+def _cuda_device_count() -> int:
+    try:
+        import torch
+    except ImportError:
+        return 0
+    try:
+        return int(torch.cuda.device_count()) if torch.cuda.is_available() else 0
+    except Exception:  # noqa: BLE001 - a broken CUDA install is "no GPU" here
+        return 0
+
+
+def engine_cache_path(cache_dir: Path, onnx_bytes: bytes, trt_version: str) -> Path:
+    return cache_dir / f"{hashlib.sha256(onnx_bytes).hexdigest()[:16]}-trt{trt_version}.engine"
+
+
+def build_engine(trt, onnx_bytes: bytes, source: Path) -> bytes:  # noqa: ANN001 - the tensorrt module
+    """Serialised FP32 engine from ONNX bytes with the TensorRT builder API (TensorRT 8.6+)."""
+    logger = trt.Logger(trt.Logger.WARNING)
+    builder = trt.Builder(logger)
+    network = builder.create_network(0)
+    parser = trt.OnnxParser(network, logger)
+    if not parser.parse(onnx_bytes):
+        errors = "; ".join(str(parser.get_error(k)) for k in range(parser.num_errors))
+        raise BackendUnavailable(f"TensorRT could not parse {source}: {errors}")
+    config = builder.create_builder_config()
+    config.set_memory_pool_limit(trt.MemoryPoolType.WORKSPACE, 1 << 30)
+    serialized = builder.build_serialized_network(network, config)
+    if serialized is None:
+        raise BackendUnavailable(f"TensorRT could not build an engine from {source}")
+    return bytes(serialized)
+
+
+class _TensorRTBackend:
+    def __init__(self, onnx_bytes: bytes, source: Path, cache_dir: Path, size: int) -> None:
+        try:
+            import tensorrt as trt
+        except ImportError:
+            raise BackendUnavailable("the tensorrt package is not installed") from None
+        if _cuda_device_count() == 0:
+            raise BackendUnavailable("no CUDA GPU visible to torch")
+        import torch
+
+        cache = engine_cache_path(cache_dir, onnx_bytes, trt.__version__)
+        if cache.exists():
+            engine_bytes = cache.read_bytes()
+            log.info("TensorRT engine from cache %s", cache)
+        else:
+            engine_bytes = build_engine(trt, onnx_bytes, source)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_suffix(".part")
+            tmp.write_bytes(engine_bytes)
+            tmp.replace(cache)
+            log.info("TensorRT engine built and cached at %s", cache)
+        runtime = trt.Runtime(trt.Logger(trt.Logger.WARNING))
+        self.engine = runtime.deserialize_cuda_engine(engine_bytes)
+        if self.engine is None:
+            cache.unlink(missing_ok=True)
+            raise BackendUnavailable(f"TensorRT could not load the engine {cache} (removed; it is rebuilt next time)")
+        self.context = self.engine.create_execution_context()
+        names = [self.engine.get_tensor_name(k) for k in range(self.engine.num_io_tensors)]
+        self.input_name = next(n for n in names if self.engine.get_tensor_mode(n) == trt.TensorIOMode.INPUT)
+        self.output_name = next(n for n in names if self.engine.get_tensor_mode(n) == trt.TensorIOMode.OUTPUT)
+        self._torch = torch
+        self.x = torch.empty((1, 3, size, size), dtype=torch.float32, device="cuda")
+        self.y = torch.empty((1, 1, size, size), dtype=torch.float32, device="cuda")
+        self.context.set_tensor_address(self.input_name, self.x.data_ptr())
+        self.context.set_tensor_address(self.output_name, self.y.data_ptr())
+        self.stream = torch.cuda.Stream()
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        self.x.copy_(self._torch.from_numpy(x))
+        self.context.execute_async_v3(self.stream.cuda_stream)
+        self.stream.synchronize()
+        return self.y.cpu().numpy()
+
+
+class GateNetRuntime:
+    """GateNet from an ONNX file on the best backend present; `backend` names it, `fallbacks`
+    says why faster ones were not used."""
+
+    def __init__(self, model_path: str | Path = DEFAULT_MODEL, backend: str = "auto", threads: int = 2, cache_dir: Path | None = None) -> None:
+        if backend not in BACKENDS:
+            raise ModelError(f"unknown backend {backend!r} (have: {', '.join(BACKENDS)})")
+        self.path = Path(model_path)
+        data, self.config, self.input_size_px = _read_model(self.path)
+        cache_dir = Path(cache_dir) if cache_dir is not None else self.path.parent / ".engine-cache"
+        self.fallbacks: list[str] = []
+        wanted = ["tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"] if backend == "auto" else [backend]
+        self._impl = None
+        for name in wanted:
+            try:
+                if name == "tensorrt":
+                    self._impl = _TensorRTBackend(data, self.path, cache_dir, self.input_size_px)
+                elif name == "onnxruntime-cuda":
+                    import onnxruntime as ort
+
+                    if "CUDAExecutionProvider" not in ort.get_available_providers():
+                        raise BackendUnavailable("this onnxruntime has no CUDAExecutionProvider")
+                    self._impl = _OrtBackend(data, ["CUDAExecutionProvider", "CPUExecutionProvider"], threads)
+                else:
+                    self._impl = _OrtBackend(data, ["CPUExecutionProvider"], threads)
+                self.backend = name
+                break
+            except BackendUnavailable as exc:
+                self.fallbacks.append(f"{name} unavailable: {exc}")
+            except Exception as exc:  # noqa: BLE001 - a backend that fails to start is skipped, with why
+                self.fallbacks.append(f"{name} failed: {exc.__class__.__name__}: {exc}")
+        if self._impl is None:
+            raise ModelError(f"{self.path}: no backend could run it ({'; '.join(self.fallbacks)})")
+        log.info("GateNet %s on %s%s", self.path.name, self.backend, f" ({'; '.join(self.fallbacks)})" if self.fallbacks else "")
+
+    def infer(self, x: np.ndarray) -> np.ndarray:
+        """(1, 3, S, S) float32 in [0, 1] to the (S, S) gate probability."""
+        if x.shape != (1, 3, self.input_size_px, self.input_size_px):
+            raise ModelError(f"{self.path}: fed {x.shape}, the model takes (1, 3, {self.input_size_px}, {self.input_size_px})")
+        return self._impl.run(np.ascontiguousarray(x, dtype=np.float32))[0, 0]
+
+    def probabilities(self, frame_rgb: np.ndarray) -> np.ndarray:
+        """A camera frame (any size; centre-cropped to a square, resized) to (S, S) probabilities."""
+        return self.infer(to_network(frame_rgb, self.input_size_px))

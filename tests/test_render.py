@@ -1,0 +1,155 @@
+"""The renderer against per-pixel ray casting: masks, depth order, clipping, corners."""
+
+import math
+
+import numpy as np
+import pytest
+
+from racer.camera import load_camera_set
+from racer.geometry import matrix_from_euler
+from racer.sim.render import CameraPose, Effects, Renderer, clip_near
+from racer.sim.scenery import ENVIRONMENTS, QuadKind, build_scene, environment
+from racer.track import load_track
+
+BARE = Effects(blur=False, noise=False, vignette=False)
+
+
+@pytest.fixture(scope="module")
+def cam():
+    return load_camera_set().active("right")
+
+
+@pytest.fixture(scope="module")
+def austin_scene():
+    return build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0)
+
+
+def raycast_mask(cam, scene, rot_wc, pos):
+    """Ground truth by ray casting every pixel against every gate-frame and occluder quad:
+    a pixel is gate if the nearest solid it sees is a gate frame."""
+    rays = cam.pixel_rays.reshape(-1, 3).astype(float) @ rot_wc.T
+    best = np.full(len(rays), np.inf)
+    is_gate = np.zeros(len(rays), dtype=bool)
+    for obj in scene.objects:
+        for v, kind in zip(obj.verts, obj.kind):
+            if kind not in (QuadKind.GATE_FRAME, QuadKind.OCCLUDER):
+                continue
+            n = np.cross(v[1] - v[0], v[3] - v[0])
+            # only rays inside the cone around the quad can hit it (skipped when the camera is
+            # close enough for the cone to be meaningless)
+            d = v - pos
+            dist = np.linalg.norm(d, axis=1)
+            if dist.min() > 0.5:
+                axis = d.sum(axis=0) / np.linalg.norm(d.sum(axis=0))
+                cos_max = min(float((d @ axis / dist).min()), 1.0)
+                cand = np.flatnonzero(rays @ axis >= cos_max - 1e-3)
+            else:
+                cand = np.arange(len(rays))
+            if len(cand) == 0:
+                continue
+            r = rays[cand]
+            denom = r @ n
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_c = ((v[0] - pos) @ n) / denom
+            t = np.full(len(rays), np.inf)
+            t[cand] = t_c
+            ok = (t > 0.05) & (t < best)
+            if not ok.any():
+                continue
+            hit = pos + t[ok, None] * rays[ok]
+            inside = np.ones(ok.sum(), dtype=bool)
+            for k in range(4):
+                a, b = v[k], v[(k + 1) % 4]
+                inside &= (np.cross(b - a, hit - a) @ n) >= 0
+            sel = np.flatnonzero(ok)[inside]
+            best[sel] = t[sel]
+            is_gate[sel] = kind == QuadKind.GATE_FRAME
+    return is_gate.reshape(cam.height_px, cam.width_px)
+
+
+def iou(a, b):
+    return np.count_nonzero(a & b) / max(np.count_nonzero(a | b), 1)
+
+
+def pose_before(gate, distance, side=0.0, up=0.0, roll_deg=0.0, yaw_off_deg=0.0, cam=None):
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    pos = gate.center_ned_m - distance * n + side * lateral + np.array([0, 0, -up])
+    cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
+    rot_b = matrix_from_euler(math.radians(roll_deg), math.radians(-20), gate.yaw_rad - cam_yaw + math.radians(yaw_off_deg))
+    return cam.world_from_camera(rot_b, pos)
+
+
+@pytest.mark.parametrize(
+    "distance, side, up, roll, yaw_off",
+    [
+        (5.0, 0.0, 0.0, 0.0, 0.0),  # straight on, gates behind it in view
+        (3.0, 1.5, 0.5, 60.0, 10.0),  # banked 60 deg, off the centre line
+        (0.4, 0.3, 0.0, 0.0, 0.0),  # inside the frame's reach: quads cut by the near plane
+        (12.0, -4.0, -0.5, -30.0, -20.0),  # far, shallow angle, several gates in view
+    ],
+)
+def test_mask_matches_ray_casting(cam, austin_scene, distance, side, up, roll, yaw_off):
+    gate = austin_scene.gates[2]
+    rot, pos = pose_before(gate, distance, side, up, roll, yaw_off, cam)
+    frame = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
+    truth = raycast_mask(cam, austin_scene, rot, pos)
+    assert truth.sum() > 2000
+    assert iou(frame.mask > 0, truth) >= 0.995
+
+
+def test_gate_behind_camera_is_not_drawn(cam, austin_scene):
+    gate = austin_scene.gates[0]
+    rot, pos = pose_before(gate, -2.0, 0.0, 0.0, 0.0, 0.0, cam)  # past the gate, looking on
+    frame = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
+    assert not frame.corners_visible[0].any()
+    assert not frame.corners_in_front[0].any()
+    truth = raycast_mask(cam, austin_scene, rot, pos)
+    assert iou(frame.mask > 0, truth) >= 0.99 or (truth.sum() == 0 and frame.mask.sum() == 0)
+
+
+def test_corners_match_projection_and_hidden_corners_are_flagged(cam, austin_scene):
+    gate = austin_scene.gates[2]
+    rot, pos = pose_before(gate, 5.0, 0.0, 0.0, 0.0, 0.0, cam)
+    frame = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
+    assert frame.corners_visible[2].all()
+    # outer corners lie outside the inner ones, in the fixed order TL TR BR BL
+    outer, inner = frame.corners_px[2, :4], frame.corners_px[2, 4:]
+    assert outer[0, 0] < inner[0, 0] and outer[0, 1] < inner[0, 1]
+    assert outer[2, 0] > inner[2, 0] and outer[2, 1] > inner[2, 1]
+    assert outer[1, 0] > outer[0, 0] and outer[3, 1] > outer[0, 1]
+    # a gate seen through the opening of a nearer one may be partly hidden by the nearer frame
+    ids = frame.gate_ids
+    for g in range(len(austin_scene.gates)):
+        for c in np.flatnonzero(frame.corners_visible[g]):
+            u, v = np.round(frame.corners_px[g, c]).astype(int)
+            assert (ids[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] == g + 1).any()
+
+
+def test_clip_near_keeps_the_part_in_front():
+    quad = np.array([[-1.0, 0, -1.0], [1.0, 0, -1.0], [1.0, 0, 1.0], [-1.0, 0, 1.0]])
+    out = clip_near(quad, 0.05)
+    assert len(out) == 4 and (out[:, 2] >= 0.05 - 1e-12).all()
+    assert len(clip_near(quad - [0, 0, 5.0], 0.05)) == 0
+
+
+def test_effects_change_the_image_not_the_mask(cam, austin_scene):
+    gate = austin_scene.gates[1]
+    rot, pos = pose_before(gate, 4.0, 0.5, 0.0, 10.0, 0.0, cam)
+    r = Renderer(cam, austin_scene, seed=1)
+    pose = CameraPose(rot, pos, velocity_ned_mps=np.array([10.0, 0, 0]), rate_camera_radps=np.array([0.0, 3.0, 0.0]))
+    bare = r.render(pose, BARE)
+    full = r.render(pose, Effects(exposure=2.2))
+    assert full.blur_px > 5
+    assert np.array_equal(bare.mask, full.mask)
+    assert full.image.mean() > 1.3 * bare.image.mean()  # over-exposed
+    assert (full.image >= 200).mean() > (bare.image >= 200).mean() + 0.1
+    assert np.abs(full.image.astype(int) - bare.image).mean() > 5
+
+
+def test_nine_environments_split_train_val_test():
+    splits = [e.split for e in ENVIRONMENTS]
+    assert len(ENVIRONMENTS) >= 7
+    assert splits.count("test") >= 2 and splits.count("val") >= 1
+    assert len({e.name for e in ENVIRONMENTS}) == len(ENVIRONMENTS)
+    assert all(e.distractors > 0 for e in ENVIRONMENTS)
