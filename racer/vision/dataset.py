@@ -40,16 +40,16 @@ from racer.track import Track, load_track, shipped_tracks
 
 FORMAT = 1
 SPLITS = ("train", "val", "test")
-BLOCK = 50  # samples that share a track, environment and hall dressing
+BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 
 
 class DatasetError(RacerError):
     """A data set folder is missing, incomplete or not in racer's format."""
 
 
-def split_of(index: int) -> str:
-    """80 % train, 10 % validation, 10 % test, interleaved by blocks."""
-    k = (index // BLOCK) % 10
+def split_of(index: int, block: int = BLOCK) -> str:
+    """80 % train, 10 % validation, 10 % test, interleaved by blocks of `block` samples."""
+    k = (index // block) % 10
     return "train" if k < 8 else ("val" if k == 8 else "test")
 
 
@@ -62,8 +62,8 @@ class Sample:
     label: dict
 
 
-def _paths(root: Path, index: int) -> tuple[Path, Path, Path]:
-    split = split_of(index)
+def _paths(root: Path, index: int, block: int) -> tuple[Path, Path, Path]:
+    split = split_of(index, block)
     name = f"{index:06d}"
     return root / split / "images" / f"{name}.jpg", root / split / "masks" / f"{name}.png", root / split / "labels" / f"{name}.json"
 
@@ -96,10 +96,10 @@ def sample_pose(rng: np.random.Generator, track: Track, camera: FisheyeCamera, h
     return rot, pos, vel, rates, gi
 
 
-def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict) -> Sample:
+def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict, block_size: int = BLOCK) -> Sample:
     """Sample `index` of the data set with this seed: the same inputs give the same pixels."""
-    split = split_of(index)
-    block = index // BLOCK
+    split = split_of(index, block_size)
+    block = index // block_size
     brng = np.random.default_rng([seed, block])
     envs = environments(split)
     env: Environment = envs[int(brng.integers(len(envs)))]
@@ -153,15 +153,16 @@ def _write_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", progress: Callable[[int], None] | None = None) -> dict:
+def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", progress: Callable[[int], None] | None = None,
+                 block: int = BLOCK) -> dict:
     """Renders samples 0..n-1 into `root`, skipping those already complete. Returns counts."""
     root = Path(root)
     meta_path = root / "dataset.json"
-    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "n": n,
+    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "n": n, "block": block,
             "splits": {s: [e.name for e in environments(s)] for s in SPLITS}}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        if old.get("seed") != seed or old.get("format") != FORMAT or old.get("calibration") != calibration:
+        if old.get("seed") != seed or old.get("format") != FORMAT or old.get("calibration") != calibration or old.get("block", BLOCK) != block:
             raise DatasetError(f"{meta_path}: made with seed {old.get('seed')} and calibration {old.get('calibration')!r}; "
                                f"resuming needs the same (asked seed {seed}, {calibration!r}); choose another folder")
         meta["n"] = max(n, int(old.get("n", 0)))
@@ -174,11 +175,11 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
     cache: dict = {}
     made = skipped = 0
     for i in range(n):
-        img_p, mask_p, label_p = _paths(root, i)
+        img_p, mask_p, label_p = _paths(root, i, block)
         if label_p.exists():
             skipped += 1
         else:
-            s = render_sample(i, seed, cameras, tracks, cache)
+            s = render_sample(i, seed, cameras, tracks, cache, block)
             ok_i, jpg = cv2.imencode(".jpg", cv2.cvtColor(s.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])
             ok_m, png = cv2.imencode(".png", s.mask)
             if not (ok_i and ok_m):

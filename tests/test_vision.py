@@ -1,0 +1,272 @@
+"""Data sets, augmentation, GateNet training, export and the runtime (on a tiny set)."""
+
+import json
+import logging
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from racer.vision.augment import AugmentParams, augment, motion_blur_kernel
+from racer.vision.config import LITE, PAPER, GateNetConfig
+from racer.vision.dataset import DatasetError, list_pairs, make_dataset, read_pair
+from racer.vision.preprocess import centre_crop_square, iou, to_network
+
+torch = pytest.importorskip("torch")
+
+TINY = GateNetConfig("lite", 64, width=0.125, convs_per_level=1)
+
+
+@pytest.fixture(scope="module")
+def tiny_set(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds")
+    counts = make_dataset(root, 40, seed=7, block=2)
+    assert counts == {"made": 40, "skipped": 0, "n": 40}
+    return root
+
+
+def test_dataset_layout_splits_and_labels(tiny_set):
+    meta = json.loads((tiny_set / "dataset.json").read_text())
+    assert meta["format"] == 1 and meta["n"] == 40
+    assert not set(meta["splits"]["test"]) & set(meta["splits"]["train"])
+    n = {s: len(list_pairs(tiny_set, s)) for s in ("train", "val", "test")}
+    assert n == {"train": 32, "val": 4, "test": 4}
+    for split in ("train", "test"):
+        for label_path in (tiny_set / split / "labels").glob("*.json"):
+            label = json.loads(label_path.read_text())
+            assert label["environment"] in meta["splits"][split]
+            for g in label["gates"]:
+                assert np.array(g["corners_px"]).shape == (8, 2)
+                assert len(g["visible"]) == 8
+    img, mask = read_pair(list_pairs(tiny_set, "train")[0])
+    assert img.shape == (720, 1200, 3) and mask.shape == (720, 1200)
+    assert set(np.unique(mask)) <= {0, 255}
+
+
+def test_dataset_resumes_and_is_deterministic(tiny_set, tmp_path):
+    again = make_dataset(tiny_set, 40, seed=7, block=2)
+    assert again == {"made": 0, "skipped": 40, "n": 40}
+    # an interrupted run: remove two labels, the rerun renders exactly those, identically
+    victim = sorted((tiny_set / "train" / "labels").glob("*.json"))[3]
+    mask_before = cv2.imread(str(tiny_set / "train" / "masks" / f"{victim.stem}.png"), cv2.IMREAD_GRAYSCALE)
+    victim.unlink()
+    assert make_dataset(tiny_set, 40, seed=7, block=2)["made"] == 1
+    mask_after = cv2.imread(str(tiny_set / "train" / "masks" / f"{victim.stem}.png"), cv2.IMREAD_GRAYSCALE)
+    assert np.array_equal(mask_before, mask_after)
+    with pytest.raises(DatasetError, match="seed"):
+        make_dataset(tiny_set, 40, seed=8, block=2)
+
+
+def test_augmentation_keeps_image_and_mask_aligned():
+    rng = np.random.default_rng(0)
+    img = np.zeros((200, 200, 3), np.uint8)
+    mask = np.zeros((200, 200), np.uint8)
+    cv2.rectangle(img, (50, 60), (120, 150), (255, 255, 255), -1)
+    cv2.rectangle(mask, (50, 60), (120, 150), 255, -1)
+    no_blur = AugmentParams(blur_probability=0.0, hue_shift=0.0, saturation=(1, 1), value=(1, 1))
+    for _ in range(20):
+        a_img, a_mask = augment(img, mask, 100, rng, no_blur)
+        bright = a_img.mean(axis=2) > 127
+        assert iou(bright, a_mask) > 0.95
+    blur = AugmentParams(blur_probability=1.0)
+    a_img, a_mask = augment(img, mask, 100, rng, blur)
+    assert set(np.unique(a_mask)) <= {False, True}  # the mask is never blurred
+    k = motion_blur_kernel(9, 0.7)
+    assert k.shape == (9, 9) and abs(k.sum() - 1) < 1e-6 and (k > 0).sum() >= 7
+    assert motion_blur_kernel(9, 0.0)[4].tolist() == [1 / 9] * 9 or np.allclose(motion_blur_kernel(9, 0.0)[4], 1 / 9)
+
+
+def test_preprocessing_is_the_papers_crop_and_resize():
+    frame = np.zeros((720, 1200, 3), np.uint8)
+    frame[:, 240:960] = 200
+    assert centre_crop_square(frame).shape == (720, 720, 3)
+    x = to_network(frame, 360)
+    assert x.shape == (1, 3, 360, 360) and x.dtype == np.float32
+    assert np.allclose(x, 200 / 255)
+
+
+def test_configs_follow_the_paper():
+    assert PAPER.channels == (64, 128, 256, 256) and PAPER.input_size_px == 360 and PAPER.convs_per_level == 2
+    assert LITE.input_size_px % 8 == 0
+    with pytest.raises(ValueError):
+        GateNetConfig("bad", 100)
+
+
+def test_gatenet_shapes_and_sum_skips():
+    from racer.vision.gatenet import GateNet, parameter_count
+
+    net = GateNet(TINY).eval()
+    with torch.no_grad():
+        y = net(torch.rand(2, 3, 64, 64))
+    assert y.shape == (2, 1, 64, 64) and float(y.min()) >= 0 and float(y.max()) <= 1
+    paper = GateNet(PAPER)
+    assert 3_000_000 < parameter_count(paper) < 6_000_000
+
+
+def test_a_few_steps_lower_the_loss(tiny_set):
+    from racer.vision.gatenet import GateNet
+    from racer.vision.train import SquareCache, TrainOptions, _to_tensor, loss_fn
+
+    torch.manual_seed(0)
+    data = SquareCache(tiny_set, "train", 64, limit=8)
+    net = GateNet(TINY)
+    opt = torch.optim.Adam(net.parameters(), lr=5e-3)
+    x = _to_tensor(data.images)
+    y = torch.from_numpy((data.masks >= 128).astype(np.float32))[:, None]
+    opts = TrainOptions()
+    first = loss_fn(net.logits(x), y, opts).item()
+    for _ in range(40):
+        loss = loss_fn(net.logits(x), y, opts)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert loss_fn(net.logits(x), y, opts).item() < 0.8 * first
+
+
+def test_train_cli_checkpoints_resume_and_export(tiny_set, tmp_path):
+    out = tmp_path / "run"
+    racer = [sys.executable, "-m", "racer"]
+    res = subprocess.run([*racer, "train", "--data", str(tiny_set), "--out", str(out), "--epochs", "1", "--batch-size", "8"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "val IoU" in res.stderr and (out / "last.pt").exists() and (out / "best.pt").exists()
+    res = subprocess.run([*racer, "train", "--data", str(tiny_set), "--out", str(out), "--epochs", "2", "--batch-size", "8", "--resume", str(out / "last.pt")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "resumed" in res.stderr and "epoch 2/2" in res.stderr and "epoch 1/2" not in res.stderr
+    history = json.loads((out / "history.json").read_text())
+    assert [h["epoch"] for h in history] == [1, 2]
+    onnx_path = tmp_path / "m.onnx"
+    res = subprocess.run([*racer, "export", "--checkpoint", str(out / "best.pt"), "--out", str(onnx_path), "--weights", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert onnx_path.exists() and (tmp_path / "m.pt").exists()
+    res = subprocess.run([*racer, "eval", "gatenet", "--data", str(tiny_set), "--model", str(onnx_path), "--json"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    result = json.loads(res.stdout)
+    assert result["n_images"] == 4 and len(result["per_image"]) == 4
+    assert 0.0 <= result["mean_iou"] <= 1.0
+    res = subprocess.run([*racer, "train", "--data", str(tiny_set), "--out", str(out), "--resume", str(onnx_path)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "checkpoint" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.fixture(scope="module")
+def tiny_onnx(tmp_path_factory):
+    from racer.vision.export import export_model
+    from racer.vision.gatenet import GateNet
+
+    torch.manual_seed(1)
+    path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
+    result = export_model(GateNet(TINY), path)
+    assert result.max_abs_diff <= 1e-4
+    return path
+
+
+def test_export_matches_torch_to_1e4(tiny_onnx):
+    import onnx
+
+    from racer.vision.export import parity
+    from racer.vision.gatenet import GateNet
+
+    proto = onnx.load(str(tiny_onnx))
+    onnx.checker.check_model(proto)
+    dims = [d.dim_value for d in proto.graph.input[0].type.tensor_type.shape.dim]
+    assert dims == [1, 3, 64, 64]
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert json.loads(meta["racer.gatenet.config"])["input_size_px"] == 64
+    torch.manual_seed(1)
+    x = np.random.default_rng(3).random((1, 3, 64, 64), dtype=np.float32)
+    assert parity(GateNet(TINY), tiny_onnx, x) <= 1e-4
+
+
+def test_runtime_falls_back_to_the_cpu_and_logs_why(tiny_onnx, caplog, tmp_path):
+    from racer.vision.runtime import GateNetRuntime
+
+    with caplog.at_level(logging.INFO, logger="racer.vision"):
+        rt = GateNetRuntime(tiny_onnx, cache_dir=tmp_path)
+    assert rt.backend == "onnxruntime-cpu"
+    assert any(f.startswith("tensorrt unavailable") for f in rt.fallbacks)
+    assert any(f.startswith("onnxruntime-cuda unavailable") for f in rt.fallbacks)
+    assert "onnxruntime-cpu" in caplog.text and "tensorrt unavailable" in caplog.text
+    prob = rt.probabilities(np.zeros((720, 1200, 3), np.uint8))
+    assert prob.shape == (64, 64) and np.isfinite(prob).all()
+
+
+def test_tensorrt_engine_is_built_and_cached_when_the_package_is_present(tiny_onnx, tmp_path, monkeypatch):
+    """No GPU here: a stand-in tensorrt module drives the engine-building code to its end; the
+    engine is cached under the ONNX file's hash and the next start reads it from the cache."""
+    from racer.vision import runtime
+
+    built = []
+
+    class FakeTrt:
+        __version__ = "10.0-fake"
+
+        class Logger:
+            WARNING = 2
+
+            def __init__(self, level):
+                pass
+
+        class MemoryPoolType:
+            WORKSPACE = 0
+
+        class Builder:
+            def __init__(self, logger):
+                pass
+
+            def create_network(self, flags):
+                return object()
+
+            def create_builder_config(self):
+                class Cfg:
+                    def set_memory_pool_limit(self, pool, size):
+                        pass
+
+                return Cfg()
+
+            def build_serialized_network(self, network, config):
+                built.append(True)
+                return b"engine-bytes"
+
+        class OnnxParser:
+            num_errors = 0
+
+            def __init__(self, network, logger):
+                pass
+
+            def parse(self, data):
+                return data.startswith(b"\x08")  # an ONNX ModelProto begins with field 1
+
+        class Runtime:
+            def __init__(self, logger):
+                pass
+
+            def deserialize_cuda_engine(self, data):
+                raise RuntimeError("no CUDA device")
+
+    monkeypatch.setitem(sys.modules, "tensorrt", FakeTrt)
+    monkeypatch.setattr(runtime, "_cuda_device_count", lambda: 1)
+    rt = runtime.GateNetRuntime(tiny_onnx, cache_dir=tmp_path)
+    assert rt.backend == "onnxruntime-cpu"
+    assert built == [True]
+    engines = list(tmp_path.glob("*-trt10.0-fake.engine"))
+    assert len(engines) == 1 and engines[0].read_bytes() == b"engine-bytes"
+    assert any("tensorrt failed" in f and "no CUDA device" in f for f in rt.fallbacks)
+    runtime.GateNetRuntime(tiny_onnx, cache_dir=tmp_path)
+    assert built == [True]  # the second start used the cache
+
+
+def test_bad_model_files_are_clear_errors(tmp_path, tiny_onnx):
+    from racer.vision.runtime import GateNetRuntime, ModelError
+
+    with pytest.raises(ModelError, match="no such model file"):
+        GateNetRuntime(tmp_path / "missing.onnx")
+    corrupt = tmp_path / "corrupt.onnx"
+    corrupt.write_bytes(tiny_onnx.read_bytes()[:500])
+    with pytest.raises(ModelError, match=str(corrupt)):
+        GateNetRuntime(corrupt)
+    rt = GateNetRuntime(tiny_onnx)
+    with pytest.raises(ModelError, match="takes"):
+        rt.infer(np.zeros((1, 3, 32, 32), np.float32))
+    res = subprocess.run([sys.executable, "-m", "racer", "eval", "gatenet", "--data", str(tmp_path), "--model", str(corrupt)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "corrupt.onnx" in res.stderr and "Traceback" not in res.stderr
