@@ -98,10 +98,10 @@ class Attitude(StrictModel):
 
 
 class Boost(StrictModel):
-    pitch_down_deg: float = _p(15.0, 0.0, 60.0, "ours: the nose-down attitude of the open-loop take-off")
+    pitch_down_deg: float = _p(30.0, 0.0, 60.0, "ours: the nose-down attitude of the open-loop take-off (30 deg: austin S.5 mean speed 6.87 m/s against 6.70 at 15 deg, 10/10 finishes either way)")
     throttle_frac: float = _p(1.0, 0.0, 1.0, "paper: 100 % thrust")
     end_height_m: float = _p(1.0, 0.1, 10.0, "ours: hand over to closed loop above this height")
-    max_duration_s: float = _p(0.9, 0.0, 5.0, "ours: or after this long")
+    max_duration_s: float = _p(0.6, 0.0, 5.0, "ours: or after this long")
 
 
 class TakeOff(StrictModel):
