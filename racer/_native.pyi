@@ -7,6 +7,7 @@ TRUTH_COLUMNS: int
 
 class RacerError(Exception): ...
 class ParameterError(RacerError): ...
+class GeometryError(RacerError): ...
 
 class QuadSimulator:
     """The simulated Racer AI on a lockstep clock (rust/quadsim)."""
@@ -28,3 +29,34 @@ class QuadSimulator:
     def drain_imu(self) -> npt.NDArray[np.float64]: ...
     def drain_range(self) -> npt.NDArray[np.float64]: ...
     def drain_truth(self) -> npt.NDArray[np.float64]: ...
+
+def fill_polygons(
+    image: npt.NDArray[np.uint8],
+    points: npt.NDArray[np.float64],
+    starts: npt.NDArray[np.int64],
+    values: npt.NDArray[np.uint8],
+) -> None:
+    """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
+    (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
+
+def snake_gate(
+    mask: npt.NDArray[np.uint8] | npt.NDArray[np.float32],
+    roll_rad: float = 0.0,
+    threshold: float | None = None,
+    hint: tuple[float, float] | None = None,
+    grid_stride: int = 10,
+    step_px: int = 2,
+    gap_px: int = 2,
+) -> dict:
+    """The eight corners of the nearest gate (rust/snake_gate): a dict with corners (8, 2),
+    valid (8,), found, pixels_read, start."""
+
+def refine_position_yaw(
+    points_world: npt.NDArray[np.float64],
+    normalized: npt.NDArray[np.float64],
+    rest_of_rotation: npt.NDArray[np.float64],
+    position0: npt.NDArray[np.float64],
+    yaw0: float,
+    max_iter: int = 30,
+) -> tuple[list[float], float, float, int]:
+    """Attitude-aided PnP (rust/pnp): camera position and yaw with roll and pitch held."""

@@ -136,7 +136,7 @@ def dataset() -> None:
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""
-    from racer.vision.dataset import make_dataset
+    from racer.training.dataset import make_dataset
 
     with click.progressbar(length=n, label=f"rendering into {out}", file=sys.stderr) as bar:
         counts = make_dataset(out, n, seed, calibration, progress=bar.update)
@@ -158,9 +158,11 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
 @_fails_cleanly
 def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, learning_rate: float, seed: int, threads: int,
           max_train: int | None, resume: Path | None, init: Path | None) -> None:
-    """Train GateNet (weighted BCE + soft-Dice, the paper's augmentation), with checkpoints."""
+    """Train GateNet on a rendered data set.
+
+    Weighted BCE + soft-Dice, the paper's augmentation, a checkpoint per epoch, resumable."""
     try:
-        from racer.vision import train as training
+        from racer.training import train as training
     except ImportError as exc:
         raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
     opts = training.TrainOptions(config=config, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
@@ -183,7 +185,7 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
         bar.label = f"loss {loss:.4f}"
         bar.update(n)
 
-    from racer.vision.dataset import list_pairs
+    from racer.training.dataset import list_pairs
 
     steps = max(1, min(len(list_pairs(data, "train")), max_train or 10**9) // batch_size)
     result = training.train(data, out, opts, resume=resume, init=init, report=report, batch_progress=batch_progress)
@@ -196,9 +198,11 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also write the bare torch weights here.")
 @_fails_cleanly
 def export_cmd(checkpoint: Path, out: Path, weights: Path | None) -> None:
-    """Export a GateNet checkpoint to ONNX (static shape, checked, parity with torch to 1e-4)."""
+    """Export a GateNet checkpoint to ONNX, checked against torch.
+
+    The ONNX file has a static input shape, passes the ONNX checker and matches torch to 1e-4."""
     try:
-        from racer.vision.export import export_checkpoint
+        from racer.training.export import export_checkpoint
     except ImportError as exc:
         raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
     result = export_checkpoint(checkpoint, out, weights)
@@ -219,7 +223,7 @@ def eval_group() -> None:
 @_fails_cleanly
 def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_json: bool) -> None:
     """Mean IoU of GateNet's masks on a data set."""
-    from racer.vision.evaluate import evaluate
+    from racer.training.evaluate import evaluate
     from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
 
     runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)

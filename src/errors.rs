@@ -7,12 +7,14 @@ use pyo3::prelude::*;
 
 create_exception!(_native, RacerError, PyException, "Base class of every racer error.");
 create_exception!(_native, ParameterError, RacerError, "A parameter is missing or out of range.");
+create_exception!(_native, GeometryError, RacerError, "A geometric solve (PnP) has no answer for this input.");
 
 /// Errors of the crates under rust/, wrapped so that the conversion lives here only.
 pub enum NativeError {
     Param(quadsim::ParamError),
     Missing { field: String },
     Raster(raster::RasterError),
+    Pnp(pnp::PnpError),
     Value(String),
 }
 
@@ -30,6 +32,7 @@ impl From<NativeError> for PyErr {
                 ParameterError::new_err(format!("{field}: missing or not a number"))
             }
             NativeError::Raster(r) => ParameterError::new_err(r.to_string()),
+            NativeError::Pnp(e) => GeometryError::new_err(e.to_string()),
             NativeError::Value(msg) => ParameterError::new_err(msg),
         }
     }
@@ -39,5 +42,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("RacerError", py.get_type::<RacerError>())?;
     m.add("ParameterError", py.get_type::<ParameterError>())?;
+    m.add("GeometryError", py.get_type::<GeometryError>())?;
     Ok(())
 }

@@ -3,8 +3,10 @@
 use pyo3::prelude::*;
 
 mod errors;
+mod pnp;
 mod raster;
 mod sim;
+mod snake;
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -12,5 +14,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PyQuadSimulator>()?;
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
+    m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp::refine_position_yaw, m)?)?;
     Ok(())
 }

@@ -17,7 +17,7 @@ def run(*args, cwd=None):
 
 def test_help_lists_every_command():
     out = run("--help").stdout
-    for cmd in ("fly", "tracks", "log"):
+    for cmd in ("fly", "tracks", "log", "dataset", "train", "export", "eval"):
         assert cmd in out
 
 

@@ -114,7 +114,9 @@ def test_stub_lists_what_the_module_has():
     import racer._native as native
 
     stub = (__import__("pathlib").Path(native.__file__).parent / "_native.pyi").read_text()
-    for name in ("QuadSimulator", "RacerError", "ParameterError", "TRUTH_COLUMNS"):
-        assert hasattr(native, name) and name in stub
+    public = [n for n in dir(native) if not n.startswith("_")]
+    assert {"QuadSimulator", "RacerError", "ParameterError", "TRUTH_COLUMNS", "fill_polygons"} <= set(public)
+    for name in public:
+        assert name in stub, f"{name} is missing from racer/_native.pyi"
     for method in ("set_command", "advance_to", "state_row", "drain_imu", "drain_range", "drain_truth", "imu_biases"):
         assert hasattr(native.QuadSimulator, method) and f"def {method}" in stub

@@ -11,7 +11,7 @@ with bright lamps, truss and coloured light strips, a crowd along a wall, banner
 with gate-like frames and checkers that GateNet must learn to ignore.
 
 The environments differ in colours, lighting and clutter; their `split` keeps the test
-environments out of training (see racer.vision.dataset).
+environments out of training (see racer.training.dataset).
 """
 
 from __future__ import annotations

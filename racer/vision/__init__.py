@@ -1,2 +1,2 @@
-"""Seeing gates: GateNet (training in torch, serving through ONNX), pre-processing, data sets
-and evaluation. Only racer.vision.gatenet and racer.vision.train import torch."""
+"""Flight-time vision: GateNet served through ONNX (config, pre-processing, runtime), the
+corner finder, the gate-prior and PnP. Never imports torch or the simulator."""

@@ -18,8 +18,8 @@ import onnx
 import torch
 
 from racer.errors import RacerError
-from racer.vision.gatenet import GateNet
-from racer.vision.train import load_checkpoint
+from racer.training.gatenet import GateNet
+from racer.training.train import load_checkpoint
 
 OPSET = 17
 PARITY_TOLERANCE = 1e-4

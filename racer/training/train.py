@@ -21,10 +21,10 @@ import torch
 import torch.nn.functional as F
 
 from racer.errors import RacerError
-from racer.vision.augment import AugmentParams, augment
+from racer.training.augment import AugmentParams, augment
 from racer.vision.config import CONFIGS, GateNetConfig
-from racer.vision.dataset import list_pairs, read_pair
-from racer.vision.gatenet import GateNet
+from racer.training.dataset import list_pairs, read_pair
+from racer.training.gatenet import GateNet
 from racer.vision.preprocess import centre_crop_square, iou
 
 import cv2

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from racer.vision.dataset import list_pairs, read_pair
+from racer.training.dataset import list_pairs, read_pair
 from racer.vision.preprocess import centre_crop_square, iou
 from racer.vision.runtime import GateNetRuntime
 

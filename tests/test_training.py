@@ -9,9 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
-from racer.vision.augment import AugmentParams, augment, motion_blur_kernel
+from racer.training.augment import AugmentParams, augment, motion_blur_kernel
 from racer.vision.config import LITE, PAPER, GateNetConfig
-from racer.vision.dataset import DatasetError, list_pairs, make_dataset, read_pair
+from racer.training.dataset import DatasetError, list_pairs, make_dataset, read_pair
 from racer.vision.preprocess import centre_crop_square, iou, to_network
 
 torch = pytest.importorskip("torch")
@@ -95,7 +95,7 @@ def test_configs_follow_the_paper():
 
 
 def test_gatenet_shapes_and_sum_skips():
-    from racer.vision.gatenet import GateNet, parameter_count
+    from racer.training.gatenet import GateNet, parameter_count
 
     net = GateNet(TINY).eval()
     with torch.no_grad():
@@ -106,8 +106,8 @@ def test_gatenet_shapes_and_sum_skips():
 
 
 def test_a_few_steps_lower_the_loss(tiny_set):
-    from racer.vision.gatenet import GateNet
-    from racer.vision.train import SquareCache, TrainOptions, _to_tensor, loss_fn
+    from racer.training.gatenet import GateNet
+    from racer.training.train import SquareCache, TrainOptions, _to_tensor, loss_fn
 
     torch.manual_seed(0)
     data = SquareCache(tiny_set, "train", 64, limit=8)
@@ -151,8 +151,8 @@ def test_train_cli_checkpoints_resume_and_export(tiny_set, tmp_path):
 
 @pytest.fixture(scope="module")
 def tiny_onnx(tmp_path_factory):
-    from racer.vision.export import export_model
-    from racer.vision.gatenet import GateNet
+    from racer.training.export import export_model
+    from racer.training.gatenet import GateNet
 
     torch.manual_seed(1)
     path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
@@ -164,8 +164,8 @@ def tiny_onnx(tmp_path_factory):
 def test_export_matches_torch_to_1e4(tiny_onnx):
     import onnx
 
-    from racer.vision.export import parity
-    from racer.vision.gatenet import GateNet
+    from racer.training.export import parity
+    from racer.training.gatenet import GateNet
 
     proto = onnx.load(str(tiny_onnx))
     onnx.checker.check_model(proto)

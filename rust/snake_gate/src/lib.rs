@@ -1,0 +1,408 @@
+//! Snake-gate: the eight corners of the nearest gate in a GateNet mask, reading few pixels.
+//!
+//! The paper's method (after Li et al. 2020):
+//! 1. Start where the row and column histograms of the mask peak: the pixel most likely on the
+//!    closest gate. The histograms are taken on a sparse grid (every `grid_stride` rows and
+//!    columns), which is how the paper read under 2 % of the pixels.
+//! 2. From there sample white pixels towards each outer corner in turn (top-left, top-right,
+//!    bottom-right, bottom-left): step in the corner's diagonal direction while the mask is
+//!    white, sliding along the frame's edge in one of the two axis directions when the diagonal
+//!    is blocked; a corner is where no step is possible.
+//! 3. From the centroid of the outer corners sample black pixels the same way to the inner
+//!    corners (the flyable opening).
+//!
+//! The roll around the optical axis is undone in the sampler's coordinates: every read turns
+//! the sampler's (u, v) by the roll into image pixels, so "up-left" means up-left of the gate
+//! whatever the bank, at no cost beyond a multiply-add per read (the paper warped the whole
+//! mask, 1.32 ms).
+//!
+//! Corners come in a fixed order: outer TL, TR, BR, BL, then inner TL, TR, BR, BL, in image
+//! pixels (x right, y down; pixel centres at integers). Never panics and never reads outside
+//! the mask, whatever the input.
+
+/// Read access to a mask; `x`, `y` are always inside `width` x `height` when called.
+pub trait Mask {
+    fn width(&self) -> usize;
+    fn height(&self) -> usize;
+    fn white(&self, x: usize, y: usize) -> bool;
+}
+
+/// A strided view of u8 or f32 values with a threshold (any strides, e.g. from numpy).
+pub struct StridedMask<'a, T> {
+    pub data: &'a [T],
+    pub width: usize,
+    pub height: usize,
+    /// Elements (not bytes) between rows and between columns.
+    pub row_stride: usize,
+    pub col_stride: usize,
+    pub threshold: T,
+}
+
+impl<'a, T: Copy + PartialOrd> StridedMask<'a, T> {
+    /// None if the strides would read outside `data`.
+    pub fn new(data: &'a [T], width: usize, height: usize, row_stride: usize, col_stride: usize, threshold: T) -> Option<Self> {
+        if width == 0 || height == 0 {
+            return Some(StridedMask { data, width: 0, height: 0, row_stride, col_stride, threshold });
+        }
+        let last = (height - 1).checked_mul(row_stride)?.checked_add((width - 1).checked_mul(col_stride)?)?;
+        if last >= data.len() {
+            return None;
+        }
+        Some(StridedMask { data, width, height, row_stride, col_stride, threshold })
+    }
+}
+
+impl<T: Copy + PartialOrd> Mask for StridedMask<'_, T> {
+    fn width(&self) -> usize {
+        self.width
+    }
+    fn height(&self) -> usize {
+        self.height
+    }
+    fn white(&self, x: usize, y: usize) -> bool {
+        self.data[y * self.row_stride + x * self.col_stride] >= self.threshold
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Params {
+    /// Rows and columns between histogram samples.
+    pub grid_stride: usize,
+    /// Pixels per snake step (the sampler slides at this step, then refines at 1 px).
+    pub step_px: usize,
+    /// Steps the snake may cross a hole in the mask of at most this many pixels.
+    pub gap_px: usize,
+    /// Outer sides shorter than this are no gate.
+    pub min_side_px: f64,
+    /// Corners this close to the image border are marked invalid (the gate may be cut there).
+    pub border_px: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params { grid_stride: 10, step_px: 2, gap_px: 2, min_side_px: 6.0, border_px: 1.5 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// Outer TL, TR, BR, BL, inner TL, TR, BR, BL in image pixels.
+    pub corners: [[f64; 2]; 8],
+    pub valid: [bool; 8],
+    /// Where the snake started (image pixels).
+    pub start: [f64; 2],
+    /// Mask values read, histograms included.
+    pub pixels_read: usize,
+    /// False when no gate was found (empty mask, or nothing gate-like at the start).
+    pub found: bool,
+}
+
+impl Detection {
+    fn none(pixels_read: usize) -> Self {
+        Detection { corners: [[f64::NAN; 2]; 8], valid: [false; 8], start: [f64::NAN; 2], pixels_read, found: false }
+    }
+}
+
+/// The sampler: reads the mask in roll-corrected coordinates and counts reads.
+struct Sampler<'m, M: Mask> {
+    mask: &'m M,
+    cx: f64,
+    cy: f64,
+    cos: f64,
+    sin: f64,
+    reads: usize,
+}
+
+impl<M: Mask> Sampler<'_, M> {
+    /// Sampler (u, v) -> image (x, y): rotate by the roll about the image centre.
+    fn to_image(&self, u: f64, v: f64) -> (f64, f64) {
+        let (du, dv) = (u - self.cx, v - self.cy);
+        (self.cx + self.cos * du - self.sin * dv, self.cy + self.sin * du + self.cos * dv)
+    }
+    fn to_sampler(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.cx, y - self.cy);
+        (self.cx + self.cos * dx + self.sin * dy, self.cy - self.sin * dx + self.cos * dy)
+    }
+    /// None when outside the image.
+    fn white(&mut self, u: f64, v: f64) -> Option<bool> {
+        let (x, y) = self.to_image(u, v);
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
+        let (xi, yi) = (x.round(), y.round());
+        if xi < 0.0 || yi < 0.0 || xi >= self.mask.width() as f64 || yi >= self.mask.height() as f64 {
+            return None;
+        }
+        self.reads += 1;
+        Some(self.mask.white(xi as usize, yi as usize))
+    }
+    fn is(&mut self, u: f64, v: f64, want_white: bool) -> bool {
+        self.white(u, v) == Some(want_white)
+    }
+}
+
+/// Peak of the sparse row and column histograms, or None for an empty mask.
+fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(usize, usize)> {
+    let (w, h) = (s.mask.width(), s.mask.height());
+    let stride = stride.max(1);
+    let mut cols = vec![0u32; w.div_ceil(stride)];
+    let mut rows = vec![0u32; h.div_ceil(stride)];
+    let mut any = false;
+    for (ri, y) in (0..h).step_by(stride).enumerate() {
+        for (ci, x) in (0..w).step_by(stride).enumerate() {
+            s.reads += 1;
+            if s.mask.white(x, y) {
+                cols[ci] += 1;
+                rows[ri] += 1;
+                any = true;
+            }
+        }
+    }
+    if !any {
+        return None;
+    }
+    let argmax = |v: &[u32]| v.iter().enumerate().max_by_key(|(i, &c)| (c, std::cmp::Reverse(*i))).map(|(i, _)| i).unwrap_or(0);
+    Some((argmax(&cols) * stride, argmax(&rows) * stride))
+}
+
+/// A white pixel near the histogram peak: first along the peak row and column, then on the
+/// sparse grid nearest to it.
+fn find_white_near<M: Mask>(s: &mut Sampler<'_, M>, x0: usize, y0: usize, stride: usize) -> Option<(usize, usize)> {
+    let (w, h) = (s.mask.width(), s.mask.height());
+    s.reads += 1;
+    if s.mask.white(x0, y0) {
+        return Some((x0, y0));
+    }
+    let reach = w.max(h);
+    for d in 1..reach {
+        for (x, y) in [(x0.wrapping_add(d), y0), (x0.wrapping_sub(d), y0), (x0, y0.wrapping_add(d)), (x0, y0.wrapping_sub(d))] {
+            if x < w && y < h {
+                s.reads += 1;
+                if s.mask.white(x, y) {
+                    return Some((x, y));
+                }
+            }
+        }
+        if d > 4 * stride {
+            break;
+        }
+    }
+    None
+}
+
+/// Slides from (u, v) in `dir` (diagonal, components +-1) over pixels of colour `want_white`,
+/// taking the diagonal when it can and one of its two axis directions otherwise. Ends where
+/// no step is possible; returns the end and whether it stopped against the image border.
+fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), want_white: bool, p: &Params, max_steps: usize) -> ((f64, f64), bool) {
+    let (mut u, mut v) = start;
+    let moves = [(dir.0, dir.1), (dir.0, 0.0), (0.0, dir.1)];
+    let mut at_border = false;
+    // coarse pass at step_px, then a fine pass at 1 px
+    for step in [p.step_px.max(1) as f64, 1.0] {
+        let mut n = 0;
+        'walk: while n < max_steps {
+            n += 1;
+            for &(du, dv) in &moves {
+                // a move may jump a hole of up to gap_px along its direction
+                for k in 1..=(1 + p.gap_px) {
+                    let k = k as f64;
+                    let (nu, nv) = (u + du * step * k, v + dv * step * k);
+                    match s.white(nu, nv) {
+                        None => {
+                            at_border = true;
+                            break;
+                        }
+                        Some(c) if c == want_white => {
+                            // only accept a jump when the landing pixel continues the colour
+                            u = nu;
+                            v = nv;
+                            continue 'walk;
+                        }
+                        Some(_) => {
+                            if step > 1.0 {
+                                break; // no jumping in the coarse pass
+                            }
+                        }
+                    }
+                }
+            }
+            break;
+        }
+    }
+    ((u, v), at_border)
+}
+
+/// The eight corners of the gate nearest to the camera (see the module documentation).
+/// `roll_rad`: the camera's roll about its optical axis (positive: the image turns clockwise);
+/// `hint`: a start point in image pixels to use instead of the histograms (e.g. the prior).
+pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Params) -> Detection {
+    let (w, h) = (mask.width(), mask.height());
+    if w == 0 || h == 0 {
+        return Detection::none(0);
+    }
+    let roll = if roll_rad.is_finite() { roll_rad } else { 0.0 };
+    let mut s = Sampler { mask, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0, cos: roll.cos(), sin: roll.sin(), reads: 0 };
+    let start_px = match hint.filter(|q| q[0].is_finite() && q[1].is_finite()) {
+        Some(q) => {
+            let (x, y) = (q[0].round().clamp(0.0, w as f64 - 1.0) as usize, q[1].round().clamp(0.0, h as f64 - 1.0) as usize);
+            find_white_near(&mut s, x, y, p.grid_stride)
+        }
+        None => histogram_start(&mut s, p.grid_stride).and_then(|(x, y)| find_white_near(&mut s, x, y, p.grid_stride)),
+    };
+    let Some((sx, sy)) = start_px else {
+        return Detection::none(s.reads);
+    };
+    let start = s.to_sampler(sx as f64, sy as f64);
+    let max_steps = 4 * (w + h);
+    // outer corners, each from the previous one
+    let dirs = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+    let mut outer = [(0.0, 0.0); 4];
+    let mut outer_border = [false; 4];
+    let mut from = start;
+    for k in 0..4 {
+        let (c, b) = snake(&mut s, from, dirs[k], true, p, max_steps);
+        outer[k] = c;
+        outer_border[k] = b;
+        from = c;
+    }
+    // the first corner again, from the last: the walk from the start may have stopped early
+    let (tl, b) = snake(&mut s, outer[3], dirs[0], true, p, max_steps);
+    if (tl.0 - outer[0].0).abs() + (tl.1 - outer[0].1).abs() > 0.0 {
+        outer[0] = tl;
+        outer_border[0] = b;
+    }
+    let side = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+    let sides = [side(outer[0], outer[1]), side(outer[1], outer[2]), side(outer[2], outer[3]), side(outer[3], outer[0])];
+    let mut det = Detection::none(0);
+    det.start = [sx as f64, sy as f64];
+    if sides.iter().all(|&l| l < p.min_side_px) {
+        det.pixels_read = s.reads;
+        return det;
+    }
+    // inner corners from the outer centroid, over black pixels
+    let cu = outer.iter().map(|c| c.0).sum::<f64>() / 4.0;
+    let cv = outer.iter().map(|c| c.1).sum::<f64>() / 4.0;
+    let mut inner = [(f64::NAN, f64::NAN); 4];
+    let mut inner_ok = [false; 4];
+    if s.is(cu, cv, false) {
+        for k in 0..4 {
+            let (c, b) = snake(&mut s, (cu, cv), dirs[k], false, p, max_steps);
+            inner[k] = c;
+            inner_ok[k] = !b;
+        }
+    }
+    for k in 0..4 {
+        let (x, y) = s.to_image(outer[k].0, outer[k].1);
+        det.corners[k] = [x, y];
+        let inside = x >= p.border_px && y >= p.border_px && x <= w as f64 - 1.0 - p.border_px && y <= h as f64 - 1.0 - p.border_px;
+        det.valid[k] = !outer_border[k] && inside;
+        if inner_ok[k] {
+            let (x, y) = s.to_image(inner[k].0, inner[k].1);
+            det.corners[4 + k] = [x, y];
+            // an inner corner must lie inside the outer quadrilateral's box
+            let (ou0, ou1) = (outer[0].0.min(outer[3].0), outer[1].0.max(outer[2].0));
+            let (ov0, ov1) = (outer[0].1.min(outer[1].1), outer[2].1.max(outer[3].1));
+            det.valid[4 + k] = inner[k].0 > ou0 && inner[k].0 < ou1 && inner[k].1 > ov0 && inner[k].1 < ov1;
+        }
+    }
+    det.found = true;
+    det.pixels_read = s.reads;
+    det
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A square frame (outer o, inner i half-sizes) centred at (cx, cy), turned by `rot`.
+    fn frame_mask(w: usize, h: usize, cx: f64, cy: f64, o: f64, i: f64, rot: f64) -> Vec<u8> {
+        let mut m = vec![0u8; w * h];
+        let (c, s) = (rot.cos(), rot.sin());
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+                let a = u.abs().max(v.abs());
+                if a <= o && a > i {
+                    m[y * w + x] = 255;
+                }
+            }
+        }
+        m
+    }
+
+    fn view(m: &[u8], w: usize, h: usize) -> StridedMask<'_, u8> {
+        StridedMask::new(m, w, h, w, 1, 128).unwrap()
+    }
+
+    #[test]
+    fn finds_the_corners_of_a_square_frame() {
+        let (w, h) = (360, 360);
+        let m = frame_mask(w, h, 180.0, 170.0, 80.0, 58.0, 0.0);
+        let d = detect(&view(&m, w, h), 0.0, None, &Params::default());
+        assert!(d.found);
+        let want = [[100.0, 90.0], [260.0, 90.0], [260.0, 250.0], [100.0, 250.0], [122.0, 112.0], [238.0, 112.0], [238.0, 228.0], [122.0, 228.0]];
+        for k in 0..8 {
+            assert!(d.valid[k], "corner {k}");
+            let e = ((d.corners[k][0] - want[k][0]).powi(2) + (d.corners[k][1] - want[k][1]).powi(2)).sqrt();
+            assert!(e <= 1.5, "corner {k}: {:?} vs {:?}", d.corners[k], want[k]);
+        }
+        assert!((d.pixels_read as f64) < 0.03 * (w * h) as f64, "read {}", d.pixels_read);
+    }
+
+    #[test]
+    fn roll_beyond_45_deg_keeps_the_corner_order() {
+        let (w, h) = (360, 360);
+        let rot = 60f64.to_radians();
+        let m = frame_mask(w, h, 180.0, 180.0, 70.0, 50.0, rot);
+        let d = detect(&view(&m, w, h), rot, None, &Params::default());
+        assert!(d.found);
+        // outer TL in the gate's own frame is (-70, -70), turned by the roll
+        let (c, s) = (rot.cos(), rot.sin());
+        let tl = [180.0 + c * -70.0 - s * -70.0, 180.0 + s * -70.0 + c * -70.0];
+        let e = ((d.corners[0][0] - tl[0]).powi(2) + (d.corners[0][1] - tl[1]).powi(2)).sqrt();
+        assert!(e < 2.5, "{:?} vs {:?}", d.corners[0], tl);
+    }
+
+    #[test]
+    fn degenerate_masks_never_panic() {
+        let p = Params::default();
+        let empty = vec![0u8; 100 * 80];
+        assert!(!detect(&view(&empty, 100, 80), 0.0, None, &p).found);
+        let full = vec![255u8; 100 * 80];
+        let d = detect(&view(&full, 100, 80), 0.3, None, &p);
+        assert!(d.valid.iter().all(|v| !v) || d.found);
+        let one = vec![255u8; 1];
+        let _ = detect(&view(&one, 1, 1), 0.0, None, &p);
+        let zero: Vec<u8> = vec![];
+        assert!(!detect(&StridedMask::new(&zero, 0, 0, 0, 1, 128).unwrap(), 0.0, None, &p).found);
+        assert!(StridedMask::new(&one, 2, 2, 2, 1, 128).is_none());
+        // a gate cut by the border: the corners there are not valid
+        let m = frame_mask(200, 200, 10.0, 100.0, 60.0, 40.0, 0.0);
+        let d = detect(&view(&m, 200, 200), 0.0, None, &p);
+        assert!(d.found && !d.valid[0] && !d.valid[3]);
+        // NaN roll and hint are ignored
+        let _ = detect(&view(&m, 200, 200), f64::NAN, Some([f64::NAN, 3.0]), &p);
+        let _ = detect(&view(&m, 200, 200), 1e300, Some([-1e9, 1e9]), &p);
+    }
+
+    #[test]
+    fn pseudo_random_masks_never_panic() {
+        let mut x: u64 = 0x9E3779B97F4A7C15;
+        let p = Params::default();
+        for n in 0..300 {
+            let w = 1 + (n * 7) % 97;
+            let h = 1 + (n * 13) % 89;
+            let mut m = vec![0u8; w * h];
+            for v in m.iter_mut() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *v = if x % 3 == 0 { 255 } else { 0 };
+            }
+            let roll = ((x % 1000) as f64 / 1000.0 - 0.5) * 7.0;
+            let d = detect(&view(&m, w, h), roll, None, &p);
+            assert!(d.pixels_read <= 100 * w * h + 1000);
+        }
+    }
+}
