@@ -27,7 +27,7 @@ import numpy as np
 
 from racer._native import fill_polygons
 from racer.camera import FisheyeCamera
-from racer.sim.scenery import QuadKind, Scene, gate_corners_gate_frame
+from racer.sim.scenery import QuadKind, Scene
 
 NEAR_M = 0.05
 MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
@@ -126,7 +126,7 @@ class Renderer:
         vig = np.clip(1.0 - 0.25 * r2, 0.4, 1.0)
         self._vignette = np.repeat((vig * 255).astype(np.uint8)[:, :, None], 3, axis=2)
         self._corners_world = np.concatenate(
-            [gate_corners_gate_frame(g) @ g.world_from_gate.T + g.center_ned_m for g in scene.gates]
+            [g.corners_ned_m() for g in scene.gates]
         ).reshape(-1, 3)
         self._limit = (w - 0.5, h - 0.5)
         # Every quad of the scene in one set of arrays; object k + 1 owns _obj_slices[k + 1]

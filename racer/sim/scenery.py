@@ -16,7 +16,6 @@ environments out of training (see racer.training.dataset).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -140,16 +139,6 @@ def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, lig
 def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Quad origin, origin+u, origin+u+v, origin+v (normal u x v)."""
     return np.array([origin, origin + u, origin + u + v, origin + v])
-
-
-def gate_corners_gate_frame(gate: Gate) -> np.ndarray:
-    """The 8 labelled corners in the gate frame: outer TL, TR, BR, BL then inner TL, TR, BR,
-    BL, as seen on approach, on the approach face (x = -depth/2)."""
-    x = -gate.depth_m / 2
-    pts = []
-    for s in (gate.outer_size_m / 2, gate.inner_size_m / 2):
-        pts += [(x, -s, -s), (x, s, -s), (x, s, s), (x, -s, s)]
-    return np.array(pts)
 
 
 def _gate_quads(gate: Gate, env: Environment) -> QuadList:
@@ -397,11 +386,3 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3)
             q.add(v if n @ outward > 0 else v[::-1], (150, 155, 165), QuadKind.OCCLUDER, True)
         objects.append(_freeze(q, np.array([c[0], c[1], -hall.height_m / 2]), w * 1.5, -1, light_dir, env.ambient))
     return Scene(track, env, hall, background, tuple(objects))
-
-
-def gate_size_px(distance_m: float, size_m: float, focal_px: float) -> float:
-    return focal_px * size_m / max(distance_m, 1e-3)
-
-
-def angle_between(a: np.ndarray, b: np.ndarray) -> float:
-    return math.acos(max(-1.0, min(1.0, float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12)))))

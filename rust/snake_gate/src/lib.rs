@@ -190,12 +190,15 @@ fn find_white_near<M: Mask>(s: &mut Sampler<'_, M>, x0: usize, y0: usize, stride
     None
 }
 
-/// Slides from (u, v) in `dir` (diagonal, components +-1) over pixels of colour `want_white`,
-/// taking the diagonal when it can and one of its two axis directions otherwise. Ends where
-/// no step is possible; returns the end and whether it stopped against the image border.
+/// Slides from (u, v) in `dir` (diagonal, components +-1) over pixels of colour `want_white`:
+/// the diagonal when it can, else one of its two axis directions, else along an axis while
+/// stepping half as far back on the other (which follows an edge that leans up to 26 deg the
+/// wrong way: de-rotation by an estimated roll is never exact, and lenses bend edges). Every
+/// move gains at least one step towards the corner, so the walk ends; it ends where no move
+/// is possible. Returns the end and whether it stopped against the image border.
 fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), want_white: bool, p: &Params, max_steps: usize) -> ((f64, f64), bool) {
     let (mut u, mut v) = start;
-    let moves = [(dir.0, dir.1), (dir.0, 0.0), (0.0, dir.1)];
+    let moves = [(dir.0, dir.1), (dir.0, 0.0), (0.0, dir.1), (dir.0, -0.5 * dir.1), (-0.5 * dir.0, dir.1)];
     let mut at_border = false;
     // coarse pass at step_px, then a fine pass at 1 px
     for step in [p.step_px.max(1) as f64, 1.0] {
@@ -254,7 +257,7 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
     };
     let start = s.to_sampler(sx as f64, sy as f64);
     let max_steps = 4 * (w + h);
-    // outer corners, each from the previous one
+    // Outer corners, each from the previous one, as the paper walks them.
     let dirs = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
     let mut outer = [(0.0, 0.0); 4];
     let mut outer_border = [false; 4];
@@ -265,11 +268,22 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
         outer_border[k] = b;
         from = c;
     }
-    // the first corner again, from the last: the walk from the start may have stopped early
-    let (tl, b) = snake(&mut s, outer[3], dirs[0], true, p, max_steps);
-    if (tl.0 - outer[0].0).abs() + (tl.1 - outer[0].1).abs() > 0.0 {
-        outer[0] = tl;
-        outer_border[0] = b;
+    // Ours: each corner again from its other neighbour. A walk can leave the gate where
+    // another gate's frame touches it in the image; of the two candidates keep the one that
+    // makes the quadrilateral closest to a parallelogram (what a gate seen in perspective is,
+    // nearly).
+    for k in 0..4 {
+        let next = outer[(k + 1) % 4];
+        let (c, b) = snake(&mut s, next, dirs[k], true, p, max_steps);
+        let opposite = |q: (f64, f64), o: &[(f64, f64); 4]| {
+            let (a, bb, d) = (o[(k + 3) % 4], o[(k + 1) % 4], o[(k + 2) % 4]);
+            let want = (a.0 + bb.0 - d.0, a.1 + bb.1 - d.1);
+            (q.0 - want.0).powi(2) + (q.1 - want.1).powi(2)
+        };
+        if opposite(c, &outer) < opposite(outer[k], &outer) {
+            outer[k] = c;
+            outer_border[k] = b;
+        }
     }
     let side = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
     let sides = [side(outer[0], outer[1]), side(outer[1], outer[2]), side(outer[2], outer[3]), side(outer[3], outer[0])];
@@ -279,14 +293,30 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
         det.pixels_read = s.reads;
         return det;
     }
-    // inner corners from the outer centroid, over black pixels
-    let cu = outer.iter().map(|c| c.0).sum::<f64>() / 4.0;
-    let cv = outer.iter().map(|c| c.1).sum::<f64>() / 4.0;
+    // Inner corners. The paper walks black pixels from the outer corners' centroid; a gate
+    // seen through the opening stops such a walk early. Ours: from each outer corner cross the
+    // frame towards the centre until the mask turns black, then walk black pixels outwards to
+    // the inner corner, which stays local to this gate's corner.
+    let reach = sides.iter().fold(0.0f64, |m, &l| m.max(l));
     let mut inner = [(f64::NAN, f64::NAN); 4];
     let mut inner_ok = [false; 4];
-    if s.is(cu, cv, false) {
-        for k in 0..4 {
-            let (c, b) = snake(&mut s, (cu, cv), dirs[k], false, p, max_steps);
+    for k in 0..4 {
+        let (du, dv) = (-dirs[k].0, -dirs[k].1);
+        let mut t = 1.0;
+        let mut entry = None;
+        while t < reach {
+            let (u, v) = (outer[k].0 + du * t, outer[k].1 + dv * t);
+            match s.white(u, v) {
+                Some(false) => {
+                    entry = Some((u, v));
+                    break;
+                }
+                Some(true) => t += 1.0,
+                None => break,
+            }
+        }
+        if let Some(e) = entry {
+            let (c, b) = snake(&mut s, e, dirs[k], false, p, max_steps);
             inner[k] = c;
             inner_ok[k] = !b;
         }

@@ -1,0 +1,128 @@
+"""Gate-prior: check snake-gate's corners against where the next gate should be (paper:
+"Gate-prior").
+
+The expected gate (track map, state estimate, camera model with its distortion) is projected
+into the image. For each contour (outer, inner) a detected corner is accepted when the two
+sides next to it and the angle between them are within `tolerance` (25 %) of the projection's.
+When a contour keeps at least two accepted corners, the rejected ones are replaced by the
+prior's corners moved by the similarity transform that best maps the prior's accepted corners
+onto the detected ones. After `recovery_s` (2 s) without any accepted corner, detections are
+taken without the prior until one is accepted again (the estimate may simply be wrong).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from racer.camera import FisheyeCamera
+from racer.track import Gate
+
+# The 8 labelled corners: outer TL, TR, BR, BL, inner TL, TR, BR, BL (Gate.corners_gate_m).
+CONTOURS = (slice(0, 4), slice(4, 8))
+
+
+def project_gate(gate: Gate, camera: FisheyeCamera, world_from_camera: np.ndarray, camera_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Expected pixels (8, 2) of the gate's corners and whether each is in front."""
+    pc = (gate.corners_ned_m() - camera_ned_m) @ world_from_camera
+    uv, imaged = camera.project(pc)
+    return uv, imaged & (pc[:, 2] > 0.05)
+
+
+def _sides_and_angles(quad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per corner k: length of the side to the previous and to the next corner, and the angle."""
+    prev = np.roll(quad, 1, axis=0) - quad
+    nxt = np.roll(quad, -1, axis=0) - quad
+    a, b = np.linalg.norm(prev, axis=1), np.linalg.norm(nxt, axis=1)
+    cosang = np.einsum("ij,ij->i", prev, nxt) / np.maximum(a * b, 1e-9)
+    return a, b, np.arccos(np.clip(cosang, -1.0, 1.0))
+
+
+def similarity_fit(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """2x3 similarity (scale, rotation, translation) mapping src (N, 2) onto dst in least
+    squares (Umeyama), N >= 2."""
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    s, d = src - ms, dst - md
+    # complex-number form: d = z s with z = scale * e^(i angle)
+    sc = s[:, 0] + 1j * s[:, 1]
+    dc = d[:, 0] + 1j * d[:, 1]
+    z = np.vdot(sc, dc) / max(np.vdot(sc, sc).real, 1e-12)
+    m = np.array([[z.real, -z.imag], [z.imag, z.real]])
+    return np.hstack([m, (md - m @ ms)[:, None]])
+
+
+@dataclass
+class PriorCounts:
+    accepted: int = 0
+    corrected: int = 0
+    rejected: int = 0
+    recoveries: int = 0
+    frames: int = 0
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class PriorResult:
+    corners_px: np.ndarray  # (8, 2), corrected where the prior replaced a corner
+    usable: np.ndarray  # (8,) bool: accepted or corrected
+    accepted: np.ndarray
+    corrected: np.ndarray
+    recovering: bool
+
+
+@dataclass
+class GatePrior:
+    tolerance: float = 0.25
+    recovery_s: float = 2.0
+    counts: PriorCounts = field(default_factory=PriorCounts)
+    _last_accept_s: float | None = None
+    _recovering: bool = False
+
+    def reset(self, t_s: float) -> None:
+        """A new gate: the clock for recovery starts again."""
+        self._last_accept_s = t_s
+        self._recovering = False
+
+    def step(self, t_s: float, detected_px: np.ndarray, detected_valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> PriorResult:
+        self.counts.frames += 1
+        if self._last_accept_s is None:
+            self._last_accept_s = t_s
+        if not self._recovering and t_s - self._last_accept_s > self.recovery_s:
+            self._recovering = True
+            self.counts.recoveries += 1
+        det = np.asarray(detected_px, dtype=float)
+        valid = np.asarray(detected_valid, dtype=bool) & np.isfinite(det).all(axis=1)
+        accepted = np.zeros(8, dtype=bool)
+        corrected = np.zeros(8, dtype=bool)
+        out = det.copy()
+        if self._recovering:
+            accepted = valid.copy()
+        else:
+            for sl in CONTOURS:
+                q, p = det[sl], prior_px[sl]
+                if not np.isfinite(q).all() or not prior_in_front[sl].all():
+                    continue
+                a, b, ang = _sides_and_angles(q)
+                pa, pb, pang = _sides_and_angles(p)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ok = (np.abs(a / pa - 1) <= self.tolerance) & (np.abs(b / pb - 1) <= self.tolerance) & (np.abs(ang / pang - 1) <= self.tolerance)
+                accepted[sl] = ok & valid[sl]
+            for sl in CONTOURS:
+                acc = accepted[sl]
+                if acc.sum() >= 2 and (~acc).any() and prior_in_front[sl].all():
+                    m = similarity_fit(prior_px[sl][acc], det[sl][acc])
+                    fix = np.flatnonzero(~acc)
+                    moved = prior_px[sl][fix] @ m[:, :2].T + m[:, 2]
+                    idx = np.arange(8)[sl][fix]
+                    out[idx] = moved
+                    corrected[idx] = True
+        if accepted.any():
+            self._last_accept_s = t_s
+            self._recovering = False
+        self.counts.accepted += int(accepted.sum())
+        self.counts.corrected += int(corrected.sum())
+        self.counts.rejected += int((valid & ~accepted).sum())
+        return PriorResult(out, accepted | corrected, accepted, corrected, self._recovering)

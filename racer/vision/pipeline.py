@@ -1,0 +1,135 @@
+"""The perception pipeline: frame -> crop/resize -> GateNet -> snake-gate -> gate-prior -> PnP
+-> GateMeasurement (or the reason there is none), with the time of every stage.
+
+A plain class: no threads, no clocks beyond timing its own stages. The caller gives the
+attitude and the predicted pose at the frame's exposure time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from racer._native import snake_gate
+from racer.camera import FisheyeCamera
+from racer.errors import GeometryError
+from racer.geometry import matrix_from_euler
+from racer.track import Gate
+from racer.vision.gate_prior import GatePrior, PriorResult, project_gate
+from racer.vision.pnp import GateMeasurement, solve
+from racer.vision.preprocess import to_network
+from racer.vision.runtime import GateNetRuntime
+
+MASK_PX = 360  # snake-gate works on the mask at the paper's 360x360
+STAGES = ("preprocess", "gatenet", "snake_gate", "gate_prior", "pnp", "total")
+
+
+def camera_roll_in_image(world_from_camera: np.ndarray) -> float:
+    """Angle (rad, clockwise in the image) of the world's down direction seen by the camera:
+    what snake-gate's sampler turns by so that the gate's sides are upright for it."""
+    g = world_from_camera.T @ np.array([0.0, 0.0, 1.0])
+    return math.atan2(-g[0], g[1])
+
+
+@dataclass(frozen=True)
+class CropMap:
+    """Between full-frame pixels and the MASK_PX square of the centre crop."""
+
+    x0: float
+    y0: float
+    scale: float  # full pixels per mask pixel
+
+    @classmethod
+    def for_camera(cls, camera: FisheyeCamera) -> CropMap:
+        s = min(camera.width_px, camera.height_px)
+        return cls((camera.width_px - s) / 2, (camera.height_px - s) / 2, s / MASK_PX)
+
+    def to_full(self, uv_mask: np.ndarray) -> np.ndarray:
+        # pixel centres: mask pixel i covers full pixels [i*s, (i+1)*s), centre (i + 0.5) s - 0.5
+        return (np.asarray(uv_mask) + 0.5) * self.scale - 0.5 + np.array([self.x0, self.y0])
+
+    def to_mask(self, uv_full: np.ndarray) -> np.ndarray:
+        return (np.asarray(uv_full) - np.array([self.x0, self.y0]) + 0.5) / self.scale - 0.5
+
+
+@dataclass(frozen=True)
+class PerceptionResult:
+    t_frame_s: float
+    measurement: GateMeasurement | None
+    reason: str  # "ok" or why there is no measurement
+    timings_ms: dict[str, float]
+    corners_px: np.ndarray  # (8, 2) after the prior, full-frame pixels
+    usable: np.ndarray  # (8,)
+    pixels_read: int
+    mask_pixels: int
+
+
+@dataclass
+class PerceptionPipeline:
+    runtime: GateNetRuntime
+    camera: FisheyeCamera
+    prior: GatePrior = field(default_factory=GatePrior)
+    use_prior: bool = True
+
+    def __post_init__(self) -> None:
+        self.crop = CropMap.for_camera(self.camera)
+
+    def mask_probabilities(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
+        t0 = time.perf_counter()
+        x = to_network(frame_rgb, self.runtime.input_size_px)
+        t1 = time.perf_counter()
+        prob = self.runtime.infer(x)
+        mask = cv2.resize(prob, (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
+        t2 = time.perf_counter()
+        return mask, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+
+    def process(self, frame_rgb: np.ndarray, t_frame_s: float, gate: Gate, attitude_rad: tuple[float, float, float],
+                predicted_ned_m: np.ndarray) -> PerceptionResult:
+        """attitude_rad: (roll, pitch, yaw) estimate of the body at the exposure; the yaw and
+        predicted_ned_m place the prior."""
+        t_start = time.perf_counter()
+        mask, t_pre, t_net = self.mask_probabilities(frame_rgb)
+        return self.process_mask(mask, t_frame_s, gate, attitude_rad, predicted_ned_m, {"preprocess": t_pre, "gatenet": t_net}, t_start)
+
+    def process_mask(self, mask: np.ndarray, t_frame_s: float, gate: Gate, attitude_rad: tuple[float, float, float], predicted_ned_m: np.ndarray,
+                     timings: dict[str, float] | None = None, t_start: float | None = None) -> PerceptionResult:
+        """The stages after GateNet, on a MASK_PX x MASK_PX mask (probabilities or 0/255)."""
+        t_start = time.perf_counter() if t_start is None else t_start
+        timings = dict(timings or {"preprocess": 0.0, "gatenet": 0.0})
+        roll, pitch, yaw = attitude_rad
+        wfb = matrix_from_euler(roll, pitch, yaw)
+        wfc, cam_pos = self.camera.world_from_camera(wfb, predicted_ned_m)
+        t0 = time.perf_counter()
+        det = snake_gate(mask, roll_rad=camera_roll_in_image(wfc))
+        t1 = time.perf_counter()
+        timings["snake_gate"] = (t1 - t0) * 1e3
+        corners = self.crop.to_full(det["corners"])
+        valid = np.asarray(det["valid"], dtype=bool)
+        nan = np.full((8, 2), np.nan)
+        if not det["found"]:
+            timings.update(gate_prior=0.0, pnp=0.0, total=(time.perf_counter() - t_start) * 1e3)
+            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, nan, np.zeros(8, bool), det["pixels_read"], mask.size)
+        prior_px, in_front = project_gate(gate, self.camera, wfc, cam_pos)
+        if self.use_prior:
+            pr: PriorResult = self.prior.step(t_frame_s, corners, valid, prior_px, in_front)
+            corners, usable = pr.corners_px, pr.usable
+        else:
+            usable = valid
+        t2 = time.perf_counter()
+        timings["gate_prior"] = (t2 - t1) * 1e3
+        measurement, reason = None, "ok"
+        if usable.sum() < 3:
+            reason = f"{int(usable.sum())} usable corners (3 needed)"
+        else:
+            try:
+                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw)
+            except GeometryError as exc:
+                reason = f"PnP: {exc}"
+        t3 = time.perf_counter()
+        timings["pnp"] = (t3 - t2) * 1e3
+        timings["total"] = (t3 - t_start) * 1e3
+        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det["pixels_read"], mask.size)
