@@ -44,7 +44,7 @@ def snake_gate(
     roll_rad: float = 0.0,
     threshold: float | None = None,
     hint: tuple[float, float] | None = None,
-    grid_stride: int = 10,
+    grid_stride: int = 12,
     step_px: int = 2,
     gap_px: int = 2,
 ) -> dict:

@@ -108,18 +108,19 @@ class Gate:
         n = self.normal_ned
         return math.atan2(float(n[1]), float(n[0]))
 
-    def corners_gate_m(self) -> np.ndarray:
-        """The 8 labelled corners (8, 3) in the gate frame, on the approach face (x = -depth/2):
-        outer TL, TR, BR, BL, then inner TL, TR, BR, BL, as seen when flying through."""
-        x = -self.depth_m / 2
+    def corners_gate_m(self, face: int = -1) -> np.ndarray:
+        """The 8 labelled corners (8, 3) in the gate frame, on the approach face (x = -depth/2,
+        face -1; the far face is +1): outer TL, TR, BR, BL, then inner TL, TR, BR, BL, as seen
+        when flying through."""
+        x = face * self.depth_m / 2
         pts = []
         for s in (self.outer_size_m / 2, self.inner_size_m / 2):
             pts += [(x, -s, -s), (x, s, -s), (x, s, s), (x, -s, s)]
         return np.array(pts)
 
-    def corners_ned_m(self) -> np.ndarray:
+    def corners_ned_m(self, face: int = -1) -> np.ndarray:
         """The same 8 corners in world NED (8, 3)."""
-        return self.corners_gate_m() @ self.world_from_gate.T + self.center_ned_m
+        return self.corners_gate_m(face) @ self.world_from_gate.T + self.center_ned_m
 
     def to_gate(self, points_ned_m: np.ndarray) -> np.ndarray:
         """Points (N, 3) in NED to the gate frame."""

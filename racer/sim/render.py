@@ -59,7 +59,8 @@ class Effects:
 class Frame:
     image: np.ndarray  # (H, W, 3) uint8 RGB
     gate_ids: np.ndarray  # (H, W) uint8: 0 none, k + 1 gate k, 255 other solid
-    corners_px: np.ndarray  # (G, 8, 2): outer TL TR BR BL, inner TL TR BR BL
+    corners_px: np.ndarray  # (G, 8, 2): outer TL TR BR BL, inner TL TR BR BL, approach face
+    silhouette_px: np.ndarray  # (G, 8, 2): the same corners of the frame as the mask shows it
     corners_visible: np.ndarray  # (G, 8) bool: in front, inside the image and not hidden
     corners_in_front: np.ndarray  # (G, 8) bool
     blur_px: float
@@ -125,9 +126,8 @@ class Renderer:
         r2 = ((xx - camera.cx_px) / (w / 2)) ** 2 + ((yy - camera.cy_px) / (w / 2)) ** 2
         vig = np.clip(1.0 - 0.25 * r2, 0.4, 1.0)
         self._vignette = np.repeat((vig * 255).astype(np.uint8)[:, :, None], 3, axis=2)
-        self._corners_world = np.concatenate(
-            [g.corners_ned_m() for g in scene.gates]
-        ).reshape(-1, 3)
+        self._corners_world = np.concatenate([g.corners_ned_m() for g in scene.gates]).reshape(-1, 3)
+        self._corners_far_world = np.concatenate([g.corners_ned_m(+1) for g in scene.gates]).reshape(-1, 3)
         self._limit = (w - 0.5, h - 0.5)
         # Every quad of the scene in one set of arrays; object k + 1 owns _obj_slices[k + 1]
         # (slice 0 is the hall).
@@ -248,7 +248,8 @@ class Renderer:
             r = int(self._rng.integers(0, self._noise_rows - h))
             cv2.add(image, self._noise_pos[r : r + h], dst=image)
             cv2.subtract(image, self._noise_neg[r : r + h], dst=image)
-        return Frame(image, ids, corners_px, visible, in_front, blur_px)
+        silhouette = self._silhouette(rot, pos, corners_px, in_front)
+        return Frame(image, ids, corners_px, silhouette, visible, in_front, blur_px)
 
     def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels of every gate's 8 corners; a corner is visible when it is in front, inside
@@ -268,6 +269,31 @@ class Renderer:
                 visible |= inside & (ids[vs, us] == own)
         return uv.reshape(g, 8, 2), front.reshape(g, 8), visible.reshape(g, 8)
 
+    def _silhouette(self, rot: np.ndarray, pos: np.ndarray, near_px: np.ndarray, in_front: np.ndarray) -> np.ndarray:
+        """Corners of the frame as its silhouette shows them. A frame with depth seen at an
+        angle shows the outer corner of whichever face reaches further out, and an opening
+        that is the overlap of the two faces' openings; a corner of that overlap is where the
+        two nearest-inward edges cross. Straight edges between projected corners are assumed
+        (the lens bends them little over one gate corner)."""
+        g = len(self.scene.gates)
+        pc = (self._corners_far_world - pos) @ rot
+        far_px, _ = self.camera.project(pc)
+        far_px = far_px.reshape(g, 8, 2)
+        out = near_px.copy()
+        for k in range(g):
+            if not in_front[k].all() or (pc.reshape(g, 8, 3)[k, :, 2] <= NEAR_M).any():
+                continue
+            centre = near_px[k, 4:].mean(axis=0)
+            for c in range(4):
+                d = near_px[k, c] - centre
+                out[k, c] = far_px[k, c] if (far_px[k, c] - centre) @ d > (near_px[k, c] - centre) @ d else near_px[k, c]
+            opening = _clip_convex(near_px[k, 4:], far_px[k, 4:])
+            if len(opening) >= 3:
+                for c in range(4):
+                    d = near_px[k, 4 + c] - centre
+                    out[k, 4 + c] = opening[int(np.argmax((opening - centre) @ d))]
+        return out
+
     def _motion_blur(self, image: np.ndarray, pose: CameraPose, exposure_s: float) -> float:
         """Blurs along the image motion of the image centre during the exposure; returns the
         blur length in pixels (0 when under 1.5 px, then nothing is done)."""
@@ -286,6 +312,36 @@ class Renderer:
             return 0.0
         _line_blur(image, flow / np.linalg.norm(flow), length)
         return length
+
+
+def _clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """Intersection of two convex polygons (N, 2) by Sutherland-Hodgman; either winding."""
+    def area2(p: np.ndarray) -> float:
+        return float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+    sign = 1.0 if area2(clip) > 0 else -1.0
+    out = list(subject)
+    n = len(clip)
+    for k in range(n):
+        a, b = clip[k], clip[(k + 1) % n]
+        edge = b - a
+        inside = [sign * (edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0])) >= 0 for p in out]
+        nxt = []
+        for j in range(len(out)):
+            p, q = out[j], out[(j + 1) % len(out)]
+            ip, iq = inside[j], inside[(j + 1) % len(out)]
+            if ip:
+                nxt.append(p)
+            if ip != iq:
+                dp, dq = (p - a), (q - a)
+                cp = edge[0] * dp[1] - edge[1] * dp[0]
+                cq = edge[0] * dq[1] - edge[1] * dq[0]
+                t = cp / (cp - cq)
+                nxt.append(p + t * (q - p))
+        out = nxt
+        if not out:
+            break
+    return np.array(out) if out else np.zeros((0, 2))
 
 
 def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> None:

@@ -6,7 +6,9 @@ Layout on disk (format 1):
     OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95)
     OUT/<split>/masks/NNNNNN.png     1200x720 uint8 mask, 255 on the frame of every gate
     OUT/<split>/labels/NNNNNN.json   environment, track, camera, pose, and per gate the 8
-                                     corner pixels (outer TL TR BR BL, inner TL TR BR BL) with
+                                     corner pixels (outer TL TR BR BL, inner TL TR BR BL) of the
+                                     approach face (corners_px, the 3D model's points) and as the
+                                     mask shows the frame with its depth (silhouette_px), with
                                      in_front / visible flags
 
 <split> is train, val or test; a sample's split is fixed by its index, and each split renders
@@ -137,6 +139,7 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
                 "index": g.index,
                 "name": g.name,
                 "corners_px": frame.corners_px[g.index].round(3).tolist(),
+                "silhouette_px": frame.silhouette_px[g.index].round(3).tolist(),
                 "in_front": frame.corners_in_front[g.index].tolist(),
                 "visible": frame.corners_visible[g.index].tolist(),
             }

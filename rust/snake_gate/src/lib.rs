@@ -80,7 +80,7 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        Params { grid_stride: 10, step_px: 2, gap_px: 2, min_side_px: 6.0, border_px: 1.5 }
+        Params { grid_stride: 12, step_px: 2, gap_px: 2, min_side_px: 6.0, border_px: 1.5 }
     }
 }
 
