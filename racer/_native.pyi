@@ -46,7 +46,7 @@ def snake_gate(
     hint: tuple[float, float] | None = None,
     grid_stride: int = 12,
     step_px: int = 2,
-    gap_px: int = 2,
+    gap_px: int = 1,
 ) -> dict:
     """The eight corners of the nearest gate (rust/snake_gate): a dict with corners (8, 2),
     valid (8,), found, pixels_read, start."""

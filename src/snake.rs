@@ -25,14 +25,14 @@ impl<T: Copy + PartialOrd> ::snake_gate::Mask for NdMask<'_, T> {
     }
 }
 
-/// snake_gate(mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=2)
+/// snake_gate(mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=1)
 ///
 /// The eight corners of the nearest gate in `mask` ((H, W) uint8, or float32 probabilities;
 /// any strides). `threshold`: a pixel is gate when >= threshold (default 128 for uint8, 0.5
 /// for float32). Returns a dict: corners (8, 2) float64 (outer TL TR BR BL, inner TL TR BR
 /// BL; NaN where none), valid (8,) bool, found, pixels_read, start (x, y).
 #[pyfunction]
-#[pyo3(signature = (mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=2))]
+#[pyo3(signature = (mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=1))]
 #[allow(clippy::too_many_arguments)]
 pub fn snake_gate<'py>(
     py: Python<'py>,

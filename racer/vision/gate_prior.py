@@ -7,7 +7,8 @@ sides next to it and the angle between them are within `tolerance` (25 %) of the
 When a contour keeps at least two accepted corners, the rejected ones are replaced by the
 prior's corners moved by the similarity transform that best maps the prior's accepted corners
 onto the detected ones. After `recovery_s` (2 s) without any accepted corner, detections are
-taken without the prior until one is accepted again (the estimate may simply be wrong).
+taken without the prior (the estimate may simply be wrong) until the prior agrees with what is
+seen again.
 """
 
 from __future__ import annotations
@@ -81,6 +82,28 @@ class GatePrior:
     _last_accept_s: float | None = None
     _recovering: bool = False
 
+    def _check(self, det: np.ndarray, valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> np.ndarray:
+        """Corners whose sides and angle agree with the prior's within the tolerance."""
+        accepted = np.zeros(8, dtype=bool)
+        for sl in CONTOURS:
+            q, p = det[sl], prior_px[sl]
+            if not np.isfinite(p).all() or not prior_in_front[sl].all():
+                continue
+            q = np.where(np.isfinite(q), q, p)  # unreadable corners are flagged invalid anyway
+            a, b, ang = _sides_and_angles(q)
+            pa, pb, pang = _sides_and_angles(p)
+            v = valid[sl]
+            prev_ok, next_ok = np.roll(v, 1), np.roll(v, -1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                side_a = np.abs(a / pa - 1) <= self.tolerance
+                side_b = np.abs(b / pb - 1) <= self.tolerance
+                angle = np.abs(ang / pang - 1) <= self.tolerance
+            # Ours: a side to a corner snake-gate itself flagged (cut by the border, say) says
+            # nothing about this corner, so it is not judged; nor is the angle then.
+            ok = (side_a | ~prev_ok) & (side_b | ~next_ok) & (angle | ~(prev_ok & next_ok)) & (prev_ok | next_ok)
+            accepted[sl] = ok & v
+        return accepted
+
     def reset(self, t_s: float) -> None:
         """A new gate: the clock for recovery starts again."""
         self._last_accept_s = t_s
@@ -95,21 +118,15 @@ class GatePrior:
             self.counts.recoveries += 1
         det = np.asarray(detected_px, dtype=float)
         valid = np.asarray(detected_valid, dtype=bool) & np.isfinite(det).all(axis=1)
-        accepted = np.zeros(8, dtype=bool)
         corrected = np.zeros(8, dtype=bool)
         out = det.copy()
+        checked = self._check(det, valid, prior_px, prior_in_front)
+        if self._recovering and checked.any():
+            self._recovering = False  # the estimate agrees with what is seen again
         if self._recovering:
             accepted = valid.copy()
         else:
-            for sl in CONTOURS:
-                q, p = det[sl], prior_px[sl]
-                if not np.isfinite(q).all() or not prior_in_front[sl].all():
-                    continue
-                a, b, ang = _sides_and_angles(q)
-                pa, pb, pang = _sides_and_angles(p)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ok = (np.abs(a / pa - 1) <= self.tolerance) & (np.abs(b / pb - 1) <= self.tolerance) & (np.abs(ang / pang - 1) <= self.tolerance)
-                accepted[sl] = ok & valid[sl]
+            accepted = checked
             for sl in CONTOURS:
                 acc = accepted[sl]
                 if acc.sum() >= 2 and (~acc).any() and prior_in_front[sl].all():
@@ -119,9 +136,8 @@ class GatePrior:
                     idx = np.arange(8)[sl][fix]
                     out[idx] = moved
                     corrected[idx] = True
-        if accepted.any():
+        if checked.any():
             self._last_accept_s = t_s
-            self._recovering = False
         self.counts.accepted += int(accepted.sum())
         self.counts.corrected += int(corrected.sum())
         self.counts.rejected += int((valid & ~accepted).sum())

@@ -76,11 +76,13 @@ pub struct Params {
     pub min_side_px: f64,
     /// Corners this close to the image border are marked invalid (the gate may be cut there).
     pub border_px: f64,
+    /// The two walks to an outer corner (from either neighbour) must end this close.
+    pub agree_px: f64,
 }
 
 impl Default for Params {
     fn default() -> Self {
-        Params { grid_stride: 12, step_px: 2, gap_px: 2, min_side_px: 6.0, border_px: 1.5 }
+        Params { grid_stride: 12, step_px: 2, gap_px: 1, min_side_px: 6.0, border_px: 1.5, agree_px: 3.0 }
     }
 }
 
@@ -141,17 +143,24 @@ impl<M: Mask> Sampler<'_, M> {
     }
 }
 
-/// Peak of the sparse row and column histograms, or None for an empty mask.
+/// Peak of the sparse row and column histograms, or None for an empty mask. The grid lies in
+/// the sampler's (de-rotated) frame, so that the gate's sides are rows and columns of it and
+/// the peaks fall on the nearest gate's bars whatever the bank; returns image pixels.
 fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(usize, usize)> {
-    let (w, h) = (s.mask.width(), s.mask.height());
-    let stride = stride.max(1);
-    let mut cols = vec![0u32; w.div_ceil(stride)];
-    let mut rows = vec![0u32; h.div_ceil(stride)];
+    let (w, h) = (s.mask.width() as f64, s.mask.height() as f64);
+    let stride = stride.max(1) as f64;
+    // the sampler square that covers the whole image at any roll
+    let half = 0.5 * (w * w + h * h).sqrt();
+    let n = ((2.0 * half) / stride).ceil() as usize + 1;
+    let (u0, v0) = (s.cx - half, s.cy - half);
+    let mut cols = vec![0u32; n];
+    let mut rows = vec![0u32; n];
     let mut any = false;
-    for (ri, y) in (0..h).step_by(stride).enumerate() {
-        for (ci, x) in (0..w).step_by(stride).enumerate() {
-            s.reads += 1;
-            if s.mask.white(x, y) {
+    for ri in 0..n {
+        let v = v0 + ri as f64 * stride;
+        for ci in 0..n {
+            let u = u0 + ci as f64 * stride;
+            if s.white(u, v) == Some(true) {
                 cols[ci] += 1;
                 rows[ri] += 1;
                 any = true;
@@ -162,7 +171,9 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
         return None;
     }
     let argmax = |v: &[u32]| v.iter().enumerate().max_by_key(|(i, &c)| (c, std::cmp::Reverse(*i))).map(|(i, _)| i).unwrap_or(0);
-    Some((argmax(&cols) * stride, argmax(&rows) * stride))
+    let (u, v) = (u0 + argmax(&cols) as f64 * stride, v0 + argmax(&rows) as f64 * stride);
+    let (x, y) = s.to_image(u, v);
+    Some((x.round().clamp(0.0, w - 1.0) as usize, y.round().clamp(0.0, h - 1.0) as usize))
 }
 
 /// A white pixel near the histogram peak: first along the peak row and column, then on the
@@ -272,6 +283,9 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
     // another gate's frame touches it in the image; of the two candidates keep the one that
     // makes the quadrilateral closest to a parallelogram (what a gate seen in perspective is,
     // nearly).
+    // Where the two walks disagree and one of them ran into the image border, the gate is cut
+    // there: the corner is reported but flagged.
+    let mut agree = [true; 4];
     for k in 0..4 {
         let next = outer[(k + 1) % 4];
         let (c, b) = snake(&mut s, next, dirs[k], true, p, max_steps);
@@ -280,6 +294,8 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
             let want = (a.0 + bb.0 - d.0, a.1 + bb.1 - d.1);
             (q.0 - want.0).powi(2) + (q.1 - want.1).powi(2)
         };
+        let gap = ((c.0 - outer[k].0).powi(2) + (c.1 - outer[k].1).powi(2)).sqrt();
+        agree[k] = gap <= p.agree_px || !(b || outer_border[k]);
         if opposite(c, &outer) < opposite(outer[k], &outer) {
             outer[k] = c;
             outer_border[k] = b;
@@ -325,7 +341,7 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
         let (x, y) = s.to_image(outer[k].0, outer[k].1);
         det.corners[k] = [x, y];
         let inside = x >= p.border_px && y >= p.border_px && x <= w as f64 - 1.0 - p.border_px && y <= h as f64 - 1.0 - p.border_px;
-        det.valid[k] = !outer_border[k] && inside;
+        det.valid[k] = !outer_border[k] && inside && agree[k];
         if inner_ok[k] {
             let (x, y) = s.to_image(inner[k].0, inner[k].1);
             det.corners[4 + k] = [x, y];

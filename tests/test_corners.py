@@ -1,0 +1,261 @@
+"""Snake-gate, the gate-prior and PnP on rendered masks with known corners."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from racer._native import snake_gate
+from racer.camera import load_camera_set
+from racer.errors import GeometryError, ParameterError, RacerError
+from racer.geometry import euler_from_matrix
+from racer.sim.render import CameraPose, Effects, Renderer
+from racer.sim.scenery import build_scene, environment
+from racer.track import load_track
+from racer.training.dataset import sample_pose
+from racer.vision.contour_baseline import contour_corners
+from racer.vision.gate_prior import GatePrior, project_gate
+from racer.vision.pipeline import MASK_PX, CropMap, camera_roll_in_image
+from racer.vision.pnp import solve
+from racer.vision.preprocess import centre_crop_square
+
+BARE = Effects(blur=False, noise=False, vignette=False)
+
+
+@pytest.fixture(scope="module")
+def world():
+    cam = load_camera_set().active("right")
+    track = load_track("austin")
+    scene = build_scene(track, environment("washington_hall"), seed=1)
+    return cam, track, Renderer(cam, scene), CropMap.for_camera(cam)
+
+
+def look_at(pos, target, roll_rad):
+    """world_from_camera (OpenCV axes) looking at target, turned by roll_rad about the axis."""
+    z = (target - pos) / np.linalg.norm(target - pos)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    c, s = math.cos(roll_rad), math.sin(roll_rad)
+    return np.stack([c * x + s * y, -s * x + c * y, z], axis=1)
+
+
+def mask_360(frame):
+    return cv2.resize(centre_crop_square(frame.mask), (MASK_PX, MASK_PX), interpolation=cv2.INTER_AREA)
+
+
+def nearest_whole_gate(frame, track, cam_pos, crop):
+    """Index of the nearest gate whose 8 corners are visible and inside the crop, or None."""
+    best = None
+    for g in track.gates:
+        if not frame.corners_visible[g.index].all():
+            continue
+        uv = crop.to_mask(frame.silhouette_px[g.index])
+        if (uv < 0).any() or (uv >= MASK_PX).any():
+            continue
+        d = np.linalg.norm(g.center_ned_m - cam_pos)
+        if best is None or d < best[0]:
+            best = (d, g.index)
+    return None if best is None else best[1]
+
+
+def rendered_cases(world, n, seed):
+    cam, track, r, crop = world
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        rot_b, pos_b, _v, _w, target = sample_pose(rng, track, cam, r.scene.hall.x_m, r.scene.hall.y_m)
+        if target < 0:
+            continue
+        rot_c, pos_c = cam.world_from_camera(rot_b, pos_b)
+        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+        gi = nearest_whole_gate(frame, track, pos_c, crop)
+        if gi is not None:
+            out.append((rot_b, pos_b, rot_c, pos_c, frame, gi))
+    return out
+
+
+def test_snake_gate_corners_within_2_px_median_at_360(world):
+    cam, track, r, crop = world
+    errors, reads, banks = [], [], []
+    for rot_b, _pb, rot_c, _pc, frame, gi in rendered_cases(world, 60, seed=11):
+        m = mask_360(frame)
+        det = snake_gate(m, roll_rad=camera_roll_in_image(rot_c))
+        reads.append(det["pixels_read"] / m.size)
+        banks.append(abs(euler_from_matrix(rot_b)[0]))
+        if not det["found"]:
+            continue
+        truth = crop.to_mask(frame.silhouette_px[gi])
+        e = np.linalg.norm(det["corners"] - truth, axis=1)
+        errors.extend(e[det["valid"]])
+    assert max(banks) > math.radians(40)  # banked poses are in the set
+    assert len(errors) > 200
+    assert np.median(errors) <= 2.0
+    assert np.median(reads) <= 0.02
+
+
+@pytest.mark.parametrize("roll_deg", [45.0, 60.0])
+def test_banked_beyond_45_deg_keeps_the_corner_order(world, roll_deg):
+    cam, track, r, crop = world
+    gate = track.gates[2]
+    n = gate.normal_ned
+    pos_c = gate.center_ned_m - 6.0 * n + np.array([0.0, 0.0, 0.3])
+    rot_c = look_at(pos_c, gate.center_ned_m, math.radians(roll_deg))
+    frame = r.render(CameraPose(rot_c, pos_c), BARE)
+    det = snake_gate(mask_360(frame), roll_rad=camera_roll_in_image(rot_c))
+    truth = crop.to_mask(frame.silhouette_px[2])
+    assert ((truth > 2) & (truth < MASK_PX - 3)).all()  # the whole gate is in the crop
+    e = np.linalg.norm(det["corners"] - truth, axis=1)
+    assert det["valid"][:4].all()
+    assert np.median(e[det["valid"]]) < 2.5
+    # without de-rotation the order mixes up at these banks
+    plain = snake_gate(mask_360(frame), roll_rad=0.0)
+    e0 = np.linalg.norm(plain["corners"] - truth, axis=1)
+    assert np.nanmedian(e0) > np.median(e[det["valid"]])
+
+
+def test_gate_cut_by_the_border_marks_its_corners(world):
+    """One gate alone (with others touching it in the image a walk can end on their frame;
+    that is the gate-prior's to catch)."""
+    import dataclasses
+
+    cam, track, _r, crop = world
+    gate = track.gates[0]
+    alone = dataclasses.replace(track, gates=(gate,))
+    r = Renderer(cam, build_scene(alone, environment("washington_hall"), seed=1, pillars=0))
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    rng = np.random.default_rng(0)
+    hit = 0
+    for side in np.linspace(-3.0, 3.0, 13):
+        pos = gate.center_ned_m - 3.0 * n + side * lateral
+        cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
+        from racer.geometry import matrix_from_euler
+
+        rot_b = matrix_from_euler(0.0, math.radians(-15), gate.yaw_rad - cam_yaw + rng.normal(0, 0.3))
+        rot_c, pos_c = cam.world_from_camera(rot_b, pos)
+        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+        truth = crop.to_mask(frame.silhouette_px[0])
+        outside = (truth < -5).any(axis=1) | (truth >= MASK_PX + 5).any(axis=1)  # clearly out
+        if not (outside[:4].any() and (~outside[:4]).any()):
+            continue
+        det = snake_gate(mask_360(frame), roll_rad=camera_roll_in_image(rot_c))
+        if not det["found"]:
+            continue
+        hit += 1
+        # corners outside the crop are never reported valid
+        assert not (det["valid"][:4] & outside[:4]).any()
+    assert hit >= 2
+
+
+def test_bindings_take_any_layout_and_fail_cleanly():
+    m = np.zeros((200, 300), np.uint8)
+    cv2.rectangle(m, (50, 40), (250, 180), 255, -1)
+    cv2.rectangle(m, (80, 70), (220, 150), 0, -1)
+    base = snake_gate(m)
+    assert base["found"] and base["valid"].all()
+    assert np.allclose(base["corners"][0], [50, 40], atol=1.0) and np.allclose(base["corners"][6], [220, 150], atol=1.0)
+    prob = snake_gate(m.astype(np.float32) / 255.0)
+    assert np.allclose(prob["corners"], base["corners"])
+    wide = np.zeros((200, 600), np.uint8)
+    wide[:, ::2] = m
+    strided = snake_gate(wide[:, ::2])
+    assert np.allclose(strided["corners"], base["corners"])
+    for bad in (np.zeros((0, 0), np.uint8), np.full((50, 50), 255, np.uint8), np.zeros((1, 1), np.uint8), np.full((1, 1), 255, np.uint8)):
+        out = snake_gate(bad)
+        assert out["corners"].shape == (8, 2)
+    with pytest.raises(ParameterError, match="uint8 or float32"):
+        snake_gate(np.zeros((4, 4, 3), np.uint8))
+    assert issubclass(ParameterError, RacerError) and issubclass(GeometryError, RacerError)
+
+
+def test_snake_gate_is_as_accurate_as_the_contour_baseline(world):
+    cam, track, r, crop = world
+    snake_err, contour_err = [], []
+    for _rb, _pb, rot_c, _pc, frame, gi in rendered_cases(world, 25, seed=5):
+        m = mask_360(frame)
+        truth = crop.to_mask(frame.silhouette_px[gi])
+        roll = camera_roll_in_image(rot_c)
+        det = snake_gate(m, roll_rad=roll)
+        if det["found"]:
+            snake_err.extend(np.linalg.norm(det["corners"] - truth, axis=1)[det["valid"]])
+        corners, valid = contour_corners(m, roll)
+        contour_err.extend(np.linalg.norm(corners - truth, axis=1)[valid])
+    assert np.median(snake_err) <= np.median(contour_err) + 0.5
+
+
+def test_gate_prior_accepts_rejects_corrects_and_recovers():
+    truth = np.array([[100, 100], [200, 100], [200, 200], [100, 200], [120, 120], [180, 120], [180, 180], [120, 180]], float)
+    front = np.ones(8, bool)
+    prior = GatePrior()
+    r = prior.step(0.0, truth, np.ones(8, bool), truth, front)
+    assert r.accepted.all() and not r.corrected.any()
+    bad = truth.copy()
+    bad[2] += [40, 35]  # snake-gate ran into another gate: this corner and its neighbours fail
+    r = prior.step(0.1, bad, np.ones(8, bool), truth * 1.02, front)
+    assert not r.accepted[1:4].any() and r.accepted[0] and r.accepted[4:].all()
+    flagged = np.ones(8, bool)
+    flagged[2] = False  # snake-gate flagged it (the gate is cut by the border there)
+    r = prior.step(0.2, bad, flagged, truth * 1.02 + 3.0, front)
+    assert r.accepted[[0, 1, 3]].all() and not r.accepted[2] and r.corrected[2]
+    assert np.linalg.norm(r.corners_px[2] - truth[2]) < 6.0
+    # a prior that is far off: nothing accepted, then after 2 s the detections are taken as they are
+    off = truth * 1.6
+    for k in range(25):
+        r = prior.step(0.3 + 0.1 * k, truth, np.ones(8, bool), off, front)
+    assert r.recovering and r.accepted.all() and prior.counts.recoveries == 1
+    assert prior.counts.rejected > 0 and prior.counts.corrected >= 1
+
+
+def test_pnp_by_distance_and_attitude_aided_no_worse(world):
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
+    from racer.geometry import matrix_from_euler
+
+    rng = np.random.default_rng(2)
+    b = cam.body_from_camera
+    rows = {}
+    for dist in (2.0, 5.0, 10.0):
+        aided, plain = [], []
+        for _ in range(8):
+            pos_c = gate.center_ned_m - dist * n + rng.uniform(-0.2, 0.2) * dist * lateral + np.array([0, 0, rng.uniform(-0.3, 0.3)])
+            rot_c = look_at(pos_c, gate.center_ned_m + rng.normal(0, 0.1, 3), rng.normal(0, 0.3))
+            rot_b = rot_c @ b.T
+            pos = pos_c - rot_b @ cam.camera_in_body_m
+            roll, pitch, yaw = euler_from_matrix(rot_b)
+            frame = r.render(CameraPose(rot_c, pos_c), BARE)
+            if not frame.corners_in_front[gate.index].all():
+                continue
+            # corners as snake-gate measures them on a 360 px mask (about 1 px there, 2 px here)
+            corners = frame.corners_px[gate.index] + rng.normal(0, 1.5, (8, 2))
+            est_roll, est_pitch = roll + rng.normal(0, 0.005), pitch + rng.normal(0, 0.005)  # 0.3 deg
+            m = solve(0.0, gate, cam, corners, np.ones(8, bool), est_roll, est_pitch, pos + rng.normal(0, 0.5, 3), yaw)
+            aided.append(np.linalg.norm(m.position_ned_m - pos))
+            plain.append(np.linalg.norm(m.plain_position_ned_m - pos))
+            assert abs(m.yaw_rad - yaw) < 0.1
+        assert len(aided) >= 6
+        rows[dist] = (np.median(aided), np.median(plain))
+    print("PnP position error, median m (attitude-aided, plain):", {d: tuple(round(x, 3) for x in v) for d, v in rows.items()})
+    for dist, (a, p) in rows.items():
+        assert a <= max(p, 0.01) * 1.05
+        assert a < 0.04 * dist + 0.05
+    with pytest.raises(GeometryError):
+        solve(0.0, gate, cam, np.full((8, 2), np.nan), np.ones(8, bool), 0.0, 0.0, gate.center_ned_m - 5 * n, 0.0)
+
+
+def test_prior_projection_matches_the_renderer(world):
+    cam, track, r, crop = world
+    gate = track.gates[3]
+    rot_b, pos_b = np.eye(3), gate.center_ned_m - 6.0 * gate.normal_ned
+    from racer.geometry import matrix_from_euler
+
+    cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
+    rot_b = matrix_from_euler(0.0, -0.3, gate.yaw_rad - cam_yaw)
+    rot_c, pos_c = cam.world_from_camera(rot_b, pos_b)
+    frame = r.render(CameraPose(rot_c, pos_c), BARE)
+    uv, front = project_gate(gate, cam, rot_c, pos_c)
+    assert front.all() and np.allclose(uv, frame.corners_px[gate.index])
