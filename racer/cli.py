@@ -232,3 +232,28 @@ def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_js
         click.echo(json.dumps(result.to_dict()))
         return
     click.echo(f"{result.data}: mean IoU {result.mean_iou:.3f} over {result.n_images} images ({Path(result.model).name} on {result.backend})")
+
+
+@main.group("bench")
+def bench_group() -> None:
+    """Benchmarks that print tables."""
+
+
+@bench_group.command("latency")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--frames", default=200, show_default=True, type=click.IntRange(min=1), help="Rendered frames to run.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="onnxruntime CPU threads.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: stages, rate_hz, pixels_read_pct, backend, baseline.")
+@_fails_cleanly
+def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_json: bool) -> None:
+    """Time the perception pipeline stage by stage on rendered frames."""
+    from racer.bench import latency, print_table
+
+    if not as_json:
+        click.echo(f"rendering {frames} frames ...", err=True)
+    result = latency(str(model) if model else None, frames, seed, threads)
+    if as_json:
+        click.echo(json.dumps(result))
+    else:
+        print_table(result, click.echo)
