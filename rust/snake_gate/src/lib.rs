@@ -128,15 +128,18 @@ impl<M: Mask> Sampler<'_, M> {
     /// None when outside the image.
     fn white(&mut self, u: f64, v: f64) -> Option<bool> {
         let (x, y) = self.to_image(u, v);
-        if !(x.is_finite() && y.is_finite()) {
-            return None;
-        }
-        let (xi, yi) = (x.round(), y.round());
-        if xi < 0.0 || yi < 0.0 || xi >= self.mask.width() as f64 || yi >= self.mask.height() as f64 {
+        self.white_image(x, y)
+    }
+    /// The pixel nearest to image point (x, y); None when outside (NaN included).
+    #[inline]
+    fn white_image(&mut self, x: f64, y: f64) -> Option<bool> {
+        let (xs, ys) = (x + 0.5, y + 0.5);
+        // written so that NaN fails the test
+        if !(xs >= 0.0 && ys >= 0.0 && xs < self.mask.width() as f64 && ys < self.mask.height() as f64) {
             return None;
         }
         self.reads += 1;
-        Some(self.mask.white(xi as usize, yi as usize))
+        Some(self.mask.white(xs as usize, ys as usize))
     }
     fn is(&mut self, u: f64, v: f64, want_white: bool) -> bool {
         self.white(u, v) == Some(want_white)
@@ -156,15 +159,19 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
     let mut cols = vec![0u32; n];
     let mut rows = vec![0u32; n];
     let mut any = false;
+    // walk each grid row in image coordinates by adding the turned step
+    let (step_x, step_y) = (s.cos * stride, s.sin * stride);
     for ri in 0..n {
         let v = v0 + ri as f64 * stride;
+        let (mut x, mut y) = s.to_image(u0, v);
         for ci in 0..n {
-            let u = u0 + ci as f64 * stride;
-            if s.white(u, v) == Some(true) {
+            if s.white_image(x, y) == Some(true) {
                 cols[ci] += 1;
                 rows[ri] += 1;
                 any = true;
             }
+            x += step_x;
+            y += step_y;
         }
     }
     if !any {

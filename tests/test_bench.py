@@ -1,0 +1,26 @@
+"""`racer bench latency`: the table's figures come out as one JSON object."""
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_latency_json_has_every_stage_and_the_baseline():
+    res = subprocess.run([sys.executable, "-m", "racer", "bench", "latency", "--frames", "6", "--json"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)
+    for stage in ("preprocess", "gatenet", "snake_gate", "gate_prior", "pnp", "total"):
+        s = r["stages"][stage]
+        assert s["median_ms"] >= 0 and s["p99_ms"] >= s["median_ms"] - 1e-9 and s["mean_ms"] >= 0
+    assert r["stages"]["total"]["median_ms"] >= r["stages"]["gatenet"]["median_ms"]
+    assert r["rate_hz"] > 0 and 0 < r["pixels_read_pct"] < 10
+    assert r["backend"] == "onnxruntime-cpu"
+    assert r["baseline"]["median_ms"] > 0 and "corner_error_px" in r["baseline"]
+    assert r["frames"] == 6
+
+
+def test_bench_latency_bad_model_is_one_line(tmp_path):
+    bad = tmp_path / "m.onnx"
+    bad.write_bytes(b"not onnx")
+    res = subprocess.run([sys.executable, "-m", "racer", "bench", "latency", "--model", str(bad), "--frames", "2"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and str(bad) in res.stderr and "Traceback" not in res.stderr
