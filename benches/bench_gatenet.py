@@ -12,6 +12,7 @@ weights), which needs torch. A table, not a timed test.
 from __future__ import annotations
 
 import argparse
+import gc
 import tempfile
 import time
 from pathlib import Path
@@ -60,7 +61,8 @@ def main() -> None:
         med, p99 = timed(lambda: to_network(frame, cfg.input_size_px), args.runs)
         print(f"{'pre-processing to ' + str(cfg.input_size_px) + ' px':44s} {'numpy/OpenCV':18s} {med:10.2f} {p99:8.2f}")
     with tempfile.TemporaryDirectory() as d:
-        for name, cfg in CONFIGS.items():
+        for name in ("lite", "paper"):
+            cfg = CONFIGS[name]
             path = model_for(name, Path(d))
             for backend in ("tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"):
                 try:
@@ -72,6 +74,8 @@ def main() -> None:
                 runs = args.runs if name == "lite" or backend != "onnxruntime-cpu" else max(10, args.runs // 30)
                 med, p99 = timed(lambda: rt.infer(x), runs)
                 print(f"{name + ' ' + str(cfg.input_size_px) + ' px ' + str(cfg.channels):44s} {backend:18s} {med:10.2f} {p99:8.2f}")
+                del rt  # its thread pool must not compete with the next row's
+                gc.collect()
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ environments out of training (see racer.training.dataset).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import numpy as np
@@ -75,6 +75,32 @@ ENVIRONMENTS: tuple[Environment, ...] = (
     Environment("night_expo", "test", (50, 48, 58), ((30, 30, 80), (90, 30, 30)), (35, 30, 45),
                 (12, 10, 18), (255, 240, 220), (60, 80, 255), (25, 50, 155), 0.4, (0.8, 1.5), 8, 3, True, 5.0),
 )
+
+
+def randomized(env: Environment, rng: np.random.Generator) -> Environment:
+    """A variant of `env` for one block of training samples (domain randomisation, ours): every
+    surface colour scaled per channel by up to +-35 %, the gate blue by +-20 %, the ambient light
+    by +-0.15, the clutter counts by a few. The variant keeps the name: it is that environment
+    in other light, and test environments stay apart from training ones."""
+
+    def tint(c: Rgb, amount: float) -> Rgb:
+        return tuple(int(np.clip(v * rng.uniform(1 - amount, 1 + amount), 0, 255)) for v in c)  # type: ignore[return-value]
+
+    return replace(
+        env,
+        floor=tint(env.floor, 0.35),
+        floor_patches=tuple(tint(c, 0.35) for c in env.floor_patches),
+        wall=tint(env.wall, 0.35),
+        ceiling=tint(env.ceiling, 0.35),
+        lamp=tint(env.lamp, 0.1),
+        light_strip=tint(env.light_strip, 0.35),
+        gate_blue=tint(env.gate_blue, 0.2),
+        ambient=float(np.clip(env.ambient + rng.uniform(-0.15, 0.15), 0.2, 0.95)),
+        banners=int(max(0, env.banners + rng.integers(-2, 4))),
+        distractors=int(max(1, env.distractors + rng.integers(-1, 3))),
+        crowd=bool(env.crowd if rng.random() < 0.7 else not env.crowd),
+        lamp_rows=int(rng.integers(2, 5)),
+    )
 
 
 def environment(name: str) -> Environment:

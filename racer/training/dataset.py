@@ -1,6 +1,6 @@
 """Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S]`.
 
-Layout on disk (format 1):
+Layout on disk (format 2; 1 had no colour randomisation):
 
     OUT/dataset.json                 what was asked (n, seed, calibration) and the splits
     OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95)
@@ -37,10 +37,10 @@ from racer.camera import CameraSet, FisheyeCamera, load_camera_set
 from racer.errors import RacerError
 from racer.geometry import matrix_from_euler
 from racer.sim.render import CameraPose, Effects, Renderer
-from racer.sim.scenery import Environment, build_scene, environments
+from racer.sim.scenery import Environment, build_scene, environments, randomized
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 1
+FORMAT = 2
 SPLITS = ("train", "val", "test")
 BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 
@@ -98,7 +98,8 @@ def sample_pose(rng: np.random.Generator, track: Track, camera: FisheyeCamera, h
     return rot, pos, vel, rates, gi
 
 
-def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict, block_size: int = BLOCK) -> Sample:
+def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict, block_size: int = BLOCK,
+                  randomize: bool = True) -> Sample:
     """Sample `index` of the data set with this seed: the same inputs give the same pixels."""
     split = split_of(index, block_size)
     block = index // block_size
@@ -107,6 +108,8 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     env: Environment = envs[int(brng.integers(len(envs)))]
     track = tracks[int(brng.integers(len(tracks)))]
     camera = cameras.cameras[int(brng.integers(len(cameras.cameras)))]
+    if split == "train" and randomize:
+        env = randomized(env, brng)
     key = (block, env.name, track.name, camera.name)
     if cache.get("key") != key:
         scene = build_scene(track, env, seed=int(brng.integers(1 << 31)))

@@ -39,8 +39,23 @@ class ExportResult:
     input_size_px: int
 
 
+def flush_denormals(model: torch.nn.Module) -> int:
+    """Sets weights below float32's smallest normal number to zero; returns how many. Weight
+    decay leaves thousands of them, and CPUs compute with denormals many times slower (the
+    shipped lite model ran 28 ms instead of 4 on onnxruntime before this)."""
+    tiny = torch.finfo(torch.float32).tiny
+    n = 0
+    with torch.no_grad():
+        for p in model.parameters():
+            small = (p.abs() < tiny) & (p != 0)
+            n += int(small.sum())
+            p[small] = 0.0
+    return n
+
+
 def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = None, seed: int = 0) -> ExportResult:
     model = model.eval().to(memory_format=torch.contiguous_format)
+    flush_denormals(model)
     size = model.config.input_size_px
     example = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(seed))
     onnx_path = Path(onnx_path)

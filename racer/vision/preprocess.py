@@ -18,6 +18,10 @@ def centre_crop_square(image: np.ndarray) -> np.ndarray:
 def to_network(image_rgb: np.ndarray, size_px: int) -> np.ndarray:
     """uint8 RGB frame (H, W, 3) to the network input (1, 3, size, size) float32 in [0, 1]."""
     crop = centre_crop_square(image_rgb)
+    # Area averaging by whole factors of two first (fast), then to the size (4.5x in one
+    # INTER_AREA step takes three times as long).
+    while crop.shape[0] >= 2 * size_px and crop.shape[0] % 2 == 0:
+        crop = cv2.resize(crop, (crop.shape[1] // 2, crop.shape[0] // 2), interpolation=cv2.INTER_AREA)
     small = cv2.resize(crop, (size_px, size_px), interpolation=cv2.INTER_AREA)
     return np.ascontiguousarray(small.transpose(2, 0, 1)[None], dtype=np.float32) * np.float32(1.0 / 255.0)
 

@@ -80,6 +80,8 @@ class _OrtBackend:
         so.inter_op_num_threads = 1
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         so.log_severity_level = 3
+        # Denormal activations make a CPU many times slower and change nothing a mask needs.
+        so.add_session_config_entry("session.set_denormal_as_zero", "1")
         self.session = ort.InferenceSession(data, so, providers=providers)
         if self.session.get_providers()[0] != providers[0]:
             raise BackendUnavailable(f"onnxruntime did not start {providers[0]}")
