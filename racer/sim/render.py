@@ -20,7 +20,9 @@ the exposure (a line kernel), vignetting and sensor noise (pre-drawn noise, shif
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -60,10 +62,16 @@ class Frame:
     image: np.ndarray  # (H, W, 3) uint8 RGB
     gate_ids: np.ndarray  # (H, W) uint8: 0 none, k + 1 gate k, 255 other solid
     corners_px: np.ndarray  # (G, 8, 2): outer TL TR BR BL, inner TL TR BR BL, approach face
-    silhouette_px: np.ndarray  # (G, 8, 2): the same corners of the frame as the mask shows it
     corners_visible: np.ndarray  # (G, 8) bool: in front, inside the image and not hidden
     corners_in_front: np.ndarray  # (G, 8) bool
     blur_px: float
+    _silhouette: Callable[[], np.ndarray] = field(repr=False, compare=False, default=lambda: np.zeros((0, 8, 2)))
+
+    @cached_property
+    def silhouette_px(self) -> np.ndarray:
+        """(G, 8, 2): the same corners of the frame as the mask shows it (computed on first use:
+        data sets need it, flying does not)."""
+        return self._silhouette()
 
     @property
     def mask(self) -> np.ndarray:
@@ -248,8 +256,7 @@ class Renderer:
             r = int(self._rng.integers(0, self._noise_rows - h))
             cv2.add(image, self._noise_pos[r : r + h], dst=image)
             cv2.subtract(image, self._noise_neg[r : r + h], dst=image)
-        silhouette = self._silhouette(rot, pos, corners_px, in_front)
-        return Frame(image, ids, corners_px, silhouette, visible, in_front, blur_px)
+        return Frame(image, ids, corners_px, visible, in_front, blur_px, lambda: self._silhouette(rot, pos, corners_px, in_front))
 
     def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels of every gate's 8 corners; a corner is visible when it is in front, inside

@@ -83,26 +83,32 @@ class GatePrior:
     _recovering: bool = False
 
     def _check(self, det: np.ndarray, valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> np.ndarray:
-        """Corners whose sides and angle agree with the prior's within the tolerance."""
-        accepted = np.zeros(8, dtype=bool)
-        for sl in CONTOURS:
-            q, p = det[sl], prior_px[sl]
-            if not np.isfinite(p).all() or not prior_in_front[sl].all():
-                continue
-            q = np.where(np.isfinite(q), q, p)  # unreadable corners are flagged invalid anyway
-            a, b, ang = _sides_and_angles(q)
-            pa, pb, pang = _sides_and_angles(p)
-            v = valid[sl]
-            prev_ok, next_ok = np.roll(v, 1), np.roll(v, -1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                side_a = np.abs(a / pa - 1) <= self.tolerance
-                side_b = np.abs(b / pb - 1) <= self.tolerance
-                angle = np.abs(ang / pang - 1) <= self.tolerance
-            # Ours: a side to a corner snake-gate itself flagged (cut by the border, say) says
-            # nothing about this corner, so it is not judged; nor is the angle then.
-            ok = (side_a | ~prev_ok) & (side_b | ~next_ok) & (angle | ~(prev_ok & next_ok)) & (prev_ok | next_ok)
-            accepted[sl] = ok & v
-        return accepted
+        """Corners whose sides and angle agree with the prior's within the tolerance; both
+        contours at once, (2, 4) arrays, a few dozen microseconds."""
+        q = np.where(np.isfinite(det), det, prior_px).reshape(2, 4, 2)  # unreadable corners are flagged anyway
+        p = prior_px.reshape(2, 4, 2)
+        v = valid.reshape(2, 4)
+        usable = prior_in_front.reshape(2, 4).all(axis=1) & np.isfinite(p).all(axis=(1, 2))
+
+        def geometry(quad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            prev = np.roll(quad, 1, axis=1) - quad
+            nxt = np.roll(quad, -1, axis=1) - quad
+            a = np.sqrt((prev * prev).sum(axis=2))
+            b = np.sqrt((nxt * nxt).sum(axis=2))
+            cosang = (prev * nxt).sum(axis=2) / np.maximum(a * b, 1e-9)
+            return a, b, np.arccos(np.clip(cosang, -1.0, 1.0))
+
+        a, b, ang = geometry(q)
+        pa, pb, pang = geometry(p)
+        tol = self.tolerance
+        side_a = np.abs(a - pa) <= tol * pa
+        side_b = np.abs(b - pb) <= tol * pb
+        angle = np.abs(ang - pang) <= tol * pang
+        prev_ok, next_ok = np.roll(v, 1, axis=1), np.roll(v, -1, axis=1)
+        # Ours: a side to a corner snake-gate itself flagged (cut by the border, say) says
+        # nothing about this corner, so it is not judged; nor is the angle then.
+        ok = (side_a | ~prev_ok) & (side_b | ~next_ok) & (angle | ~(prev_ok & next_ok)) & (prev_ok | next_ok)
+        return (ok & v & usable[:, None]).reshape(8)
 
     def reset(self, t_s: float) -> None:
         """A new gate: the clock for recovery starts again."""
