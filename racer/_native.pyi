@@ -60,3 +60,23 @@ def refine_position_yaw(
     max_iter: int = 30,
 ) -> tuple[list[float], float, float, int]:
     """Attitude-aided PnP (rust/pnp): camera position and yaw with roll and pitch held."""
+
+def judge_gate_corners(
+    detected: npt.NDArray[np.float64],
+    valid: npt.NDArray[np.bool_],
+    prior: npt.NDArray[np.float64],
+    prior_in_front: npt.NDArray[np.bool_],
+    tolerance: float = 0.25,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """Gate-prior judgement (rust/gate_prior): (corners, checked, accepted, corrected)."""
+
+def project_fisheye(
+    points_camera: npt.NDArray[np.float64],
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: tuple[float, float, float, float],
+    min_z: float = 0.05,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Fisheye projection of a few camera-frame points (rust/gate_prior): (pixels, in_front)."""

@@ -4,6 +4,7 @@ use pyo3::prelude::*;
 
 mod errors;
 mod pnp;
+mod prior;
 mod raster;
 mod sim;
 mod snake;
@@ -16,5 +17,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
     m.add_function(wrap_pyfunction!(pnp::refine_position_yaw, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::judge_gate_corners, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;
     Ok(())
 }

@@ -141,9 +141,6 @@ impl<M: Mask> Sampler<'_, M> {
         self.reads += 1;
         Some(self.mask.white(xs as usize, ys as usize))
     }
-    fn is(&mut self, u: f64, v: f64, want_white: bool) -> bool {
-        self.white(u, v) == Some(want_white)
-    }
 }
 
 /// Peak of the sparse row and column histograms, or None for an empty mask. The grid lies in

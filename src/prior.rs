@@ -1,0 +1,86 @@
+//! Bindings of the gate_prior crate.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use crate::errors::NativeError;
+
+type Judged<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
+
+fn pts8(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; 2]; 8], NativeError> {
+    let v = a.as_array();
+    if v.shape() != [8, 2] {
+        return Err(NativeError::Value(format!("{what} must be (8, 2) float64, got {:?}", v.shape())));
+    }
+    Ok(std::array::from_fn(|k| [v[[k, 0]], v[[k, 1]]]))
+}
+
+fn flags8(a: &PyReadonlyArray1<'_, bool>, what: &str) -> Result<[bool; 8], NativeError> {
+    let v = a.as_array();
+    if v.len() != 8 {
+        return Err(NativeError::Value(format!("{what} must have 8 flags, got {}", v.len())));
+    }
+    Ok(std::array::from_fn(|i| v[i]))
+}
+
+/// judge_gate_corners(detected, valid, prior, prior_in_front, tolerance=0.25)
+///
+/// The gate-prior's judgement (rust/gate_prior): `detected` (8, 2) pixels with `valid` (8,)
+/// against the projected `prior` (8, 2) with `prior_in_front` (8,). Returns (corners (8, 2),
+/// with rejected ones corrected where a contour keeps two accepted; checked (8,): agreed with
+/// the prior; accepted (8,) = checked; corrected (8,)).
+#[pyfunction]
+#[pyo3(signature = (detected, valid, prior, prior_in_front, tolerance=0.25))]
+pub fn judge_gate_corners<'py>(
+    py: Python<'py>,
+    detected: PyReadonlyArray2<'py, f64>,
+    valid: PyReadonlyArray1<'py, bool>,
+    prior: PyReadonlyArray2<'py, f64>,
+    prior_in_front: PyReadonlyArray1<'py, bool>,
+    tolerance: f64,
+) -> Result<Judged<'py>, NativeError> {
+    let det = pts8(&detected, "detected")?;
+    let valid = flags8(&valid, "valid")?;
+    let prior = pts8(&prior, "prior")?;
+    let front = flags8(&prior_in_front, "prior_in_front")?;
+    let usable = [front[..4].iter().all(|&f| f), front[4..].iter().all(|&f| f)];
+    let j = ::gate_prior::judge(&det, &valid, &prior, usable, tolerance);
+    let corners = Array2::from_shape_fn((8, 2), |(i, k)| j.corners[i][k]).into_pyarray(py);
+    Ok((corners, j.accepted.to_vec().into_pyarray(py), j.accepted.to_vec().into_pyarray(py), j.corrected.to_vec().into_pyarray(py)))
+}
+
+/// project_fisheye(points_camera, fx, fy, cx, cy, k, min_z=0.05)
+///
+/// Kannala-Brandt (OpenCV fisheye) projection of camera-frame points (N, 3) to pixels (N, 2)
+/// (NaN where not in front) and the in-front flags (N,). For the few points of one gate; the
+/// vectorised numpy projection in racer.camera serves large batches.
+#[pyfunction]
+#[pyo3(signature = (points_camera, fx, fy, cx, cy, k, min_z=0.05))]
+#[allow(clippy::too_many_arguments)]
+pub fn project_fisheye<'py>(
+    py: Python<'py>,
+    points_camera: PyReadonlyArray2<'py, f64>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+    min_z: f64,
+) -> Result<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>), NativeError> {
+    let p = points_camera.as_array();
+    if p.ncols() != 3 {
+        return Err(NativeError::Value(format!("points_camera must be (N, 3) float64, got {:?}", p.shape())));
+    }
+    let n = p.nrows();
+    let mut uv = Array2::from_elem((n, 2), f64::NAN);
+    let mut front = vec![false; n];
+    for i in 0..n {
+        if let Some(q) = ::gate_prior::project_fisheye([p[[i, 0]], p[[i, 1]], p[[i, 2]]], fx, fy, cx, cy, k, min_z) {
+            uv[[i, 0]] = q[0];
+            uv[[i, 1]] = q[1];
+            front[i] = true;
+        }
+    }
+    Ok((uv.into_pyarray(py), front.into_pyarray(py)))
+}
