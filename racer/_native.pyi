@@ -79,4 +79,14 @@ def project_fisheye(
     k: tuple[float, float, float, float],
     min_z: float = 0.05,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-    """Fisheye projection of a few camera-frame points (rust/gate_prior): (pixels, in_front)."""
+    """Fisheye projection of a few camera-frame points (rust/fisheye): (pixels, in_front)."""
+
+def normalize_fisheye(
+    pixels: npt.NDArray[np.float64],
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: tuple[float, float, float, float],
+) -> npt.NDArray[np.float64]:
+    """Undistorted normalised image points of a few pixels (rust/fisheye)."""

@@ -19,5 +19,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pnp::refine_position_yaw, m)?)?;
     m.add_function(wrap_pyfunction!(prior::judge_gate_corners, m)?)?;
     m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::normalize_fisheye, m)?)?;
     Ok(())
 }

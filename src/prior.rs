@@ -53,8 +53,8 @@ pub fn judge_gate_corners<'py>(
 /// project_fisheye(points_camera, fx, fy, cx, cy, k, min_z=0.05)
 ///
 /// Kannala-Brandt (OpenCV fisheye) projection of camera-frame points (N, 3) to pixels (N, 2)
-/// (NaN where not in front) and the in-front flags (N,). For the few points of one gate; the
-/// vectorised numpy projection in racer.camera serves large batches.
+/// (NaN where not in front) and the in-front flags (N,), rust/fisheye. For the few points of
+/// one gate; the vectorised numpy projection in racer.camera serves large batches.
 #[pyfunction]
 #[pyo3(signature = (points_camera, fx, fy, cx, cy, k, min_z=0.05))]
 #[allow(clippy::too_many_arguments)]
@@ -73,14 +73,45 @@ pub fn project_fisheye<'py>(
         return Err(NativeError::Value(format!("points_camera must be (N, 3) float64, got {:?}", p.shape())));
     }
     let n = p.nrows();
+    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
     let mut uv = Array2::from_elem((n, 2), f64::NAN);
     let mut front = vec![false; n];
     for i in 0..n {
-        if let Some(q) = ::gate_prior::project_fisheye([p[[i, 0]], p[[i, 1]], p[[i, 2]]], fx, fy, cx, cy, k, min_z) {
+        if let Some(q) = cam.project([p[[i, 0]], p[[i, 1]], p[[i, 2]]], min_z) {
             uv[[i, 0]] = q[0];
             uv[[i, 1]] = q[1];
             front[i] = true;
         }
     }
     Ok((uv.into_pyarray(py), front.into_pyarray(py)))
+}
+
+/// normalize_fisheye(pixels, fx, fy, cx, cy, k)
+///
+/// Undistorted normalised image points (x/z, y/z) (N, 2) of pixels (N, 2), NaN where a pixel
+/// has none (rust/fisheye).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn normalize_fisheye<'py>(
+    py: Python<'py>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
+    let p = pixels.as_array();
+    if p.ncols() != 2 {
+        return Err(NativeError::Value(format!("pixels must be (N, 2) float64, got {:?}", p.shape())));
+    }
+    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let mut out = Array2::from_elem((p.nrows(), 2), f64::NAN);
+    for i in 0..p.nrows() {
+        if let Some(q) = cam.normalized([p[[i, 0]], p[[i, 1]]]) {
+            out[[i, 0]] = q[0];
+            out[[i, 1]] = q[1];
+        }
+    }
+    Ok(out.into_pyarray(py))
 }

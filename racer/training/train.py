@@ -141,6 +141,9 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     if opts.config not in CONFIGS:
         raise TrainError(f"unknown config {opts.config!r} (have: {', '.join(CONFIGS)})")
     torch.set_num_threads(opts.threads)
+    # Weight decay drives weights into float32 denormals, which the CPU computes many times
+    # slower (our first 12-epoch run slowed from 80 s to 300 s an epoch); flush them to zero.
+    torch.set_flush_denormal(True)
     torch.manual_seed(opts.seed)
     config = CONFIGS[opts.config]
     size = config.input_size_px

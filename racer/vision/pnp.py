@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from racer._native import refine_position_yaw
+from racer._native import normalize_fisheye, refine_position_yaw
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import euler_from_matrix, rot_x, rot_y, rot_z, wrap_angle
@@ -51,9 +51,8 @@ class GateMeasurement:
 
 
 def normalized_points(camera: FisheyeCamera, corners_px: np.ndarray) -> np.ndarray:
-    """Undistorted normalised image points (x/z, y/z) of pixels (N, 2)."""
-    rays = camera.unproject(corners_px)
-    return rays[:, :2] / np.maximum(rays[:, 2:3], 1e-9)
+    """Undistorted normalised image points (x/z, y/z) of pixels (N, 2); NaN where none."""
+    return normalize_fisheye(np.ascontiguousarray(corners_px, dtype=float), camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k)
 
 
 def plain_pnp(gate: Gate, normalized: np.ndarray, use: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

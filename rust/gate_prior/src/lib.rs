@@ -120,20 +120,6 @@ pub fn judge(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [b
     Judgement { corners, accepted, corrected }
 }
 
-/// Kannala-Brandt (OpenCV fisheye) projection of a camera-frame point; None when behind the
-/// camera (z <= min_z) or not finite.
-pub fn project_fisheye(p: [f64; 3], fx: f64, fy: f64, cx: f64, cy: f64, k: [f64; 4], min_z: f64) -> Option<Pt> {
-    if !(p[0].is_finite() && p[1].is_finite() && p[2].is_finite()) || p[2] <= min_z {
-        return None;
-    }
-    let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
-    let theta = r.atan2(p[2]);
-    let t2 = theta * theta;
-    let theta_d = theta * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))));
-    let s = if r > 1e-12 { theta_d / r } else { 1.0 / p[2] };
-    Some([fx * p[0] * s + cx, fy * p[1] * s + cy])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,7 +165,5 @@ mod tests {
         let mut prior = quad();
         prior[5] = [f64::INFINITY, 0.0];
         let _ = judge(&det, &[true; 8], &prior, [true, true], 0.25);
-        assert!(project_fisheye([0.0, 0.0, -1.0], 500.0, 500.0, 0.0, 0.0, [0.0; 4], 0.05).is_none());
-        assert_eq!(project_fisheye([0.0, 0.0, 2.0], 500.0, 500.0, 10.0, 20.0, [0.0; 4], 0.05), Some([10.0, 20.0]));
     }
 }
