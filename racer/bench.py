@@ -94,6 +94,7 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
     reads = []
     snake_err, contour_err, contour_ms = [], [], []
     measured = 0
+    reasons: dict[str, int] = {}
     for case in cases[: min(10, len(cases))]:  # warm-up
         pipeline.process(case.frame_rgb, 0.0, track.gates[case.gate_index], case.attitude_rad, case.predicted_ned_m)
     for k, case in enumerate(cases):
@@ -104,6 +105,7 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
             timings[s].append(res.timings_ms[s])
         reads.append(100.0 * res.pixels_read / res.mask_pixels)
         measured += res.measurement is not None
+        reasons[res.reason.split(":")[0]] = reasons.get(res.reason.split(":")[0], 0) + 1
         # corner accuracy of snake-gate and of the contour baseline on the same GateNet mask
         mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
         roll = camera_roll_in_image(case.world_from_camera)
@@ -125,6 +127,7 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
         "rate_hz": 1000.0 / total["mean_ms"],
         "pixels_read_pct": float(np.median(reads)),
         "measurements": measured,
+        "reasons": reasons,
         "snake_gate_corner_error_px": {"median": float(np.median(snake_err)) if snake_err else None, "n": len(snake_err)},
         "baseline": {
             "name": "OpenCV findContours + approxPolyDP",
@@ -147,6 +150,7 @@ def print_table(r: dict, echo=print) -> None:  # noqa: ANN001
             note += f" (+{r['paper_ms']['derotation']:.2f} de-rotation)"
         echo(f"{s:12s} {st['median_ms']:10.3f} {st['p99_ms']:8.3f} {st['mean_ms']:8.3f} {note:>15s}")
     echo(f"pipeline rate {r['rate_hz']:.0f} Hz; snake-gate read {r['pixels_read_pct']:.2f} % of the mask's pixels; {r['measurements']} of {r['frames']} frames gave a measurement")
+    echo("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(r["reasons"].items(), key=lambda kv: -kv[1])))
     b = r["baseline"]
     se, be = r["snake_gate_corner_error_px"], b["corner_error_px"]
     fmt = lambda e: "-" if e["median"] is None else f"{e['median']:.2f} px (n={e['n']})"  # noqa: E731
