@@ -8,6 +8,7 @@ TRUTH_COLUMNS: int
 class RacerError(Exception): ...
 class ParameterError(RacerError): ...
 class GeometryError(RacerError): ...
+class EstimationError(RacerError): ...
 
 class QuadSimulator:
     """The simulated Racer AI on a lockstep clock (rust/quadsim)."""
@@ -90,3 +91,8 @@ def normalize_fisheye(
     k: tuple[float, float, float, float],
 ) -> npt.NDArray[np.float64]:
     """Undistorted normalised image points of a few pixels (rust/fisheye)."""
+
+def mhe_fit(t_s: npt.NDArray[np.float64], value: npt.NDArray[np.float64], t_ref_s: float, *, iterations: int = 200,
+            hypothesis_samples: int = 2, subset_fraction: float = 0.8, ridge_offset: float = 0.1, ridge_velocity: float = 10.0,
+            inlier_threshold: float = 0.5, min_samples: int = 5, seed: int = 0) -> dict:
+    """RANSAC moving-horizon fit of one axis (rust/mhe): value ~ offset + velocity (t - t_ref)."""

@@ -37,12 +37,17 @@ def main() -> None:
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of sensor noise, gusts and the podium placement.")
 @click.option("--tuning", default="s5", show_default=True, help="Controller tuning: s1 … s5 (the paper's S.1–S.5) or a YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
-@click.option("--state", "state_source", type=click.Choice(["truth"]), default="truth", show_default=True, help="State the controller flies on (vision-based estimation comes later).")
+@click.option("--state", "state_source", type=click.Choice(["vision", "truth"]), default="vision", show_default=True, help="State the controller flies on: the onboard estimator with the camera pipeline, or ground truth.")
+@click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters: shipped name or YAML path (see `racer fit-drag`).")
+@click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--vision-latency", default="0.020", show_default=True, help="Seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MCAP log to write (default: racer-logs/<track>-seed<N>-<time>.mcap). Never overwritten.")
 @click.option("--no-log", is_flag=True, help="Fly without writing a log.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")
 @_fails_cleanly
-def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, log_path: Path | None, no_log: bool, as_json: bool) -> None:
+def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, environment_name: str | None, model: str | None,
+        vision_latency: str, log_path: Path | None, no_log: bool, as_json: bool) -> None:
     """Fly a track in the embedded simulator and print the result."""
     from racer.control.tuning import load_tuning
     from racer.flight.lockstep import fly_lockstep
@@ -51,6 +56,7 @@ def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, log
     from racer.track import load_track
 
     trk, veh, tun = load_track(track), load_vehicle(vehicle), load_tuning(tuning)
+    onboard = _onboard(trk, seed, estimator, environment_name, model, vision_latency) if state_source == "vision" else None
     recorder = None
     if not no_log:
         if log_path is None:
@@ -67,7 +73,7 @@ def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, log
 
     click.echo(f"flying {trk.name} ({len(trk.gates)} gates, {trk.length_m:.0f} m) with {tun.name}, seed {seed}, state from {state_source}", err=True)
     try:
-        result = fly_lockstep(trk, veh, tun, seed, recorder=recorder, progress=progress)
+        result = fly_lockstep(trk, veh, tun, seed, recorder=recorder, progress=progress, onboard=onboard)
     except BaseException:
         if recorder is not None:
             recorder.close(None)  # keep what was recorded up to the failure
@@ -86,8 +92,119 @@ def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, log
     click.echo(f"lap time:     {lap}")
     click.echo(f"mean speed:   {summary['mean_speed_mps']:.2f} m/s   top {summary['top_speed_mps']:.2f} m/s")
     click.echo(f"camera:       {summary['active_camera']}-centre")
+    if summary["state_source"] == "vision":
+        errs = summary["estimate_error_at_gates_m"]
+        med = summary["estimate_error_at_gates_median_m"]
+        click.echo(f"estimate:     position error at the gates median {med:.2f} m ({', '.join(f'{e:.2f}' for e in errs)})" if errs else "estimate:     no gate passed")
+        v = summary["vision"]
+        click.echo(f"vision:       {v['frames_taken']} frames processed, {v['measurements']} gave a fix, {v['fixes_buffered']} into the MHE; pipeline {v['compute_median_ms']:.1f} ms median")
     click.echo(f"simulated:    {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall")
     click.echo(f"log:          {summary['log'] or '(none)'}")
+
+
+def _onboard(trk, seed: int, estimator: str, environment_name: str | None, model: str | None, vision_latency: str):  # noqa: ANN001, ANN202
+    """The factory of the drone's own estimation for fly_lockstep."""
+    from racer.camera import load_camera_set
+    from racer.errors import ConfigError
+    from racer.estimation.params import EstimatorParams
+    from racer.flight.onboard import OnboardEstimation
+    from racer.sim.scenery import ENVIRONMENTS, environment
+    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+    if vision_latency == "measured":
+        latency = None
+    else:
+        try:
+            latency = float(vision_latency)
+        except ValueError:
+            latency = -1.0
+        if not 0.0 <= latency <= 1.0:
+            raise ConfigError("--vision-latency", "", f"expected seconds in [0, 1] or 'measured', got {vision_latency!r}")
+    names = [e.name for e in ENVIRONMENTS]
+    if environment_name is None:
+        environment_name = next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
+    if environment_name not in names:
+        raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {environment_name!r}")
+    params = EstimatorParams.load(estimator)
+    cams = load_camera_set()
+    runtime = GateNetRuntime(model or DEFAULT_MODEL, threads=2)
+    env = environment(environment_name)
+    return lambda drone, controller: OnboardEstimation(trk, cams, controller.active_camera, env, seed, params, runtime, latency)
+
+
+@main.command("fit-drag")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--objective", type=click.Choice(["gates", "truth"]), default="gates", show_default=True, help="Match the integrated path to the gate positions at each passage (as the paper did), or to ground truth over 1.8 s windows.")
+@click.option("--track", default=None, help="Track of the logs, when they do not name a shipped one.")
+@click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters to start from (shipped name or YAML path).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the estimator parameters with the fitted drag here (never overwritten).")
+@click.option("--json", "as_json", is_flag=True, help="Print the fit as one JSON object.")
+@_fails_cleanly
+def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, estimator: str, out: Path | None, as_json: bool) -> None:
+    """Fit the linear drag d_x, d_y of the odometry from flight logs."""
+    import yaml
+
+    from racer.errors import ConfigError
+    from racer.estimation.analysis import fit_drag, read_flight
+    from racer.estimation.params import EstimatorParams
+    from racer.track import load_track
+
+    params = EstimatorParams.load(estimator)
+    flights = [read_flight(p) for p in logs]
+    tracks = {}
+    for f in flights:
+        name = track or f.track_name
+        if name is not None and name not in tracks:
+            tracks[name] = load_track(name)
+        if track:
+            f.track_name = track
+    fit = fit_drag(flights, params, tracks, objective)
+    result = fit.to_dict() | {"logs": [str(p) for p in logs]}
+    if out is not None:
+        if out.exists():
+            raise ConfigError(str(out), "", "exists; choose a new file (fit-drag never overwrites)")
+        new = params.model_copy(update={"odometry": params.odometry.model_copy(update={"drag_x_per_s": round(fit.drag_x_per_s, 4), "drag_y_per_s": round(fit.drag_y_per_s, 4)})})
+        body = new.model_dump(mode="json")
+        out.write_text(f"# racer fit-drag ({objective}) on {len(logs)} log(s): {', '.join(p.name for p in logs)}\n" + yaml.safe_dump(body, sort_keys=False))
+        result["out"] = str(out)
+    if as_json:
+        click.echo(json.dumps(result))
+        return
+    click.echo(f"d_x = {fit.drag_x_per_s:.3f} 1/s, d_y = {fit.drag_y_per_s:.3f} 1/s  (objective {objective}, rms error {fit.rms_error_m:.2f} m over {fit.samples} passages)")
+    if out is not None:
+        click.echo(f"wrote {out}")
+
+
+@main.command("odometry")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters (drag, alpha): shipped name or YAML path.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the comparison as a PNG here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the comparison as one JSON object.")
+@_fails_cleanly
+def odometry_cmd(logs: tuple[Path, ...], estimator: str, plot: Path | None, as_json: bool) -> None:
+    """Compare inertial, flat-body and alpha odometry on flight logs (the paper's Fig. 3)."""
+    from racer.estimation.analysis import compare_odometry, plot_odometry, read_flight
+    from racer.estimation.params import EstimatorParams
+
+    report = compare_odometry([read_flight(p) for p in logs], EstimatorParams.load(estimator))
+    if plot is not None:
+        plot_odometry(report, plot)
+        report["plot"] = str(plot)
+    if as_json:
+        click.echo(json.dumps(report))
+        return
+    click.echo(f"odometry on {report['flights']} flight(s): d_x {report['drag_x_per_s']:.3f}, d_y {report['drag_y_per_s']:.3f} 1/s, alpha {report['alpha']:.2f}")
+    click.echo(f"{'model':10s} {'after ' + str(report['window_s']) + ' s (m)':>22s} {'podium to gate (m)':>22s}")
+    click.echo(f"{'':10s} {'mean':>8s} {'median':>7s} {'max':>6s} {'mean':>8s} {'median':>7s} {'max':>6s}")
+    for m in ("inertial", "flat_body", "alpha"):
+        w, a = report["window_error"][m], report["accumulated_error"][m]
+        f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+        click.echo(f"{m:10s} {f(w['mean_m']):>8s} {f(w['median_m']):>7s} {f(w['max_m']):>6s} {f(a['mean_m']):>8s} {f(a['median_m']):>7s} {f(a['max_m']):>6s}")
+    lo, la = report["alpha_longitudinal"], report["alpha_lateral"]
+    if lo["n"]:
+        click.echo(f"alpha after {report['window_s']} s: longitudinal {lo['mean_m']:.2f} m, lateral {la['mean_m']:.2f} m (mean of {lo['n']} windows)")
+    if plot is not None:
+        click.echo(f"plot: {plot}")
 
 
 @main.command()

@@ -3,9 +3,9 @@ that errors raised in Rust and in Python share one base."""
 
 from __future__ import annotations
 
-from racer._native import GeometryError, ParameterError, RacerError
+from racer._native import EstimationError, GeometryError, ParameterError, RacerError
 
-__all__ = ["RacerError", "ParameterError", "GeometryError", "ConfigError", "LogError"]
+__all__ = ["RacerError", "ParameterError", "GeometryError", "EstimationError", "ConfigError", "LogError"]
 
 
 class ConfigError(RacerError):

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 create_exception!(_native, RacerError, PyException, "Base class of every racer error.");
 create_exception!(_native, ParameterError, RacerError, "A parameter is missing or out of range.");
 create_exception!(_native, GeometryError, RacerError, "A geometric solve (PnP) has no answer for this input.");
+create_exception!(_native, EstimationError, RacerError, "The state estimator cannot fit its buffers (too few usable samples).");
 
 /// Errors of the crates under rust/, wrapped so that the conversion lives here only.
 pub enum NativeError {
@@ -15,6 +16,7 @@ pub enum NativeError {
     Missing { field: String },
     Raster(raster::RasterError),
     Pnp(pnp::PnpError),
+    Mhe(mhe::MheError),
     Value(String),
 }
 
@@ -33,6 +35,8 @@ impl From<NativeError> for PyErr {
             }
             NativeError::Raster(r) => ParameterError::new_err(r.to_string()),
             NativeError::Pnp(e) => GeometryError::new_err(e.to_string()),
+            NativeError::Mhe(e @ mhe::MheError::TooFewSamples { .. }) => EstimationError::new_err(e.to_string()),
+            NativeError::Mhe(e) => ParameterError::new_err(e.to_string()),
             NativeError::Value(msg) => ParameterError::new_err(msg),
         }
     }
@@ -43,5 +47,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RacerError", py.get_type::<RacerError>())?;
     m.add("ParameterError", py.get_type::<ParameterError>())?;
     m.add("GeometryError", py.get_type::<GeometryError>())?;
+    m.add("EstimationError", py.get_type::<EstimationError>())?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 use pyo3::prelude::*;
 
 mod errors;
+mod mhe;
 mod pnp;
 mod prior;
 mod raster;
@@ -20,5 +21,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(prior::judge_gate_corners, m)?)?;
     m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(prior::normalize_fisheye, m)?)?;
+    m.add_function(wrap_pyfunction!(mhe::mhe_fit, m)?)?;
     Ok(())
 }

@@ -17,13 +17,13 @@ def run(*args, cwd=None):
 
 def test_help_lists_every_command():
     out = run("--help").stdout
-    for cmd in ("fly", "tracks", "log", "dataset", "train", "export", "eval"):
+    for cmd in ("fly", "tracks", "log", "dataset", "train", "export", "eval", "fit-drag", "odometry", "bench"):
         assert cmd in out
 
 
 def test_fly_json_summary_and_log_info(tmp_path):
     log = tmp_path / "flight.mcap"
-    res = run("fly", "--track", "demo", "--seed", "2", "--log", str(log), "--json")
+    res = run("fly", "--track", "demo", "--seed", "2", "--state", "truth", "--log", str(log), "--json")
     assert res.returncode == 0, res.stderr
     s = json.loads(res.stdout)
     for key in ("track", "seed", "finished", "end", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "state_source", "sim_time_s", "wall_time_s", "log"):

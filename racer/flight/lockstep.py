@@ -1,5 +1,6 @@
 """Lockstep flight: the simulator's clock drives the controller at its rate, reproducible from
-a seed and as fast as the CPU allows. Ground-truth state is the state source for now.
+a seed and as fast as the CPU allows. The controller flies on ground truth or, with an
+`OnboardEstimation`, on the drone's own estimate from its IMU, range finder and camera.
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +19,9 @@ from racer.flight.messages import StateSample
 from racer.sim.drone import POS, SimulatedRacer, T, VEL, state_from_row
 from racer.sim.referee import GatePassage, Referee, RunEnd
 from racer.sim.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from racer.flight.onboard import OnboardEstimation
 from racer.track import Track
 
 
@@ -67,6 +72,7 @@ class FlightResult:
             "wall_time_s": self.wall_time_s,
             "gate_times_s": [p.t_s for p in self.passages],
             "log": self.log,
+            **self.extra,
         }
 
 
@@ -85,7 +91,10 @@ def fly_lockstep(
     seed: int,
     recorder: FlightRecorder | None = None,
     progress: Callable[[float, int], None] | None = None,
+    onboard: Callable[[SimulatedRacer, RaceController], OnboardEstimation] | None = None,
 ) -> FlightResult:
+    """`onboard(drone, controller)` builds the drone's own estimation; without it the
+    controller flies on ground truth."""
     recorder = recorder or FlightRecorder()
     wall0 = time.perf_counter()
     drone = SimulatedRacer(vehicle, track, seed)
@@ -97,15 +106,22 @@ def fly_lockstep(
     path = 0.0
     last_pos = drone.start_ned_m.copy()
     speeds_sum, speeds_n = 0.0, 0
-    state = drone.truth()
+    est = onboard(drone, controller) if onboard is not None else None
+    state = drone.truth() if est is None else est.state()
+    passage_errors: list[float] = []
     end: RunEnd | None = None
     while end is None:
+        gate_before = controller.gates.index
         command = controller.step(state)
+        if est is not None and controller.gates.index != gate_before:
+            est.gate_passed(state.t_s)
         drone.send(command)
         recorder.control(state, command, controller.internals)
         tick += 1
         batch = drone.advance_to(tick * dt)
         recorder.sensors(batch.imu, batch.range, batch.truth)
+        if est is not None:
+            est.feed(batch, tick * dt, controller.gates.index)
         tr = batch.truth
         n_before = len(referee.passages)
         end = referee.judge(tr[:, T], tr[:, POS], tr[:, VEL])
@@ -124,7 +140,10 @@ def fly_lockstep(
             last_pos = pts[-1]
         if end is None:
             end = referee.timeout(tick * dt)
-        state = state_from_row(tr[-1]) if len(tr) else drone.truth()
+        truth_now = state_from_row(tr[-1]) if len(tr) else drone.truth()
+        state = truth_now if est is None else est.state()
+        if est is not None and len(referee.passages) > n_before:
+            passage_errors.append(float(np.linalg.norm(state.position_ned_m - truth_now.position_ned_m)))
         if progress is not None and tick % 25 == 0:
             progress(tick * dt, referee.next_gate)
     return FlightResult(
@@ -141,4 +160,11 @@ def fly_lockstep(
         top_speed_mps=top_speed,
         path_length_m=path,
         active_camera=controller.active_camera,
+        state_source="truth" if est is None else "vision",
+        extra={} if est is None else {
+            "estimate_error_at_gates_m": passage_errors,
+            "estimate_error_at_gates_median_m": float(np.median(passage_errors)) if passage_errors else None,
+            "vision": est.stats.to_dict(),
+            "estimator": est.estimator.internals()["counts"],
+        },
     )

@@ -8,7 +8,7 @@ come, in order. In lockstep mode the flight loop calls it after advancing the si
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,13 +20,23 @@ from racer.sim.scenery import Environment, build_scene
 from racer.track import Track
 
 
-@dataclass(frozen=True)
+@dataclass
 class TimedFrame:
+    """A frame of the simulated camera. The image is rendered when `frame` is first read, so
+    frames a busy vision thread skips cost nothing."""
+
     index: int
     t_exposure_s: float  # middle of the exposure, on the simulated clock
     t_arrival_s: float  # when the vision thread gets it
     camera: str
-    frame: Frame
+    _render: Callable[[], Frame] = field(repr=False)
+    _frame: Frame | None = field(default=None, repr=False)
+
+    @property
+    def frame(self) -> Frame:
+        if self._frame is None:
+            self._frame = self._render()
+        return self._frame
 
 
 class SimulatedCamera:
@@ -56,7 +66,8 @@ class SimulatedCamera:
             if t_arr is None:
                 self.dropped += 1
             else:
-                self._pending.append(TimedFrame(index, t_exp, t_arr, self.camera.name, self.render_at(state_at(t_exp))))
+                state = state_at(t_exp)
+                self._pending.append(TimedFrame(index, t_exp, t_arr, self.camera.name, lambda s=state: self.render_at(s)))
             self._next = self.clock.next_frame()
 
     def due(self, t_s: float) -> list[TimedFrame]:

@@ -1,0 +1,1 @@
+"""State estimation: attitude, odometry, altitude and the MHE-RANSAC vision corrections."""

@@ -1,0 +1,346 @@
+"""Odometry from flight logs: the drag-model identification (`racer fit-drag`) and the
+comparison of inertial-only, drag-only ("flat-body") and fused ("alpha") odometry (`racer
+odometry`, the paper's Fig. 3).
+
+Both integrate the horizontal odometry of `racer.estimation.odometry` from the logged IMU with
+the attitude of the onboard complementary filter (what the drone itself would have), for many
+parameter sets at once: every candidate is one lane of numpy arrays, so a grid of a thousand
+drag values costs one pass over the log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from racer.errors import LogError
+from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
+from racer.estimation.odometry import OdometryModel
+from racer.estimation.params import EstimatorParams
+from racer.geometry import euler_from_quat
+from racer.track import Track
+
+PREDICTION_WINDOW_S = 1.8  # paper Fig. 3A: 1.8 s of prediction before each gate
+
+
+@dataclass
+class FlightData:
+    """What the odometry needs from one flight."""
+
+    source: str
+    track_name: str | None
+    imu: np.ndarray  # (N, 7) t, accel, gyro
+    truth_t_s: np.ndarray | None  # (M,)
+    truth_pos_ned_m: np.ndarray | None  # (M, 3)
+    truth_vel_ned_mps: np.ndarray | None
+    truth_quat: np.ndarray | None  # (M, 4)
+    passages: list[tuple[int, float]]  # (gate index, t_s)
+    start_ned_m: np.ndarray
+    start_yaw_rad: float
+
+    @property
+    def has_truth(self) -> bool:
+        return self.truth_t_s is not None and len(self.truth_t_s) > 0
+
+    def truth_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        k = int(np.clip(np.searchsorted(self.truth_t_s, t_s), 0, len(self.truth_t_s) - 1))
+        return self.truth_pos_ned_m[k], self.truth_vel_ned_mps[k]
+
+
+def read_flight(path: Path) -> FlightData:
+    """Reads the topics the odometry needs from a racer flight log (MCAP)."""
+    from mcap.reader import make_reader
+
+    imu, truth, passages, summary = [], [], [], {}
+    try:
+        with open(path, "rb") as f:
+            for _schema, channel, message in make_reader(f).iter_messages(topics=["/sensors/imu", "/truth/state", "/race/gate_passage", "/race/summary"]):
+                rec = json.loads(message.data)
+                if channel.topic == "/sensors/imu":
+                    imu.append([rec["t_s"], *rec["accel_body_mps2"], *rec["gyro_body_radps"]])
+                elif channel.topic == "/truth/state":
+                    truth.append([rec["t_s"], *rec["position_ned_m"], *rec["velocity_ned_mps"], *rec["attitude_world_from_body"]])
+                elif channel.topic == "/race/gate_passage":
+                    passages.append((int(rec["gate_index"]), float(rec["t_s"])))
+                else:
+                    summary = rec
+    except FileNotFoundError:
+        raise LogError(f"{path}: no such log") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LogError(f"{path}: a message lacks an expected field ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - mcap raises many kinds on a damaged file
+        raise LogError(f"{path}: not a readable MCAP log ({exc.__class__.__name__})") from None
+    if len(imu) < 10:
+        raise LogError(f"{path}: /sensors/imu: expected IMU samples, found {len(imu)}")
+    imu_a = np.asarray(imu, dtype=float)
+    tr = np.asarray(truth, dtype=float) if truth else None
+    if tr is not None:
+        start, yaw = tr[0, 1:4], euler_from_quat(tr[0, 7:11])[2]
+    else:
+        start, yaw = np.zeros(3), 0.0
+    return FlightData(str(path), summary.get("track"), imu_a, None if tr is None else tr[:, 0], None if tr is None else tr[:, 1:4],
+                      None if tr is None else tr[:, 4:7], None if tr is None else tr[:, 7:11], passages, start, yaw)
+
+
+def attitude_track(data: FlightData, params: EstimatorParams) -> np.ndarray:
+    """Rows of R_W_B (N, 3, 3) of the complementary filter over the log's IMU samples."""
+    imu = data.imu
+    filt = ComplementaryFilter(params.attitude, quat_from_accel(imu[0, 1:4], data.start_yaw_rad))
+    out = np.empty((len(imu), 3, 3))
+    out[0] = filt.matrix()
+    rows = imu.tolist()
+    for k in range(1, len(rows)):
+        filt.step(rows[k][0] - rows[k - 1][0], rows[k][1:4], rows[k][4:7])
+        out[k] = filt.matrix()
+    return out
+
+
+@dataclass(frozen=True)
+class Lanes:
+    """Parameter sets integrated side by side."""
+
+    alpha: np.ndarray
+    drag_x_per_s: np.ndarray
+    drag_y_per_s: np.ndarray
+
+    @classmethod
+    def of(cls, model: OdometryModel, drag_x: float, drag_y: float, alpha: float) -> Lanes:
+        a = {OdometryModel.INERTIAL: 0.0, OdometryModel.FLAT_BODY: 1.0, OdometryModel.ALPHA: alpha}[model]
+        return cls(np.array([a]), np.array([drag_x]), np.array([drag_y]))
+
+
+def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: np.ndarray, v0: np.ndarray, at_t_s: np.ndarray) -> np.ndarray:
+    """Horizontal positions (len(at_t_s), K, 2) of every lane, integrated from (p0, v0) at
+    t0_s with the formula of racer.estimation.odometry.acceleration_ned."""
+    imu = data.imu
+    t = imu[:, 0]
+    at = np.asarray(at_t_s, dtype=float)
+    order = np.argsort(at)
+    out = np.full((len(at), len(lanes.alpha), 2), np.nan)
+    k0 = int(np.searchsorted(t, t0_s))
+    px = np.full(len(lanes.alpha), float(p0[0]))
+    py = np.full(len(lanes.alpha), float(p0[1]))
+    vx = np.full(len(lanes.alpha), float(v0[0]))
+    vy = np.full(len(lanes.alpha), float(v0[1]))
+    a, dxs, dys = lanes.alpha, lanes.drag_x_per_s, lanes.drag_y_per_s
+    # per-sample quantities shared by all lanes
+    r = rot
+    f = imu[:, 1:4]
+    thrust = r[:, :2, 2] * f[:, 2:3]  # (N, 2)
+    meas = np.einsum("nij,nj->ni", r[:, :2, :2], f[:, :2])
+    yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    j = 0
+    while j < len(order) and at[order[j]] < t0_s:
+        j += 1
+    for k in range(max(k0, 1), len(t)):
+        while j < len(order) and at[order[j]] <= t[k - 1]:
+            out[order[j], :, 0], out[order[j], :, 1] = px, py
+            j += 1
+        if j >= len(order):
+            break
+        dt = t[k] - t[k - 1]
+        ck, sk = c[k], s[k]
+        afx = -dxs * (ck * vx + sk * vy)
+        afy = -dys * (-sk * vx + ck * vy)
+        ax = thrust[k, 0] + a * (ck * afx - sk * afy) + (1 - a) * meas[k, 0]
+        ay = thrust[k, 1] + a * (sk * afx + ck * afy) + (1 - a) * meas[k, 1]
+        vx = vx + ax * dt
+        vy = vy + ay * dt
+        px = px + vx * dt
+        py = py + vy * dt
+    while j < len(order):
+        out[order[j], :, 0], out[order[j], :, 1] = px, py
+        j += 1
+    return out
+
+
+# ---- drag identification ----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class DragFit:
+    drag_x_per_s: float
+    drag_y_per_s: float
+    objective: str  # gates | truth
+    rms_error_m: float
+    samples: int
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _gate_errors(data: FlightData, rot: np.ndarray, lanes: Lanes, track: Track) -> np.ndarray:
+    """(n_passages, K) horizontal distance of the podium-integrated path to each passed gate's
+    centre at its passage time."""
+    times = np.array([t for _, t in data.passages])
+    pos = integrate(data, rot, lanes, data.imu[0, 0], data.start_ned_m, np.zeros(3), times)
+    centres = np.array([track.gates[i].center_ned_m[:2] for i, _ in data.passages])
+    return np.linalg.norm(pos - centres[:, None, :], axis=2)
+
+
+def _window_errors(data: FlightData, rot: np.ndarray, lanes: Lanes, window_s: float = PREDICTION_WINDOW_S) -> np.ndarray:
+    """(n_windows, K) error after `window_s` of prediction from the true state, ending at each
+    gate passage."""
+    rows = []
+    for _, tg in data.passages:
+        t0 = tg - window_s
+        if t0 < data.imu[0, 0]:
+            continue
+        p0, v0 = data.truth_at(t0)
+        pt, _ = data.truth_at(tg)
+        pos = integrate(data, rot, lanes, t0, p0, v0, np.array([tg]))[0]
+        rows.append(np.linalg.norm(pos - pt[:2], axis=1))
+    return np.asarray(rows).reshape(-1, len(lanes.alpha))
+
+
+def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[str, Track], objective: str = "gates",
+             grid_max_per_s: float = 1.5) -> DragFit:
+    """d_x, d_y of the alpha model that best match the gates (or the truth) over all flights:
+    a coarse grid, then a fine one around its best."""
+    if objective not in ("gates", "truth"):
+        raise ValueError(objective)
+    rots = [attitude_track(f, params) for f in flights]
+
+    def cost(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray, int]:
+        lanes = Lanes(np.full(dx.size, params.odometry.alpha), dx, dy)
+        errs = []
+        for f, r in zip(flights, rots):
+            if objective == "gates":
+                if f.track_name is None or f.track_name not in tracks:
+                    raise LogError(f"{f.source}: the log names no known track (use --track)")
+                errs.append(_gate_errors(f, r, lanes, tracks[f.track_name]))
+            else:
+                if not f.has_truth:
+                    raise LogError(f"{f.source}: no /truth/state in this log; use --objective gates")
+                errs.append(_window_errors(f, r, lanes))
+        e = np.vstack(errs)
+        return np.sqrt(np.nanmean(e ** 2, axis=0)), e.shape[0]
+
+    def grid(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float, float, int]:
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        c, n = cost(gx.ravel(), gy.ravel())
+        k = int(np.nanargmin(c))
+        return float(gx.ravel()[k]), float(gy.ravel()[k]), float(c[k]), n
+
+    coarse = np.linspace(0.0, grid_max_per_s, 31)
+    bx, by, _, _ = grid(coarse, coarse)
+    step = coarse[1] - coarse[0]
+    fine_x = np.clip(np.linspace(bx - step, bx + step, 11), 0.0, None)
+    fine_y = np.clip(np.linspace(by - step, by + step, 11), 0.0, None)
+    bx, by, best, n = grid(fine_x, fine_y)
+    if not flights or n == 0:
+        raise LogError("no gate passages to fit the drag to")
+    return DragFit(bx, by, objective, best, n)
+
+
+# ---- the odometry comparison (paper Fig. 3) ---------------------------------------------
+
+MODELS = (OdometryModel.INERTIAL, OdometryModel.FLAT_BODY, OdometryModel.ALPHA)
+
+
+def compare_odometry(flights: list[FlightData], params: EstimatorParams) -> dict:
+    """Per model: errors after 1.8 s of prediction before each gate (with the alpha model's
+    longitudinal and lateral parts), and the accumulated error from the podium to each gate."""
+    o = params.odometry
+    lanes = Lanes(np.array([0.0, 1.0, o.alpha]), np.full(3, o.drag_x_per_s), np.full(3, o.drag_y_per_s))
+    window = {m.value: [] for m in MODELS}
+    lon, lat = [], []
+    accumulated = {m.value: [] for m in MODELS}
+    for f in flights:
+        if not f.has_truth:
+            raise LogError(f"{f.source}: no /truth/state in this log; the comparison needs ground truth")
+        rot = attitude_track(f, params)
+        for _, tg in f.passages:
+            t0 = tg - PREDICTION_WINDOW_S
+            if t0 < f.imu[0, 0]:
+                continue
+            p0, v0 = f.truth_at(t0)
+            pt, vt = f.truth_at(tg)
+            pos = integrate(f, rot, lanes, t0, p0, v0, np.array([tg]))[0]
+            err = pos - pt[:2]
+            for m, e in zip(MODELS, err):
+                window[m.value].append(float(np.linalg.norm(e)))
+            u = vt[:2] / max(np.linalg.norm(vt[:2]), 1e-6)
+            lon.append(float(abs(err[2] @ u)))
+            lat.append(float(abs(err[2, 0] * -u[1] + err[2, 1] * u[0])))
+        times = np.array([t for _, t in f.passages])
+        if len(times):
+            pos = integrate(f, rot, lanes, f.imu[0, 0], f.truth_pos_ned_m[0], f.truth_vel_ned_mps[0], times)
+            for n, (gi, tg) in enumerate(f.passages):
+                pt, _ = f.truth_at(tg)
+                for m, k in zip(MODELS, range(3)):
+                    accumulated[m.value].append({"gate": n, "error_m": float(np.linalg.norm(pos[n, k] - pt[:2]))})
+
+    def stats(xs: list[float]) -> dict:
+        a = np.asarray(xs, dtype=float)
+        if a.size == 0:
+            return {"mean_m": None, "median_m": None, "max_m": None, "n": 0}
+        return {"mean_m": float(a.mean()), "median_m": float(np.median(a)), "max_m": float(a.max()), "n": int(a.size)}
+
+    per_gate = {}
+    for m in MODELS:
+        by_gate: dict[int, list[float]] = {}
+        for rec in accumulated[m.value]:
+            by_gate.setdefault(rec["gate"], []).append(rec["error_m"])
+        per_gate[m.value] = {str(g): float(np.mean(v)) for g, v in sorted(by_gate.items())}
+    return {
+        "flights": len(flights),
+        "window_s": PREDICTION_WINDOW_S,
+        "drag_x_per_s": o.drag_x_per_s,
+        "drag_y_per_s": o.drag_y_per_s,
+        "alpha": o.alpha,
+        "window_error": {m.value: stats(window[m.value]) for m in MODELS},
+        "alpha_longitudinal": stats(lon),
+        "alpha_lateral": stats(lat),
+        "accumulated_error": {m.value: stats([r["error_m"] for r in accumulated[m.value]]) for m in MODELS},
+        "accumulated_by_gate_m": per_gate,
+    }
+
+
+def plot_odometry(report: dict, path: Path) -> None:
+    """A PNG (drawn with OpenCV): left, mean error after 1.8 s per model; right, mean
+    accumulated error from the podium to each gate."""
+    import cv2
+
+    w, h = 1000, 420
+    img = np.full((h, w, 3), 255, np.uint8)
+    colours = {"inertial": (60, 60, 200), "flat_body": (60, 160, 60), "alpha": (200, 100, 30)}
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    # left: bars
+    x0, y0, bw = 60, 360, 90
+    vals = {m: report["window_error"][m]["mean_m"] or 0.0 for m in colours}
+    top = max(max(vals.values()), 1e-3) * 1.15
+    cv2.putText(img, f"error after {report['window_s']} s (m, mean)", (x0 - 20, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.line(img, (x0 - 10, y0), (x0 + 3 * (bw + 30), y0), (0, 0, 0), 1)
+    for i, (m, v) in enumerate(vals.items()):
+        xa = x0 + i * (bw + 30)
+        ya = int(y0 - (y0 - 60) * v / top)
+        cv2.rectangle(img, (xa, ya), (xa + bw, y0), colours[m], -1)
+        cv2.putText(img, f"{v:.2f}", (xa + 15, ya - 8), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, m, (xa + 5, y0 + 22), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    # right: lines over gates
+    px0, px1, py0, py1 = 520, 970, 360, 60
+    cv2.putText(img, "accumulated error from the podium (m)", (px0 - 10, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    series = {m: [v for _, v in sorted(report["accumulated_by_gate_m"][m].items(), key=lambda kv: int(kv[0]))] for m in colours}
+    n = max((len(v) for v in series.values()), default=0)
+    top = max([max(v) for v in series.values() if v] + [1e-3]) * 1.1
+    cv2.line(img, (px0, py0), (px1, py0), (0, 0, 0), 1)
+    cv2.line(img, (px0, py0), (px0, py1), (0, 0, 0), 1)
+    cv2.putText(img, f"{top:.1f}", (px0 - 45, py1 + 5), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    for m, v in series.items():
+        pts = [(int(px0 + (px1 - px0) * (i + 0.5) / max(n, 1)), int(py0 - (py0 - py1) * val / top)) for i, val in enumerate(v)]
+        for a, b in zip(pts, pts[1:]):
+            cv2.line(img, a, b, colours[m], 2, cv2.LINE_AA)
+        for p in pts:
+            cv2.circle(img, p, 4, colours[m], -1)
+    for i in range(n):
+        cv2.putText(img, str(i + 1), (int(px0 + (px1 - px0) * (i + 0.5) / n) - 5, py0 + 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "gate", (px1 - 40, py0 + 45), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    if not cv2.imwrite(str(path), img):
+        raise LogError(f"{path}: cannot write the plot")
+
+

@@ -1,0 +1,176 @@
+"""The state estimator: complementary attitude, drag-and-accelerometer ("alpha") odometry,
+altitude Kalman filter and the MHE-RANSAC corrections from vision, combined into the state the
+controller flies on (paper: "State estimation").
+
+Pure: it is fed samples and events and answers `state()`; the flight loop or the estimator
+thread decides when. Starts from the track's podium pose (the map's, not the drone's true one:
+the real podiums were placed by hand, and vision has to correct the difference).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from racer.estimation.altitude import AltitudeFilter
+from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
+from racer.estimation.mhe import MovingHorizon
+from racer.estimation.odometry import Odometry, OdometryModel
+from racer.estimation.params import EstimatorParams
+from racer.flight.messages import StateSample
+from racer.vision.pnp import GateMeasurement
+
+HISTORY_MARGIN_S = 0.5
+
+
+class StateEstimator:
+    def __init__(self, params: EstimatorParams, start_ned_m: np.ndarray, start_yaw_rad: float, seed: int = 0) -> None:
+        self.params = params
+        self.start_ned_m = np.asarray(start_ned_m, dtype=float)
+        self.start_yaw_rad = float(start_yaw_rad)
+        o = params.odometry
+        self.odometry = Odometry(OdometryModel.ALPHA, o.drag_x_per_s, o.drag_y_per_s, o.alpha, float(self.start_ned_m[0]), float(self.start_ned_m[1]))
+        self.altitude = AltitudeFilter(params.altitude, -float(self.start_ned_m[2]))
+        self.mhe = MovingHorizon(params.mhe, seed)
+        self.attitude: ComplementaryFilter | None = None
+        self.t_s: float | None = None
+        self._r = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
+        # prediction history for pairing fixes with the odometry: t, px, py, yaw
+        self._hist_t: list[float] = []
+        self._hist: list[tuple[float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z
+        self._reset_t_s = -math.inf
+        self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "passages": 0}
+        self.last_yaw_correction_rad = 0.0
+
+    # ---- inputs -------------------------------------------------------------------------
+    def on_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
+        """IMU rows (t, accel xyz, gyro xyz) and range rows (t, range, valid), in time order."""
+        imu_l = imu.tolist()
+        rng_l = rng.tolist()
+        i = j = 0
+        while i < len(imu_l) or j < len(rng_l):
+            if j >= len(rng_l) or (i < len(imu_l) and imu_l[i][0] <= rng_l[j][0]):
+                self._imu(imu_l[i])
+                i += 1
+            else:
+                self._range(rng_l[j])
+                j += 1
+
+    def _imu(self, row: list[float]) -> None:
+        t, accel, gyro = row[0], row[1:4], row[4:7]
+        self.counts["imu"] += 1
+        if self.attitude is None:
+            self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(np.array(accel), self.start_yaw_rad))
+            self.t_s = t
+            self._r = self.attitude.matrix()
+            self._remember(t)
+            return
+        dt = t - self.t_s
+        if not (dt > 0) or not all(math.isfinite(v) for v in row):
+            return
+        self.t_s = t
+        self.attitude.step(dt, accel, gyro)
+        self._r = self.attitude.matrix()
+        _, _, az = self.odometry.step(dt, self._r, accel)
+        self.altitude.predict(dt, -az)
+        self._remember(t)
+
+    def _range(self, row: list[float]) -> None:
+        self.counts["range"] += 1
+        self.altitude.update_range(row[0], row[1], bool(row[2]), self._r[2][2])
+
+    def _remember(self, t: float) -> None:
+        self._hist_t.append(t)
+        r = self._r
+        roll = math.atan2(r[2][1], r[2][2])
+        pitch = -math.asin(max(-1.0, min(1.0, r[2][0])))
+        self._hist.append((self.odometry.px, self.odometry.py, self.attitude.yaw_rad, roll, pitch, -self.altitude.h))
+        keep_from = t - self.params.mhe.buffer_s - HISTORY_MARGIN_S
+        if self._hist_t[0] < keep_from - 1.0:  # trim in chunks
+            k = bisect.bisect_left(self._hist_t, keep_from)
+            del self._hist_t[:k], self._hist[:k]
+
+    def prediction_at(self, t_s: float) -> tuple[float, float, float, float, float, float] | None:
+        """(px, py, yaw, roll, pitch, pz) the odometry predicted at t_s (nearest sample), or
+        None outside the history."""
+        if not self._hist_t or t_s < self._hist_t[0] - 0.01 or t_s > self._hist_t[-1] + 0.01:
+            return None
+        k = bisect.bisect_left(self._hist_t, t_s)
+        if k >= len(self._hist_t) or (k > 0 and t_s - self._hist_t[k - 1] < self._hist_t[k] - t_s):
+            k -= 1
+        return self._hist[k]
+
+    def on_gate_measurement(self, m: GateMeasurement, t_arrival_s: float) -> bool:
+        """A PnP fix; True when it entered the MHE buffers."""
+        p = self.params.mhe
+        self.counts["fixes_in"] += 1
+        if not (m.residual_px <= p.max_residual_px):
+            self.counts["fixes_poor"] += 1
+            return False
+        t_pair = m.t_frame_s if p.use_frame_time else t_arrival_s - p.delay_samples / p.prediction_rate_hz
+        pred = self.prediction_at(t_pair) if t_pair >= self._reset_t_s else None
+        if pred is None:
+            self.counts["fixes_stale"] += 1
+            return False
+        px, py, yaw = pred[:3]
+        self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - yaw, 2 * math.pi))
+        return True
+
+    def on_gate_passed(self, t_s: float) -> None:
+        """The controller counted a passage: the yaw correction is applied once, the prediction
+        takes the corrected state and the buffers start again."""
+        self.counts["passages"] += 1
+        if self.attitude is None:
+            return
+        s = self.state()
+        dyaw = self.mhe.take_yaw(t_s)
+        self.last_yaw_correction_rad = dyaw
+        if dyaw:
+            self.attitude.rotate_yaw(dyaw)
+            self._r = self.attitude.matrix()
+        self.odometry.reset(float(s.position_ned_m[0]), float(s.position_ned_m[1]), float(s.velocity_ned_mps[0]), float(s.velocity_ned_mps[1]))
+        self.mhe.reset()
+        self._hist_t.clear()
+        self._hist.clear()
+        self._reset_t_s = t_s
+        self._remember(self.t_s)
+
+    # ---- output -------------------------------------------------------------------------
+    def state(self) -> StateSample:
+        t = self.t_s if self.t_s is not None else 0.0
+        c = self.mhe.correction
+        o = self.odometry
+        if self.attitude is None:
+            q = np.array([math.cos(self.start_yaw_rad / 2), 0.0, 0.0, math.sin(self.start_yaw_rad / 2)])
+            rate = np.zeros(3)
+        else:
+            q = self.attitude.quat
+            rate = np.array(self.attitude.rate_body_radps)
+        pos = np.array([o.px + c["px"].at(t), o.py + c["py"].at(t), -self.altitude.h])
+        vel = np.array([o.vx + c["px"].velocity, o.vy + c["py"].velocity, -self.altitude.v])
+        return StateSample(t, pos, vel, q, rate)
+
+    def estimate_at(self, t_s: float) -> tuple[np.ndarray, tuple[float, float, float]] | None:
+        """Corrected position (NED) and attitude (roll, pitch, yaw) at a recent time t_s: what
+        the vision pipeline uses for a frame exposed then."""
+        pred = self.prediction_at(t_s)
+        if pred is None:
+            return None
+        c = self.mhe.correction
+        px, py, yaw, roll, pitch, pz = pred
+        return np.array([px + c["px"].at(t_s), py + c["py"].at(t_s), pz]), (roll, pitch, yaw)
+
+    def internals(self) -> dict:
+        c = self.mhe.correction
+        return {
+            "t_s": self.t_s,
+            "mhe_active": self.mhe.active,
+            "mhe_buffer": len(self.mhe.buffer),
+            "correction": {a: {"offset": c[a].offset, "velocity": c[a].velocity, "inliers": c[a].inliers, "used": c[a].used} for a in c},
+            "gyro_bias_radps": list(self.attitude.gyro_bias_radps) if self.attitude else [0.0, 0.0, 0.0],
+            "altitude": {"updates": self.altitude.updates, "invalid": self.altitude.invalid, "rejected": self.altitude.rejected},
+            "counts": dict(self.counts, **{f"mhe_{k}": v for k, v in self.mhe.counts.items()}),
+            "last_yaw_correction_rad": self.last_yaw_correction_rad,
+        }

@@ -1,0 +1,93 @@
+"""The moving-horizon estimator's buffers and the corrections it publishes (paper: "State
+estimation"); the fit itself is rust/mhe through `racer._native.mhe_fit`.
+
+Per axis (px, py, yaw) the buffer holds vision fixes paired with the odometry's prediction at
+the same instant: at most `buffer_samples` of them and none older than `buffer_s`. Once at
+least `min_fixes_to_jump` fixes are in (counted from the last reset), each new fix refits the
+axis; the position corrections apply at once (offset + velocity x time since the fit's
+reference), the yaw correction is handed out once per gate passage (`take_yaw`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from racer._native import mhe_fit
+from racer.errors import EstimationError
+from racer.estimation.params import Mhe
+
+AXES = ("px", "py", "yaw")
+
+
+@dataclass
+class AxisCorrection:
+    offset: float = 0.0
+    velocity: float = 0.0
+    t_ref_s: float = 0.0
+    inliers: int = 0
+    used: int = 0
+
+    def at(self, t_s: float) -> float:
+        return self.offset + self.velocity * (t_s - self.t_ref_s)
+
+
+class MovingHorizon:
+    def __init__(self, params: Mhe, seed: int = 0) -> None:
+        self.params = params
+        self.seed = seed
+        self._fits = 0
+        self.buffer: deque[tuple[float, float, float, float]] = deque(maxlen=params.buffer_samples)  # t, dpx, dpy, dyaw
+        self.correction = {a: AxisCorrection() for a in AXES}
+        self.active = False
+        self.counts = {"fixes": 0, "fits": 0, "nonfinite": 0, "too_few": 0, "resets": 0}
+
+    def reset(self) -> None:
+        """At a gate passage: the prediction now holds the corrected state, so the buffers and
+        the corrections start from zero."""
+        self.buffer.clear()
+        self.correction = {a: AxisCorrection() for a in AXES}
+        self.active = False
+        self.counts["resets"] += 1
+
+    def add(self, t_s: float, d_px_m: float, d_py_m: float, d_yaw_rad: float) -> bool:
+        """One fix minus the prediction at its time. Returns True when the axes were refitted."""
+        self.counts["fixes"] += 1
+        if not all(math.isfinite(v) for v in (t_s, d_px_m, d_py_m, d_yaw_rad)):
+            self.counts["nonfinite"] += 1
+            return False
+        self.buffer.append((t_s, d_px_m, d_py_m, math.remainder(d_yaw_rad, 2 * math.pi)))
+        while self.buffer and self.buffer[0][0] < t_s - self.params.buffer_s:
+            self.buffer.popleft()
+        if len(self.buffer) < self.params.min_fixes_to_jump:
+            return False
+        self.fit(t_s)
+        return True
+
+    def fit(self, t_ref_s: float) -> None:
+        p = self.params
+        b = np.asarray(self.buffer, dtype=float)
+        for k, axis in enumerate(AXES, start=1):
+            values = b[:, k]
+            if axis == "yaw":  # keep the buffer on one branch around its circular mean
+                mean = math.atan2(np.sin(values).mean(), np.cos(values).mean())
+                values = mean + np.remainder(values - mean + np.pi, 2 * np.pi) - np.pi
+            try:
+                fit = mhe_fit(b[:, 0], values, t_ref_s, iterations=p.iterations, hypothesis_samples=p.hypothesis_samples,
+                              subset_fraction=p.subset_fraction, ridge_offset=p.ridge_offset, ridge_velocity=p.ridge_velocity,
+                              inlier_threshold=p.inlier_yaw_rad if axis == "yaw" else p.inlier_position_m,
+                              min_samples=min(p.min_fixes_to_jump, 5), seed=self.seed + self._fits)
+            except EstimationError:
+                self.counts["too_few"] += 1
+                continue
+            self.correction[axis] = AxisCorrection(fit["offset"], fit["velocity"], t_ref_s, fit["inliers"], fit["used"])
+        self._fits += 1
+        self.counts["fits"] += 1
+        self.active = True
+
+    def take_yaw(self, t_s: float) -> float:
+        """The yaw correction now, handed out once (at a gate passage)."""
+        return self.correction["yaw"].at(t_s) if self.active else 0.0

@@ -1,0 +1,73 @@
+"""Estimator parameters: every one with its paper default, unit and range in one place
+(`racer/data/estimators/racer_ai.yaml` holds the fitted drag of the Racer AI; `racer fit-drag`
+writes such files).
+
+Where the paper gives no number, the default is ours and its description says so.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from racer.config import StrictModel, load_model, resolve
+
+
+def _p(default: float, lo: float, hi: float, doc: str):  # noqa: ANN202 - pydantic field factory
+    return Field(default=default, ge=lo, le=hi, description=doc)
+
+
+class Attitude(StrictModel):
+    # A racing quad's accelerometer sees thrust and drag, not gravity: in steady flight at a
+    # tilt of 10 deg it reads 1.015 g along the body axis and a gravity-seeking filter pulls the
+    # estimate level. Measured on austin (seed 1, no vision): gain 0.5/s gave 5-10 deg pitch
+    # error, 0.05/s the 1-4 deg of the gyroscope's residual bias alone. Hence a weak pull, a
+    # tight gate and no bias integration in flight.
+    accel_gain_per_s: float = _p(0.05, 0.0, 50.0, "ours: complementary filter's pull of roll/pitch towards the accelerometer's gravity direction")
+    bias_gain_per_s2: float = _p(0.0, 0.0, 10.0, "ours: integral gain of the gyroscope bias estimate (off: flight accelerations would bias it)")
+    accel_gate_g: float = _p(0.05, 0.0, 2.0, "ours: the accelerometer corrects only while | |a| - g | is below this (in g)")
+
+
+class Odometry(StrictModel):
+    drag_x_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_x of a_fb = -diag(d_x, d_y) R(psi) v, fitted from flight logs (racer fit-drag)")
+    drag_y_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_y, fitted from flight logs (racer fit-drag)")
+    alpha: float = _p(0.85, 0.0, 1.0, "paper: alpha = 85 %, weight of the drag model against the accelerometer")
+
+
+class Altitude(StrictModel):
+    accel_cutoff_hz: float = _p(6.0, 0.1, 200.0, "paper: vertical acceleration low-passed at 6 Hz")
+    range_cutoff_hz: float = _p(50.0, 0.1, 500.0, "paper: range finder low-passed at 50 Hz")
+    accel_noise_mps2: float = _p(1.0, 1e-4, 100.0, "ours: process noise of the vertical acceleration (std)")
+    range_noise_m: float = _p(0.05, 1e-4, 10.0, "ours: measurement noise of the corrected range (std)")
+    min_down_component: float = _p(0.5, 0.0, 1.0, "ours: ranges taken at more than acos(this) of tilt are ignored")
+    max_innovation_m: float = _p(1.0, 0.01, 100.0, "ours: a range this far from the prediction is rejected (gates, people under the drone)")
+
+
+class Mhe(StrictModel):
+    buffer_samples: int = Field(180, ge=2, le=10000, description="paper: at most 180 samples per buffer")
+    buffer_s: float = _p(2.0, 0.05, 60.0, "paper: samples older than 2 s are removed")
+    delay_samples: int = Field(20, ge=0, le=10000, description="paper: vision delay 20 prediction samples (0.04 s) on the drone, 110 in HiL; used when a fix has no frame time")
+    prediction_rate_hz: float = _p(500.0, 1.0, 10000.0, "paper: the rate the 20-sample delay counts in (0.04 s at 500 Hz)")
+    use_frame_time: bool = Field(True, description="ours: pair a fix with the prediction at its frame's exposure time when the camera stamps it")
+    iterations: int = Field(200, ge=1, le=100000, description="paper: 200 RANSAC iterations")
+    hypothesis_samples: int = Field(2, ge=0, le=1000, description="ours: samples per RANSAC hypothesis (0: the paper's subset_fraction); see rust/mhe for why")
+    subset_fraction: float = _p(0.8, 0.01, 1.0, "paper: 80 % of the samples per hypothesis (used when hypothesis_samples is 0)")
+    ridge_offset: float = _p(0.1, 0.0, 1e6, "ours: ridge weight on the offset correction (samples)")
+    ridge_velocity: float = _p(10.0, 0.0, 1e6, "paper: delta, the prior favouring small velocity corrections (samples x s^2; value ours)")
+    inlier_position_m: float = _p(0.5, 0.01, 100.0, "ours: RANSAC inlier bound for px, py")
+    inlier_yaw_rad: float = _p(0.1, 0.001, 3.2, "ours: RANSAC inlier bound for yaw")
+    min_fixes_to_jump: int = Field(18, ge=1, le=10000, description="paper: 27 PnP estimates on the drone, 18 in simulation, before the solution may jump")
+    max_residual_px: float = _p(20.0, 0.1, 1000.0, "ours: fixes with a larger PnP reprojection residual are not buffered")
+
+
+class EstimatorParams(StrictModel):
+    name: str = "racer_ai"
+    attitude: Attitude = Attitude()
+    odometry: Odometry = Odometry()
+    altitude: Altitude = Altitude()
+    mhe: Mhe = Mhe()
+
+    @classmethod
+    def load(cls, name_or_path: str | Path = "racer_ai") -> EstimatorParams:
+        return load_model(resolve(str(name_or_path), "estimators"), cls)

@@ -1,0 +1,220 @@
+"""The state estimator: MHE-RANSAC (rust/mhe through the binding), its buffers, the attitude,
+odometry and altitude filters against analytic cases, and the estimator as a whole."""
+
+import math
+
+import numpy as np
+import pytest
+
+from racer._native import mhe_fit
+from racer.errors import EstimationError, ParameterError
+from racer.estimation.altitude import AltitudeFilter
+from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
+from racer.estimation.estimator import StateEstimator
+from racer.estimation.mhe import MovingHorizon
+from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
+from racer.estimation.params import Altitude, Attitude, EstimatorParams, Mhe
+from racer.geometry import euler_from_quat
+from racer.vision.pnp import GateMeasurement
+
+
+def outlier_buffer(seed=0, n=180, offset=0.8, velocity=-0.5, outliers=0.3):
+    g = np.random.default_rng(seed)
+    t = np.sort(g.uniform(-2.0, 0.0, n))
+    y = offset + velocity * t + g.normal(0, 0.05, n)
+    bad = g.permutation(n)[: int(outliers * n)]
+    y[bad] += g.choice([-1, 1], bad.size) * g.uniform(2, 8, bad.size)
+    return t, y
+
+
+# ---- MHE fit (Rust) -----------------------------------------------------------------------
+
+def test_mhe_recovers_offset_and_velocity_with_30_percent_outliers():
+    t, y = outlier_buffer()
+    fit = mhe_fit(t, y, 0.0, ridge_velocity=1.0, ridge_offset=0.0)
+    assert fit["offset"] == pytest.approx(0.8, abs=0.05)
+    assert fit["velocity"] == pytest.approx(-0.5, abs=0.06)
+    assert fit["inliers"] == pytest.approx(126, abs=3)
+    # plain least squares on the same buffer is far off: the outliers matter
+    a = np.column_stack([np.ones_like(t), t])
+    ls = np.linalg.lstsq(a, y, rcond=None)[0]
+    assert abs(ls[0] - 0.8) > 3 * abs(fit["offset"] - 0.8)
+
+
+def test_mhe_ridge_prefers_small_velocity_with_few_samples():
+    t = np.array([-0.04, -0.03, -0.02, -0.01, 0.0])
+    y = np.array([0.0, 0.05, 0.0, 0.05, 0.0])
+    free = mhe_fit(t, y, 0.0, ridge_velocity=0.0)
+    held = mhe_fit(t, y, 0.0)
+    assert abs(held["velocity"]) < 0.05 * max(abs(free["velocity"]), 1e-9) + 0.01
+
+
+def test_mhe_degrades_gracefully_and_never_panics():
+    with pytest.raises(EstimationError, match="at least 5"):
+        mhe_fit(np.zeros(3), np.zeros(3), 0.0)
+    with pytest.raises(EstimationError):
+        mhe_fit(np.zeros(0), np.zeros(0), 0.0)
+    t = np.linspace(-1, 0, 20)
+    y = np.full(20, 0.3)
+    y[[2, 5]] = np.nan
+    t[7] = np.inf
+    fit = mhe_fit(t, y, 0.0)
+    assert fit["rejected_nonfinite"] == 3 and fit["used"] == 17
+    assert fit["offset"] == pytest.approx(0.3, abs=0.01) and abs(fit["velocity"]) < 0.01
+    same = mhe_fit(np.zeros(10), np.full(10, 2.0), 0.0, ridge_velocity=0.0, ridge_offset=0.0)
+    assert same["offset"] == pytest.approx(2.0) and same["velocity"] == 0.0
+    with pytest.raises(ParameterError):
+        mhe_fit(t, y, 0.0, subset_fraction=0.0, hypothesis_samples=0)
+    with pytest.raises(ParameterError):
+        mhe_fit(t, y[:5], 0.0)
+
+
+def test_mhe_paper_subsets_work_below_20_percent_outliers():
+    t, y = outlier_buffer(outliers=0.1)
+    fit = mhe_fit(t, y, 0.0, hypothesis_samples=0, subset_fraction=0.8, ridge_velocity=1.0, ridge_offset=0.0)
+    assert fit["offset"] == pytest.approx(0.8, abs=0.05)
+
+
+# ---- MHE buffers ----------------------------------------------------------------------------
+
+def test_buffers_hold_at_most_180_samples_and_2_s():
+    m = MovingHorizon(Mhe(min_fixes_to_jump=18))
+    for k in range(400):
+        m.add(k / 100.0, 0.5, -0.2, 0.01)
+    assert len(m.buffer) == 180
+    m2 = MovingHorizon(Mhe())
+    for k in range(100):
+        m2.add(k * 0.05, 0.0, 0.0, 0.0)
+    assert m2.buffer[-1][0] - m2.buffer[0][0] <= 2.0 + 1e-9
+    assert m.active and m.correction["px"].at(m.buffer[-1][0]) == pytest.approx(0.5, abs=0.01)
+
+
+def test_no_jump_before_enough_fixes_and_reset_clears():
+    m = MovingHorizon(Mhe(min_fixes_to_jump=27))
+    for k in range(26):
+        m.add(k * 0.02, 1.0, 1.0, 0.0)
+    assert not m.active and m.correction["px"].at(1.0) == 0.0
+    m.add(0.52, 1.0, 1.0, 0.0)
+    assert m.active and m.correction["py"].offset == pytest.approx(1.0, abs=0.02)
+    assert not m.add(0.54, float("nan"), 0.0, 0.0) and m.counts["nonfinite"] == 1
+    m.reset()
+    assert not m.buffer and not m.active and m.take_yaw(1.0) == 0.0
+
+
+# ---- attitude, odometry, altitude -----------------------------------------------------------
+
+def test_attitude_from_accel_at_rest_and_gyro_integration():
+    roll, pitch = math.radians(10), math.radians(-20)
+    # specific force at rest: -g along the world's down, seen in the body
+    f = -G_MPS2 * np.array([-math.sin(pitch), math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
+    q = quat_from_accel(f, 0.3)
+    r, p, y = euler_from_quat(q)
+    assert (r, p, y) == pytest.approx((roll, pitch, 0.3), abs=1e-9)
+    filt = ComplementaryFilter(Attitude(accel_gain_per_s=0.0), quat_from_accel(np.array([0, 0, -G_MPS2]), 0.0))
+    for _ in range(500):
+        filt.step(0.002, (0.0, 0.0, -G_MPS2), (0.0, 0.0, 0.5))
+    assert filt.yaw_rad == pytest.approx(0.5, abs=1e-6)
+
+
+def test_complementary_filter_pulls_a_wrong_tilt_back_at_rest():
+    filt = ComplementaryFilter(Attitude(accel_gain_per_s=2.0), quat_from_accel(np.array([0, 0, -G_MPS2]), 0.0))
+    filt.rotate_yaw(0.0)
+    filt.q = list(quat_from_accel(np.array([G_MPS2 * math.sin(0.2), 0, -G_MPS2 * math.cos(0.2)]), 0.0))  # 0.2 rad pitch error
+    for _ in range(2000):  # 4 s at rest, level
+        filt.step(0.002, (0.0, 0.0, -G_MPS2), (0.0, 0.0, 0.0))
+    _, pitch, _ = euler_from_quat(filt.quat)
+    assert abs(pitch) < 0.2 * math.exp(-2.0 * 4) * 3
+
+
+@pytest.mark.parametrize("model", list(OdometryModel))
+def test_odometry_matches_analytic_drag_decay(model):
+    # level flight in a world whose drag is exactly linear: every model is exact here
+    d = 0.4
+    odo = Odometry(model, d, d, 0.85, vx=6.0, vy=-2.0)
+    level = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
+    dt, T = 1e-3, 2.0
+    for _ in range(int(T / dt)):
+        body_v = (odo.vx, odo.vy)
+        odo.step(dt, level, (-d * body_v[0], -d * body_v[1], -G_MPS2))
+    decay = math.exp(-d * T)
+    assert odo.vx == pytest.approx(6.0 * decay, rel=2e-3) and odo.vy == pytest.approx(-2.0 * decay, rel=2e-3)
+    assert odo.px == pytest.approx(6.0 * (1 - decay) / d, rel=2e-3)
+
+
+def test_flat_body_ignores_the_accelerometer_and_inertial_ignores_drag():
+    level = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
+    flat = Odometry(OdometryModel.FLAT_BODY, 0.5, 0.5, 0.85, vx=4.0)
+    inertial = Odometry(OdometryModel.INERTIAL, 0.5, 0.5, 0.85, vx=4.0)
+    alpha = Odometry(OdometryModel.ALPHA, 0.5, 0.5, 0.85, vx=4.0)
+    for o in (flat, inertial, alpha):
+        ax, ay, az = o.step(0.01, level, (1.0, 0.0, -G_MPS2))  # accelerometer says +1 forward
+    assert ax == pytest.approx(0.85 * -2.0 + 0.15 * 1.0)  # the last one, alpha
+    assert flat.vx == pytest.approx(4.0 - 0.02) and inertial.vx == pytest.approx(4.0 + 0.01)
+
+
+def test_altitude_filter_tracks_range_and_handles_invalid_and_boot_delay():
+    alt = AltitudeFilter(Altitude(), height_m=1.0)
+    t, dt = 0.0, 1 / 430
+    true_h, climb = 1.0, 0.5
+    rng = np.random.default_rng(0)
+    next_range = 0.0
+    for _ in range(int(3.0 / dt)):
+        t += dt
+        true_h += climb * dt
+        alt.predict(dt, rng.normal(0, 0.3))
+        if t >= next_range:
+            next_range += 1 / 120
+            booting = t < 1.5
+            alt.update_range(t, true_h + rng.normal(0, 0.025) if not booting else float("nan"), not booting, 1.0)
+    assert alt.invalid == pytest.approx(1.5 * 120, abs=2)
+    assert alt.updates > 150
+    assert alt.h == pytest.approx(true_h, abs=0.05) and alt.v == pytest.approx(climb, abs=0.15)
+    # a tilted reading is corrected by the attitude; a reading far off is rejected
+    h_before = alt.h
+    alt.update_range(t + 0.01, true_h / 0.8, True, 0.8)
+    assert alt.h == pytest.approx(h_before, abs=0.05)
+    alt.update_range(t + 0.02, true_h + 5.0, True, 1.0)
+    assert alt.rejected == 1
+
+
+# ---- the estimator -------------------------------------------------------------------------
+
+def hover_imu(t0, t1, rate=430.0):
+    t = np.arange(t0, t1, 1 / rate)
+    rows = np.zeros((t.size, 7))
+    rows[:, 0] = t
+    rows[:, 3] = -G_MPS2
+    return rows
+
+
+def test_estimator_corrects_a_start_offset_from_fixes():
+    params = EstimatorParams.load()
+    est = StateEstimator(params, np.array([0.0, 0.0, -1.5]), 0.0)
+    true_pos = np.array([1.0, -0.6, -1.5])  # the podium is not where the map says
+    est.on_sensors(hover_imu(0.0, 0.05), np.zeros((0, 3)))
+    g = np.random.default_rng(1)
+    t = 0.05
+    for k in range(60):
+        est.on_sensors(hover_imu(t, t + 1 / 60), np.array([[t, 1.5, 1.0]]))
+        t += 1 / 60
+        p = true_pos + g.normal(0, 0.05, 3)
+        if k % 4 == 0:
+            p = p + 4.0  # a wrong gate now and then
+        est.on_gate_measurement(GateMeasurement(t - 0.03, 0, p, 0.1, 0.1, 8, 2.0, None), t)
+    s = est.state()
+    assert s.position_ned_m[:2] == pytest.approx(true_pos[:2], abs=0.1)
+    assert est.mhe.active and est.counts["fixes_in"] == 60
+    # the yaw seen by vision (0.1 rad) is applied once, at the gate
+    est.on_gate_passed(t)
+    assert est.state().euler_rad[2] == pytest.approx(0.1, abs=0.02)
+    assert not est.mhe.buffer and est.state().position_ned_m[:2] == pytest.approx(true_pos[:2], abs=0.1)
+    # fixes of frames before the passage are stale now
+    assert not est.on_gate_measurement(GateMeasurement(t - 0.1, 0, true_pos, 0.1, 0.1, 8, 2.0, None), t)
+
+
+def test_poor_fixes_are_not_buffered():
+    est = StateEstimator(EstimatorParams.load(), np.zeros(3), 0.0)
+    est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
+    assert not est.on_gate_measurement(GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 4, 500.0, None), 0.15)
+    assert est.counts["fixes_poor"] == 1
+    assert not est.on_gate_measurement(GateMeasurement(5.0, 0, np.zeros(3), 0.0, 0.0, 4, 1.0, None), 5.0)  # no prediction then

@@ -1,0 +1,94 @@
+"""Flying on vision: the estimator with the full perception pipeline in the loop, and the
+drag identification and odometry comparison on flight logs (racer fit-drag, racer odometry)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from racer.camera import load_camera_set
+from racer.control.tuning import load_tuning
+from racer.estimation.params import EstimatorParams
+from racer.flight.lockstep import fly_lockstep
+from racer.flight.onboard import OnboardEstimation
+from racer.sim.scenery import environment
+from racer.sim.vehicle import load_vehicle
+from racer.track import load_track
+from racer.vision.runtime import GateNetRuntime
+
+RACER = [sys.executable, "-m", "racer"]
+
+
+def run(*args):
+    return subprocess.run([*RACER, *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def truth_logs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("logs")
+    paths = []
+    for seed in (1, 2):
+        p = d / f"demo{seed}.mcap"
+        res = run("fly", "--track", "demo", "--seed", str(seed), "--state", "truth", "--log", str(p), "--json")
+        assert res.returncode == 0, res.stderr
+        paths.append(p)
+    return paths
+
+
+def test_demo_on_vision_for_several_seeds():
+    trk = load_track("demo")
+    cams, params, runtime = load_camera_set(), EstimatorParams.load(), GateNetRuntime(threads=2)
+    results = []
+    for seed in (1, 2, 5):
+        r = fly_lockstep(trk, load_vehicle(), load_tuning("s5"), seed,
+                         onboard=lambda d, c, s=seed: OnboardEstimation(trk, cams, c.active_camera, environment("warehouse"), s, params, runtime))
+        results.append(r.summary())
+    for s in results:
+        assert s["state_source"] == "vision"
+        assert s["vision"]["measurements"] > 50 and s["estimator"]["mhe_fits"] > 10
+        assert s["gates_passed"] >= 1
+    assert sum(s["finished"] for s in results) >= 2, [s["end_detail"] for s in results]
+    errors = [e for s in results for e in s["estimate_error_at_gates_m"]]
+    assert np.median(errors) < 1.0
+
+
+def test_fit_drag_identifies_a_plausible_drag_and_writes_a_file(truth_logs, tmp_path):
+    out = tmp_path / "est.yaml"
+    res = run("fit-drag", *map(str, truth_logs), "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    fit = json.loads(res.stdout)
+    # the simulator's drag is rotor drag (0.3 1/s) plus quadratic body drag: a linear fit
+    # lands above the rotor part and below a few 1/s
+    assert 0.3 <= fit["drag_x_per_s"] <= 1.0 and 0.3 <= fit["drag_y_per_s"] <= 1.0
+    loaded = EstimatorParams.load(out)
+    assert loaded.odometry.drag_x_per_s == pytest.approx(fit["drag_x_per_s"], abs=1e-3)
+    again = run("fit-drag", *map(str, truth_logs), "--out", str(out))
+    assert again.returncode == 2 and "never overwrites" in again.stderr and "Traceback" not in again.stderr
+    truth = json.loads(run("fit-drag", *map(str, truth_logs), "--objective", "truth", "--json").stdout)
+    assert truth["rms_error_m"] < fit["rms_error_m"]
+
+
+def test_odometry_comparison_table_json_and_plot(truth_logs, tmp_path):
+    png = tmp_path / "odo.png"
+    res = run("odometry", *map(str, truth_logs), "--plot", str(png), "--json")
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)
+    assert png.stat().st_size > 1000
+    for m in ("inertial", "flat_body", "alpha"):
+        assert r["window_error"][m]["n"] >= 2
+    # over whole flights the drag model bounds the drift the accelerometer alone accumulates
+    assert r["accumulated_error"]["alpha"]["mean_m"] < r["accumulated_error"]["inertial"]["mean_m"]
+    table = run("odometry", *map(str, truth_logs)).stdout
+    assert "alpha" in table and "flat_body" in table
+
+
+def test_bad_logs_and_options_exit_2(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not a log")
+    for args in (("fit-drag", str(bad)), ("odometry", str(tmp_path / "missing.mcap")),
+                 ("fly", "--track", "demo", "--vision-latency", "soon"), ("fly", "--track", "demo", "--environment", "moon")):
+        res = run(*args)
+        assert res.returncode == 2, args
+        assert "Traceback" not in res.stderr and res.stderr.count("\n") == 1, res.stderr
