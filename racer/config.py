@@ -9,13 +9,18 @@ from pathlib import Path
 from typing import TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from racer.errors import ConfigError
 
 Model = TypeVar("Model", bound=BaseModel)
 
 DATA_DIR = Path(__file__).parent / "data"
+
+
+def bounded(default: float, lo: float, hi: float, doc: str):  # noqa: ANN201 - a pydantic FieldInfo
+    """A number field with its default, its range [lo, hi] and a description (paper or ours)."""
+    return Field(default=default, ge=lo, le=hi, description=doc)
 
 
 class StrictModel(BaseModel):

@@ -182,18 +182,23 @@ def _gate_errors(data: FlightData, rot: np.ndarray, lanes: Lanes, track: Track) 
     return np.linalg.norm(pos - centres[:, None, :], axis=2)
 
 
-def _window_errors(data: FlightData, rot: np.ndarray, lanes: Lanes, window_s: float = PREDICTION_WINDOW_S) -> np.ndarray:
-    """(n_windows, K) error after `window_s` of prediction from the true state, ending at each
-    gate passage."""
-    rows = []
+def prediction_windows(data: FlightData, rot: np.ndarray, lanes: Lanes, window_s: float = PREDICTION_WINDOW_S):  # noqa: ANN201 - a generator
+    """For each gate passage with `window_s` of log before it: the horizontal error (K, 2) of
+    every lane after predicting from the true state at the window's start, and the true
+    horizontal velocity at the gate."""
     for _, tg in data.passages:
         t0 = tg - window_s
         if t0 < data.imu[0, 0]:
             continue
         p0, v0 = data.truth_at(t0)
-        pt, _ = data.truth_at(tg)
+        pt, vt = data.truth_at(tg)
         pos = integrate(data, rot, lanes, t0, p0, v0, np.array([tg]))[0]
-        rows.append(np.linalg.norm(pos - pt[:2], axis=1))
+        yield pos - pt[:2], vt[:2]
+
+
+def _window_errors(data: FlightData, rot: np.ndarray, lanes: Lanes) -> np.ndarray:
+    """(n_windows, K) error after 1.8 s of prediction, ending at each gate passage."""
+    rows = [np.linalg.norm(err, axis=1) for err, _ in prediction_windows(data, rot, lanes)]
     return np.asarray(rows).reshape(-1, len(lanes.alpha))
 
 
@@ -254,17 +259,10 @@ def compare_odometry(flights: list[FlightData], params: EstimatorParams) -> dict
         if not f.has_truth:
             raise LogError(f"{f.source}: no /truth/state in this log; the comparison needs ground truth")
         rot = attitude_track(f, params)
-        for _, tg in f.passages:
-            t0 = tg - PREDICTION_WINDOW_S
-            if t0 < f.imu[0, 0]:
-                continue
-            p0, v0 = f.truth_at(t0)
-            pt, vt = f.truth_at(tg)
-            pos = integrate(f, rot, lanes, t0, p0, v0, np.array([tg]))[0]
-            err = pos - pt[:2]
+        for err, vt in prediction_windows(f, rot, lanes):
             for m, e in zip(MODELS, err):
                 window[m.value].append(float(np.linalg.norm(e)))
-            u = vt[:2] / max(np.linalg.norm(vt[:2]), 1e-6)
+            u = vt / max(np.linalg.norm(vt), 1e-6)
             lon.append(float(abs(err[2] @ u)))
             lat.append(float(abs(err[2, 0] * -u[1] + err[2, 1] * u[0])))
         times = np.array([t for _, t in f.passages])

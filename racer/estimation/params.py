@@ -11,11 +11,9 @@ from pathlib import Path
 
 from pydantic import Field
 
-from racer.config import StrictModel, load_model, resolve
+from racer.config import StrictModel, bounded as _p, load_model, resolve
 
 
-def _p(default: float, lo: float, hi: float, doc: str):  # noqa: ANN202 - pydantic field factory
-    return Field(default=default, ge=lo, le=hi, description=doc)
 
 
 class Attitude(StrictModel):
