@@ -92,3 +92,13 @@ def test_bad_logs_and_options_exit_2(tmp_path):
         res = run(*args)
         assert res.returncode == 2, args
         assert "Traceback" not in res.stderr and res.stderr.count("\n") == 1, res.stderr
+
+
+def test_vision_flight_logs_the_estimator_and_reports_gate_errors(tmp_path):
+    log = tmp_path / "v.mcap"
+    res = run("fly", "--track", "demo", "--seed", "1", "--log", str(log), "--json")
+    assert res.returncode == 0, res.stderr
+    s = json.loads(res.stdout)
+    assert s["state_source"] == "vision" and len(s["estimate_error_at_gates_m"]) == s["gates_passed"]
+    info = json.loads(run("log", "info", str(log), "--json").stdout)
+    assert info["topics"]["/estimation/internals"] == info["topics"]["/control/command"]

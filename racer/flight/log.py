@@ -31,6 +31,7 @@ TOPICS: dict[str, tuple[str, dict]] = {
     "/control/state_used": ("racer.StateSample", {"t_s": _NUM, "position_ned_m": _VEC3, "velocity_ned_mps": _VEC3, "attitude_world_from_body": _VEC4, "rate_body_radps": _VEC3}),
     "/control/command": ("racer.RateCommand", {"t_s": _NUM, "roll_rate_radps": _NUM, "pitch_rate_radps": _NUM, "yaw_rate_radps": _NUM, "throttle_frac": _NUM}),
     "/control/internals": ("racer.ControlInternals", {"t_s": _NUM, "phase": {"type": "string"}, "gate_index": {"type": "integer"}}),
+    "/estimation/internals": ("racer.EstimatorInternals", {"t_s": {"type": ["number", "null"]}, "mhe_active": {"type": "boolean"}, "mhe_buffer": {"type": "integer"}, "correction": {"type": "object"}, "counts": {"type": "object"}}),
     "/race/gate_passage": ("racer.GatePassage", {"t_s": _NUM, "gate_index": {"type": "integer"}, "gate_name": {"type": "string"}}),
     "/race/summary": ("racer.FlightSummary", {"finished": {"type": "boolean"}, "end": {"type": "string"}}),
 }
@@ -98,6 +99,9 @@ class McapFlightLog(FlightRecorder):
     def passage(self, passage: GatePassage) -> None:
         rec = {"t_s": passage.t_s, "gate_index": passage.gate_index, "gate_name": passage.gate_name, "offset_gate_m": list(passage.offset_gate_m), "speed_mps": passage.speed_mps}
         self.write("/race/gate_passage", passage.t_s, rec)
+
+    def estimate(self, t_s: float, internals: dict) -> None:
+        self.write("/estimation/internals", t_s, internals)
 
     def close(self, summary: dict | None = None) -> None:
         if summary is not None:
