@@ -218,3 +218,23 @@ def test_poor_fixes_are_not_buffered():
     assert not est.on_gate_measurement(GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 4, 500.0, None), 0.15)
     assert est.counts["fixes_poor"] == 1
     assert not est.on_gate_measurement(GateMeasurement(5.0, 0, np.zeros(3), 0.0, 0.0, 4, 1.0, None), 5.0)  # no prediction then
+
+
+def test_calibration_at_rest_takes_the_gyro_bias_and_the_tilt():
+    est = StateEstimator(EstimatorParams.load(), np.array([1.0, 2.0, -0.5]), 0.7)
+    g = np.random.default_rng(3)
+    rows = hover_imu(0.0, 1.0)
+    roll = math.radians(2.0)
+    rows[:, 1:4] = -G_MPS2 * np.array([0.0, math.sin(roll), math.cos(roll)]) + g.normal(0, 0.025, (len(rows), 3))
+    rows[:, 4:7] = np.array([0.004, -0.006, 0.002]) + g.normal(0, 0.0036, (len(rows), 3))
+    out = est.calibrate_at_rest(rows)
+    assert out["calibrated"] and out["gyro_bias_radps"] == pytest.approx([0.004, -0.006, 0.002], abs=5e-4)
+    r, p, y = est.state().euler_rad
+    assert r == pytest.approx(roll, abs=0.005) and p == pytest.approx(0.0, abs=0.005) and y == pytest.approx(0.7)
+    # integrating the biased gyroscope at rest for 5 s now keeps the attitude
+    later = hover_imu(1.0, 6.0)
+    later[:, 1:4] = rows[0, 1:4]
+    later[:, 4:7] = np.array([0.004, -0.006, 0.002])
+    est.on_sensors(later, np.zeros((0, 3)))
+    assert est.state().euler_rad[2] == pytest.approx(0.7, abs=1e-3)
+    assert not est.calibrate_at_rest(rows[:5])["calibrated"]

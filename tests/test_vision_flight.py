@@ -48,6 +48,7 @@ def test_demo_on_vision_for_several_seeds():
     for s in results:
         assert s["state_source"] == "vision"
         assert s["vision"]["measurements"] > 50 and s["estimator"]["mhe_fits"] > 10
+        assert s["calibration"]["calibrated"] and s["takeoff_t_s"] == pytest.approx(1.0)
         assert s["gates_passed"] >= 1
     assert sum(s["finished"] for s in results) >= 2, [s["end_detail"] for s in results]
     errors = [e for s in results for e in s["estimate_error_at_gates_m"]]

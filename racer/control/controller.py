@@ -72,6 +72,7 @@ class RaceController:
         self._boosting = tuning.additions.boost
         self._taking_off = not tuning.additions.boost
         self.internals: ControlInternals | None = None
+        self._t_first_s: float | None = None  # the boost is timed from the first step (take-off)
 
     @property
     def active_camera(self) -> str:
@@ -112,7 +113,9 @@ class RaceController:
         to_gate = gate.center_ned_m - state.position_ned_m
         distance_m = float(np.linalg.norm(to_gate[:2]))
 
-        if self._boosting and (state.t_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
+        if self._t_first_s is None:
+            self._t_first_s = state.t_s
+        if self._boosting and (state.t_s - self._t_first_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
             self._boosting = False
         target = plan(gate, state.position_ned_m, self.altitude_m, tu.planner, add.gate_centerline)
         flight_yaw_cmd = self._heading(state, distance_m)

@@ -45,6 +45,26 @@ class StateEstimator:
         self.last_yaw_correction_rad = 0.0
 
     # ---- inputs -------------------------------------------------------------------------
+    def calibrate_at_rest(self, imu: np.ndarray) -> dict:
+        """Before take-off, with the drone still on its podium (as Betaflight calibrates its
+        gyroscope at arming): the mean gyroscope reading becomes the bias, the mean specific
+        force the roll and pitch (yaw from the map's podium); odometry and altitude restart
+        from the podium at rest. Returns what was calibrated, for the log."""
+        if len(imu) < 10 or not np.isfinite(imu).all():
+            return {"samples": int(len(imu)), "calibrated": False}
+        accel = imu[:, 1:4].mean(axis=0)
+        bias = imu[:, 4:7].mean(axis=0)
+        self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(accel, self.start_yaw_rad))
+        self.attitude.gyro_bias_radps = [float(b) for b in bias]
+        self.t_s = float(imu[-1, 0])
+        self._r = self.attitude.matrix()
+        self.odometry.reset(float(self.start_ned_m[0]), float(self.start_ned_m[1]), 0.0, 0.0)
+        self.altitude = AltitudeFilter(self.params.altitude, -float(self.start_ned_m[2]))
+        self._hist_t.clear()
+        self._hist.clear()
+        self._remember(self.t_s)
+        return {"samples": int(len(imu)), "calibrated": True, "gyro_bias_radps": [float(b) for b in bias]}
+
     def on_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
         """IMU rows (t, accel xyz, gyro xyz) and range rows (t, range, valid), in time order."""
         imu_l = imu.tolist()

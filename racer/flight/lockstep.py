@@ -15,7 +15,9 @@ import numpy as np
 
 from racer.control.controller import RaceController
 from racer.control.tuning import Tuning
-from racer.flight.messages import StateSample
+from racer.flight.messages import RateCommand, StateSample
+
+PREFLIGHT_S = 1.0  # ours: seconds on the podium before take-off when the drone estimates its own state
 from racer.sim.drone import POS, SimulatedRacer, T, VEL, state_from_row
 from racer.sim.referee import GatePassage, Referee, RunEnd
 from racer.sim.vehicle import Vehicle
@@ -40,6 +42,7 @@ class FlightResult:
     top_speed_mps: float
     path_length_m: float
     state_source: str = "truth"
+    takeoff_t_s: float = 0.0
     active_camera: str = "right"
     log: str | None = None
     extra: dict = field(default_factory=dict)
@@ -50,7 +53,7 @@ class FlightResult:
 
     @property
     def lap_time_s(self) -> float | None:
-        return self.passages[-1].t_s if self.finished else None
+        return self.passages[-1].t_s - self.takeoff_t_s if self.finished else None
 
     def summary(self) -> dict:
         return {
@@ -70,7 +73,8 @@ class FlightResult:
             "active_camera": self.active_camera,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
-            "gate_times_s": [p.t_s for p in self.passages],
+            "takeoff_t_s": self.takeoff_t_s,
+            "gate_times_s": [p.t_s - self.takeoff_t_s for p in self.passages],
             "log": self.log,
             **self.extra,
         }
@@ -93,9 +97,12 @@ def fly_lockstep(
     recorder: FlightRecorder | None = None,
     progress: Callable[[float, int], None] | None = None,
     onboard: Callable[[SimulatedRacer, RaceController], OnboardEstimation] | None = None,
+    preflight_s: float | None = None,
 ) -> FlightResult:
     """`onboard(drone, controller)` builds the drone's own estimation; without it the
-    controller flies on ground truth."""
+    controller flies on ground truth. `preflight_s`: how long the drone stands on its podium,
+    motors idle, before take-off (the onboard estimation calibrates its gyroscope then; default
+    PREFLIGHT_S with onboard estimation, 0 on truth). Lap and gate times count from take-off."""
     recorder = recorder or FlightRecorder()
     wall0 = time.perf_counter()
     drone = SimulatedRacer(vehicle, track, seed)
@@ -108,6 +115,22 @@ def fly_lockstep(
     last_pos = drone.start_ned_m.copy()
     speeds_sum, speeds_n = 0.0, 0
     est = onboard(drone, controller) if onboard is not None else None
+    if preflight_s is None:
+        preflight_s = 0.0 if est is None else PREFLIGHT_S
+    takeoff_tick = int(round(preflight_s / dt))
+    takeoff_t_s = takeoff_tick * dt
+    if est is not None and takeoff_tick > 0:
+        est.begin_rest()
+    while tick < takeoff_tick:
+        drone.send(RateCommand(tick * dt, 0.0, 0.0, 0.0, 0.0))
+        tick += 1
+        batch = drone.advance_to(tick * dt)
+        recorder.sensors(batch.imu, batch.range, batch.truth)
+        if est is not None:
+            est.feed(batch, tick * dt, 0)
+    if est is not None:
+        est.take_off()
+    last_pos = drone.truth().position_ned_m.copy()
     state = drone.truth() if est is None else est.state()
     passage_errors: list[float] = []
     end: RunEnd | None = None
@@ -140,7 +163,7 @@ def fly_lockstep(
             path += float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
             last_pos = pts[-1]
         if end is None:
-            end = referee.timeout(tick * dt)
+            end = referee.timeout(tick * dt - takeoff_t_s)
         truth_now = state_from_row(tr[-1]) if len(tr) else drone.truth()
         state = truth_now if est is None else est.state()
         if est is not None:
@@ -158,6 +181,7 @@ def fly_lockstep(
         passages=list(referee.passages),
         gates_total=len(track.gates),
         sim_time_s=tick * dt,
+        takeoff_t_s=takeoff_t_s,
         wall_time_s=time.perf_counter() - wall0,
         mean_speed_mps=speeds_sum / speeds_n if speeds_n else 0.0,
         top_speed_mps=top_speed,
@@ -169,5 +193,6 @@ def fly_lockstep(
             "estimate_error_at_gates_median_m": float(np.median(passage_errors)) if passage_errors else None,
             "vision": est.stats.to_dict(),
             "estimator": est.estimator.internals()["counts"],
+            "calibration": est.calibration,
         },
     )

@@ -58,6 +58,17 @@ class OnboardEstimation:
         self._in_flight: tuple[float, PerceptionResult] | None = None
         self._truth_t = np.zeros(0)
         self._truth = np.zeros((0, 22))
+        self._at_rest: list[np.ndarray] | None = None
+        self.calibration: dict = {"calibrated": False}
+
+    def begin_rest(self) -> None:
+        """The drone stands still on its podium from now until `take_off`."""
+        self._at_rest = []
+
+    def take_off(self) -> None:
+        if self._at_rest:
+            self.calibration = self.estimator.calibrate_at_rest(np.vstack(self._at_rest))
+        self._at_rest = None
 
     def _state_at(self, t_s: float) -> StateSample:
         k = int(np.clip(np.searchsorted(self._truth_t, t_s), 0, len(self._truth_t) - 1))
@@ -65,6 +76,8 @@ class OnboardEstimation:
 
     def feed(self, batch: SensorBatch, t_s: float, gate_index: int) -> None:
         """Everything that happened up to t_s: sensors, frames exposed, vision results due."""
+        if self._at_rest is not None:
+            self._at_rest.append(batch.imu)
         self.estimator.on_sensors(batch.imu, batch.range)
         if len(batch.truth):
             # the renderer needs the true pose at each exposure (simulator side only)
