@@ -230,8 +230,9 @@ def test_pnp_by_distance_and_attitude_aided_no_worse(world):
             frame = r.render(CameraPose(rot_c, pos_c), BARE)
             if not frame.corners_in_front[gate.index].all():
                 continue
-            # corners as snake-gate measures them on a 360 px mask (about 1 px there, 2 px here)
-            corners = frame.corners_px[gate.index] + rng.normal(0, 1.5, (8, 2))
+            # corners as snake-gate measures them on a 360 px mask (about 1 px there, 2 px here),
+            # of the silhouette the mask shows (not of the frame's near face)
+            corners = frame.silhouette_px[gate.index] + rng.normal(0, 1.5, (8, 2))
             est_roll, est_pitch = roll + rng.normal(0, 0.005), pitch + rng.normal(0, 0.005)  # 0.3 deg
             m = solve(0.0, gate, cam, corners, np.ones(8, bool), est_roll, est_pitch, pos + rng.normal(0, 0.5, 3), yaw)
             aided.append(np.linalg.norm(m.position_ned_m - pos))

@@ -41,7 +41,7 @@ class StateEstimator:
         self._hist_t: list[float] = []
         self._hist: list[tuple[float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z
         self._reset_t_s = -math.inf
-        self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "passages": 0}
+        self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "fixes_far": 0, "passages": 0}
         self.last_yaw_correction_rad = 0.0
 
     # ---- inputs -------------------------------------------------------------------------
@@ -128,6 +128,9 @@ class StateEstimator:
         self.counts["fixes_in"] += 1
         if not (m.residual_px <= p.max_residual_px):
             self.counts["fixes_poor"] += 1
+            return False
+        if m.distance_m > p.max_fix_distance_m:
+            self.counts["fixes_far"] += 1
             return False
         t_pair = m.t_frame_s if p.use_frame_time else t_arrival_s - p.delay_samples / p.prediction_rate_hz
         pred = self.prediction_at(t_pair) if t_pair >= self._reset_t_s else None

@@ -29,6 +29,7 @@ import numpy as np
 
 from racer._native import fill_polygons
 from racer.camera import FisheyeCamera
+from racer.geometry import frame_silhouette_corners
 from racer.sim.scenery import QuadKind, Scene
 
 NEAR_M = 0.05
@@ -277,11 +278,8 @@ class Renderer:
         return uv.reshape(g, 8, 2), front.reshape(g, 8), visible.reshape(g, 8)
 
     def _silhouette(self, rot: np.ndarray, pos: np.ndarray, near_px: np.ndarray, in_front: np.ndarray) -> np.ndarray:
-        """Corners of the frame as its silhouette shows them. A frame with depth seen at an
-        angle shows the outer corner of whichever face reaches further out, and an opening
-        that is the overlap of the two faces' openings; a corner of that overlap is where the
-        two nearest-inward edges cross. Straight edges between projected corners are assumed
-        (the lens bends them little over one gate corner)."""
+        """Corners of every frame as its silhouette shows them (racer.geometry.
+        frame_silhouette_corners of the near and far faces' projections)."""
         g = len(self.scene.gates)
         pc = (self._corners_far_world - pos) @ rot
         far_px, _ = self.camera.project(pc)
@@ -290,15 +288,7 @@ class Renderer:
         for k in range(g):
             if not in_front[k].all() or (pc.reshape(g, 8, 3)[k, :, 2] <= NEAR_M).any():
                 continue
-            centre = near_px[k, 4:].mean(axis=0)
-            for c in range(4):
-                d = near_px[k, c] - centre
-                out[k, c] = far_px[k, c] if (far_px[k, c] - centre) @ d > (near_px[k, c] - centre) @ d else near_px[k, c]
-            opening = _clip_convex(near_px[k, 4:], far_px[k, 4:])
-            if len(opening) >= 3:
-                for c in range(4):
-                    d = near_px[k, 4 + c] - centre
-                    out[k, 4 + c] = opening[int(np.argmax((opening - centre) @ d))]
+            out[k] = frame_silhouette_corners(near_px[k], far_px[k])
         return out
 
     def _motion_blur(self, image: np.ndarray, pose: CameraPose, exposure_s: float) -> float:
@@ -319,36 +309,6 @@ class Renderer:
             return 0.0
         _line_blur(image, flow / np.linalg.norm(flow), length)
         return length
-
-
-def _clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
-    """Intersection of two convex polygons (N, 2) by Sutherland-Hodgman; either winding."""
-    def area2(p: np.ndarray) -> float:
-        return float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
-
-    sign = 1.0 if area2(clip) > 0 else -1.0
-    out = list(subject)
-    n = len(clip)
-    for k in range(n):
-        a, b = clip[k], clip[(k + 1) % n]
-        edge = b - a
-        inside = [sign * (edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0])) >= 0 for p in out]
-        nxt = []
-        for j in range(len(out)):
-            p, q = out[j], out[(j + 1) % len(out)]
-            ip, iq = inside[j], inside[(j + 1) % len(out)]
-            if ip:
-                nxt.append(p)
-            if ip != iq:
-                dp, dq = (p - a), (q - a)
-                cp = edge[0] * dp[1] - edge[1] * dp[0]
-                cq = edge[0] * dq[1] - edge[1] * dq[0]
-                t = cp / (cp - cq)
-                nxt.append(p + t * (q - p))
-        out = nxt
-        if not out:
-            break
-    return np.array(out) if out else np.zeros((0, 2))
 
 
 def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> None:

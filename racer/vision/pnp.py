@@ -17,11 +17,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from racer._native import normalize_fisheye, refine_position_yaw
+from racer._native import normalize_fisheye, project_fisheye, refine_position_yaw
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
-from racer.geometry import euler_from_matrix, rot_x, rot_y, rot_z, wrap_angle
+from racer.geometry import euler_from_matrix, frame_silhouette_corners, rot_x, rot_y, rot_z, wrap_angle
 from racer.track import Gate
+
+
+SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,7 @@ class GateMeasurement:
     corners_used: int
     residual_px: float  # RMS reprojection error of the attitude-aided solution
     plain_position_ned_m: np.ndarray | None  # OpenCV's six-DoF solution, for comparison
+    distance_m: float = math.nan  # from the drone to the gate's centre, by this solution
 
     def to_record(self) -> dict:
         return {
@@ -47,6 +51,7 @@ class GateMeasurement:
             "corners_used": self.corners_used,
             "residual_px": self.residual_px,
             "plain_position_ned_m": None if self.plain_position_ned_m is None else self.plain_position_ned_m.tolist(),
+            "distance_m": self.distance_m,
         }
 
 
@@ -72,6 +77,23 @@ def plain_pnp(gate: Gate, normalized: np.ndarray, use: np.ndarray) -> tuple[np.n
     return world_from_camera, gate.world_from_gate @ cam_in_gate + gate.center_ned_m
 
 
+def silhouette_offsets_px(gate: Gate, camera: FisheyeCamera, world_from_camera: np.ndarray, camera_ned_m: np.ndarray) -> np.ndarray:
+    """Where (8, 2 px) the corners of the gate's silhouette lie relative to its near face's
+    corners, seen from this camera pose. A frame 0.2 m deep seen at 30 deg shows an opening
+    narrower, and an outline wider, than its near face by several pixels; a PnP on the near
+    face's geometry alone is then biased by decimetres. Zero where a corner cannot be
+    projected."""
+    near_c = np.ascontiguousarray((gate.corners_ned_m(-1) - camera_ned_m) @ world_from_camera)
+    far_c = np.ascontiguousarray((gate.corners_ned_m(+1) - camera_ned_m) @ world_from_camera)
+    if (near_c[:, 2] <= 0.05).any() or (far_c[:, 2] <= 0.05).any():
+        return np.zeros((8, 2))
+    args = (camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k)
+    near_px, _ = project_fisheye(near_c, *args)
+    far_px, _ = project_fisheye(far_c, *args)
+    off = frame_silhouette_corners(np.asarray(near_px), np.asarray(far_px)) - np.asarray(near_px)
+    return np.where(np.isfinite(off), off, 0.0)
+
+
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
@@ -82,6 +104,9 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     if use.sum() < 3:
         raise GeometryError(f"PnP needs at least 3 usable corners, got {int(use.sum())}")
     normalized = normalized_points(camera, corners_px)
+    use = use & np.isfinite(normalized).all(axis=1)
+    if use.sum() < 3:
+        raise GeometryError(f"PnP needs at least 3 corners the lens model can undo, got {int(use.sum())}")
     plain = plain_pnp(gate, normalized, use)
     b = camera.body_from_camera
     if plain is not None:
@@ -94,10 +119,22 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
         plain_body = None
     # world_from_camera = Rz(yaw) @ A with A = Ry(pitch) Rx(roll) body_from_camera
     rest = rot_y(pitch_rad) @ rot_x(roll_rad) @ b
-    pos, yaw, rms, _ = refine_position_yaw(gate.corners_ned_m()[use], np.ascontiguousarray(normalized[use]), rest, np.asarray(cam_pos, dtype=float), float(yaw0))
+    world = gate.corners_ned_m()[use]
+    pos, yaw, rms, _ = refine_position_yaw(world, np.ascontiguousarray(normalized[use]), rest, np.asarray(cam_pos, dtype=float), float(yaw0))
+    for _ in range(SILHOUETTE_ROUNDS):
+        # The mask shows the frame's silhouette, not its near face (see silhouette_offsets_px):
+        # move the corners to where the near face would be at this solution and solve again.
+        offsets = silhouette_offsets_px(gate, camera, rot_z(yaw) @ rest, np.asarray(pos))
+        fixed = normalized_points(camera, corners_px - offsets)
+        if not np.isfinite(fixed[use]).all():
+            break
+        pos2, yaw2, rms2, _ = refine_position_yaw(world, np.ascontiguousarray(fixed[use]), rest, np.asarray(pos, dtype=float), float(yaw))
+        if not (np.isfinite(pos2).all() and math.isfinite(yaw2)):
+            break
+        pos, yaw, rms = pos2, yaw2, rms2
     world_from_body = rot_z(yaw) @ rot_y(pitch_rad) @ rot_x(roll_rad)
     body = np.asarray(pos) - world_from_body @ camera.camera_in_body_m
     if not np.isfinite(body).all() or not math.isfinite(yaw):
         raise GeometryError("PnP gave a non-finite solution")
     return GateMeasurement(t_frame_s, gate.index, body, float(yaw), float(wrap_angle(yaw - gate.yaw_rad)), int(use.sum()),
-                           float(rms * camera.fx_px), plain_body)
+                           float(rms * camera.fx_px), plain_body, float(np.linalg.norm(gate.center_ned_m - body)))
