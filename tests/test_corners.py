@@ -1,6 +1,7 @@
 """Snake-gate, the gate-prior and PnP on rendered masks with known corners."""
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -260,3 +261,27 @@ def test_prior_projection_matches_the_renderer(world):
     frame = r.render(CameraPose(rot_c, pos_c), BARE)
     uv, front = project_gate(gate, cam, rot_c, pos_c)
     assert front.all() and np.allclose(uv, frame.corners_px[gate.index])
+
+
+REAL_GATES = Path(__file__).resolve().parents[2] / "shared" / "eval" / "real-gates"
+
+
+@pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
+def test_snake_gate_inner_corners_on_real_gate_masks():
+    from racer.vision.real_corners import evaluate_real_corners
+
+    r = evaluate_real_corners(REAL_GATES).to_dict()
+    print("snake-gate inner corners on the real-gate masks:", r)  # reported, not tuned for
+    assert r["images"] == 50 and r["matched"] >= 40
+    assert r["median_px"] < 5.0
+
+
+def test_real_corner_labels_bad_file_is_a_clear_error(tmp_path):
+    from racer.errors import RacerError
+    from racer.vision.real_corners import read_corner_labels
+
+    (tmp_path / "corners.csv").write_text("img_1.png,1,2,3\n")
+    with pytest.raises(RacerError, match="line 1: expected an image name and 8 numbers"):
+        read_corner_labels(tmp_path)
+    with pytest.raises(RacerError, match="no corners.csv"):
+        read_corner_labels(tmp_path / "nowhere")

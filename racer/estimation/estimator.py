@@ -17,7 +17,7 @@ import numpy as np
 from racer.estimation.altitude import AltitudeFilter
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.mhe import MovingHorizon
-from racer.estimation.odometry import Odometry, OdometryModel
+from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
 from racer.estimation.params import EstimatorParams
 from racer.flight.messages import StateSample
 from racer.vision.pnp import GateMeasurement
@@ -93,7 +93,11 @@ class StateEstimator:
         self.t_s = t
         self.attitude.step(dt, accel, gyro)
         self._r = self.attitude.matrix()
-        _, _, az = self.odometry.step(dt, self._r, accel)
+        self.odometry.step(dt, self._r, accel)
+        # vertical: the whole measured specific force turned into the world (the drag model
+        # is horizontal only, so the alpha mix would drop 85 % of the drag's vertical part)
+        r = self._r
+        az = r[2][0] * accel[0] + r[2][1] * accel[1] + r[2][2] * accel[2] + G_MPS2
         self.altitude.predict(dt, -az)
         self._remember(t)
 
