@@ -285,3 +285,23 @@ def test_real_corner_labels_bad_file_is_a_clear_error(tmp_path):
         read_corner_labels(tmp_path)
     with pytest.raises(RacerError, match="no corners.csv"):
         read_corner_labels(tmp_path / "nowhere")
+
+
+def test_pnp_on_collinear_corners_fails_cleanly(world):
+    # outer TL, outer BR, inner TL, inner BR all lie on one diagonal of the gate: OpenCV's
+    # solver raises for such a set (seen in flight); racer must not
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    n = gate.normal_ned
+    pos = gate.center_ned_m - 5.0 * n
+    rot_c = look_at(pos, gate.center_ned_m, 0.0)
+    frame = r.render(CameraPose(rot_c, pos), BARE)
+    use = np.zeros(8, bool)
+    use[[0, 2, 4, 6]] = True
+    rot_b = rot_c @ cam.body_from_camera.T
+    roll, pitch, yaw = euler_from_matrix(rot_b)
+    try:
+        m = solve(0.0, gate, cam, frame.corners_px[gate.index], use, roll, pitch, pos - rot_b @ cam.camera_in_body_m, yaw)
+    except GeometryError:
+        return
+    assert m.plain_position_ned_m is None and np.isfinite(m.position_ned_m).all()

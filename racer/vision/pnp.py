@@ -67,7 +67,10 @@ def plain_pnp(gate: Gate, normalized: np.ndarray, use: np.ndarray) -> tuple[np.n
         return None
     obj = gate.corners_gate_m()[use].astype(np.float64)
     img = normalized[use].astype(np.float64).reshape(-1, 1, 2)
-    ok, rvec, tvec = cv2.solvePnP(obj, img, np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE)
+    try:
+        ok, rvec, tvec = cv2.solvePnP(obj, img, np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE)
+    except cv2.error:  # degenerate point sets (e.g. 4 nearly collinear corners) raise instead of failing
+        return None
     if not ok or not np.isfinite(tvec).all():
         return None
     cam_from_gate, _ = cv2.Rodrigues(rvec)
