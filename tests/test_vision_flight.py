@@ -103,3 +103,18 @@ def test_vision_flight_logs_the_estimator_and_reports_gate_errors(tmp_path):
     assert s["state_source"] == "vision" and len(s["estimate_error_at_gates_m"]) == s["gates_passed"]
     info = json.loads(run("log", "info", str(log), "--json").stdout)
     assert info["topics"]["/estimation/internals"] == info["topics"]["/control/command"]
+
+
+def test_a_failing_pipeline_does_not_end_the_flight(monkeypatch):
+    from racer.vision.pipeline import PerceptionPipeline
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(PerceptionPipeline, "process", broken)
+    trk = load_track("demo")
+    r = fly_lockstep(trk, load_vehicle(), load_tuning("s5"), 1,
+                     onboard=lambda d, c: OnboardEstimation(trk, load_camera_set(), c.active_camera, environment("warehouse"), 1, EstimatorParams.load(), GateNetRuntime(threads=2)))
+    s = r.summary()
+    assert s["vision"]["reasons"].get("pipeline error (RuntimeError)", 0) > 50 and s["vision"]["measurements"] == 0
+    assert s["end"] in ("finished", "crashed-gate", "missed-gate", "crashed-floor", "out-of-bounds", "timeout")

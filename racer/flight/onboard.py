@@ -102,7 +102,14 @@ class OnboardEstimation:
         gate = self.track.gates[gate_index]
         image = frame.frame.image
         w0 = time.perf_counter()
-        result = self.pipeline.process(image, frame.t_exposure_s, gate, attitude, position)
+        try:
+            result = self.pipeline.process(image, frame.t_exposure_s, gate, attitude, position)
+        except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
+            key = f"pipeline error ({exc.__class__.__name__})"
+            self.stats.reasons[key] = self.stats.reasons.get(key, 0) + 1
+            self.stats.frames_taken += 1
+            self._busy_until = t_start_s + (self.latency_s or 0.0)
+            return
         compute_s = time.perf_counter() - w0
         self.stats.frames_taken += 1
         self.stats.compute_ms.append(compute_s * 1e3)
