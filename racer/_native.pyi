@@ -96,3 +96,10 @@ def mhe_fit(t_s: npt.NDArray[np.float64], value: npt.NDArray[np.float64], t_ref_
             hypothesis_samples: int = 2, subset_fraction: float = 0.8, ridge_offset: float = 0.1, ridge_velocity: float = 10.0,
             inlier_threshold: float = 0.5, min_samples: int = 5, seed: int = 0) -> dict:
     """RANSAC moving-horizon fit of one axis (rust/mhe): value ~ offset + velocity (t - t_ref)."""
+
+def frame_silhouette_px(near_px: npt.NDArray[np.float64], far_px: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """The 8 corners a gate frame with depth shows, from its near and far faces' projected corners (rust/gate_prior)."""
+
+def silhouette_offsets_px(near_camera: npt.NDArray[np.float64], far_camera: npt.NDArray[np.float64], fx: float, fy: float, cx: float, cy: float,
+                          k: list[float], min_z: float = 0.05) -> npt.NDArray[np.float64]:
+    """Silhouette corners less near-face corners (8, 2 px) for the faces' corners in the camera frame; zeros when not projectable."""

@@ -22,5 +22,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(prior::normalize_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(mhe::mhe_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::frame_silhouette_px, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::silhouette_offsets_px, m)?)?;
     Ok(())
 }

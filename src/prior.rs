@@ -115,3 +115,63 @@ pub fn normalize_fisheye<'py>(
     }
     Ok(out.into_pyarray(py))
 }
+
+/// frame_silhouette_px(near_px, far_px)
+///
+/// The 8 corners (8, 2) a gate frame with depth shows in the image, from the projected
+/// corners (8, 2) of its near and far faces (rust/gate_prior, silhouette).
+#[pyfunction]
+pub fn frame_silhouette_px<'py>(py: Python<'py>, near_px: PyReadonlyArray2<'py, f64>, far_px: PyReadonlyArray2<'py, f64>) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
+    let near = pts8(&near_px, "near_px")?;
+    let far = pts8(&far_px, "far_px")?;
+    let s = ::gate_prior::frame_silhouette(&near, &far);
+    Ok(Array2::from_shape_fn((8, 2), |(i, j)| s[i][j]).into_pyarray(py))
+}
+
+/// silhouette_offsets_px(near_camera, far_camera, fx, fy, cx, cy, k, min_z=0.05)
+///
+/// Where (8, 2 px) the silhouette's corners lie relative to the near face's, for the near
+/// and far faces' corners in the camera frame ((8, 3) each); zeros when a corner cannot be
+/// projected (behind the camera or outside the lens model).
+#[pyfunction]
+#[pyo3(signature = (near_camera, far_camera, fx, fy, cx, cy, k, min_z=0.05))]
+#[allow(clippy::too_many_arguments)]
+pub fn silhouette_offsets_px<'py>(
+    py: Python<'py>,
+    near_camera: PyReadonlyArray2<'py, f64>,
+    far_camera: PyReadonlyArray2<'py, f64>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+    min_z: f64,
+) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
+    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let project = |a: &PyReadonlyArray2<'py, f64>, what: &str| -> Result<Option<[[f64; 2]; 8]>, NativeError> {
+        let v = a.as_array();
+        if v.shape() != [8, 3] {
+            return Err(NativeError::Value(format!("{what} must be (8, 3) float64, got {:?}", v.shape())));
+        }
+        let mut out = [[0.0; 2]; 8];
+        for i in 0..8 {
+            match cam.project([v[[i, 0]], v[[i, 1]], v[[i, 2]]], min_z) {
+                Some(q) => out[i] = q,
+                None => return Ok(None),
+            }
+        }
+        Ok(Some(out))
+    };
+    let (near, far) = (project(&near_camera, "near_camera")?, project(&far_camera, "far_camera")?);
+    let mut off = Array2::zeros((8, 2));
+    if let (Some(n), Some(f)) = (near, far) {
+        let s = ::gate_prior::frame_silhouette(&n, &f);
+        for i in 0..8 {
+            for j in 0..2 {
+                let d = s[i][j] - n[i][j];
+                off[[i, j]] = if d.is_finite() { d } else { 0.0 };
+            }
+        }
+    }
+    Ok(off.into_pyarray(py))
+}

@@ -27,9 +27,8 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from racer._native import fill_polygons
+from racer._native import fill_polygons, frame_silhouette_px
 from racer.camera import FisheyeCamera
-from racer.geometry import frame_silhouette_corners
 from racer.sim.scenery import QuadKind, Scene
 
 NEAR_M = 0.05
@@ -278,8 +277,8 @@ class Renderer:
         return uv.reshape(g, 8, 2), front.reshape(g, 8), visible.reshape(g, 8)
 
     def _silhouette(self, rot: np.ndarray, pos: np.ndarray, near_px: np.ndarray, in_front: np.ndarray) -> np.ndarray:
-        """Corners of every frame as its silhouette shows them (racer.geometry.
-        frame_silhouette_corners of the near and far faces' projections)."""
+        """Corners of every frame as its silhouette shows them (rust/gate_prior's silhouette
+        of the near and far faces' projections)."""
         g = len(self.scene.gates)
         pc = (self._corners_far_world - pos) @ rot
         far_px, _ = self.camera.project(pc)
@@ -288,7 +287,7 @@ class Renderer:
         for k in range(g):
             if not in_front[k].all() or (pc.reshape(g, 8, 3)[k, :, 2] <= NEAR_M).any():
                 continue
-            out[k] = frame_silhouette_corners(near_px[k], far_px[k])
+            out[k] = frame_silhouette_px(np.ascontiguousarray(near_px[k]), np.ascontiguousarray(far_px[k]))
         return out
 
     def _motion_blur(self, image: np.ndarray, pose: CameraPose, exposure_s: float) -> float:

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from racer._native import normalize_fisheye, project_fisheye, refine_position_yaw
+from racer._native import normalize_fisheye, refine_position_yaw, silhouette_offsets_px
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
-from racer.geometry import euler_from_matrix, frame_silhouette_corners, rot_x, rot_y, rot_z, wrap_angle
+from racer.geometry import euler_from_matrix, rot_x, rot_y, rot_z, wrap_angle
 from racer.track import Gate
 
 
@@ -80,23 +80,6 @@ def plain_pnp(gate: Gate, normalized: np.ndarray, use: np.ndarray) -> tuple[np.n
     return world_from_camera, gate.world_from_gate @ cam_in_gate + gate.center_ned_m
 
 
-def silhouette_offsets_px(gate: Gate, camera: FisheyeCamera, world_from_camera: np.ndarray, camera_ned_m: np.ndarray) -> np.ndarray:
-    """Where (8, 2 px) the corners of the gate's silhouette lie relative to its near face's
-    corners, seen from this camera pose. A frame 0.2 m deep seen at 30 deg shows an opening
-    narrower, and an outline wider, than its near face by several pixels; a PnP on the near
-    face's geometry alone is then biased by decimetres. Zero where a corner cannot be
-    projected."""
-    near_c = np.ascontiguousarray((gate.corners_ned_m(-1) - camera_ned_m) @ world_from_camera)
-    far_c = np.ascontiguousarray((gate.corners_ned_m(+1) - camera_ned_m) @ world_from_camera)
-    if (near_c[:, 2] <= 0.05).any() or (far_c[:, 2] <= 0.05).any():
-        return np.zeros((8, 2))
-    args = (camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k)
-    near_px, _ = project_fisheye(near_c, *args)
-    far_px, _ = project_fisheye(far_c, *args)
-    off = frame_silhouette_corners(np.asarray(near_px), np.asarray(far_px)) - np.asarray(near_px)
-    return np.where(np.isfinite(off), off, 0.0)
-
-
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
@@ -125,9 +108,14 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     world = gate.corners_ned_m()[use]
     pos, yaw, rms, _ = refine_position_yaw(world, np.ascontiguousarray(normalized[use]), rest, np.asarray(cam_pos, dtype=float), float(yaw0))
     for _ in range(SILHOUETTE_ROUNDS):
-        # The mask shows the frame's silhouette, not its near face (see silhouette_offsets_px):
-        # move the corners to where the near face would be at this solution and solve again.
-        offsets = silhouette_offsets_px(gate, camera, rot_z(yaw) @ rest, np.asarray(pos))
+        # The mask shows the frame's silhouette, not its near face: a frame 0.2 m deep seen at
+        # 30 deg shows an opening narrower, and an outline wider, than its near face by several
+        # pixels, which biases a near-face PnP by decimetres. Move the corners to where the
+        # near face would be at this solution and solve again.
+        wfc = rot_z(yaw) @ rest
+        near_c = np.ascontiguousarray((gate.corners_ned_m(-1) - pos) @ wfc)
+        far_c = np.ascontiguousarray((gate.corners_ned_m(+1) - pos) @ wfc)
+        offsets = silhouette_offsets_px(near_c, far_c, camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k)
         fixed = normalized_points(camera, corners_px - offsets)
         if not np.isfinite(fixed[use]).all():
             break

@@ -10,6 +10,9 @@
 
 pub type Pt = [f64; 2];
 
+pub mod silhouette;
+pub use silhouette::{clip_convex, frame_silhouette};
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Judgement {
     pub corners: [Pt; 8],
