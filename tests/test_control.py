@@ -126,3 +126,25 @@ def test_shipped_tunings_switch_additions():
     s1, s5 = load_tuning("s1").additions, load_tuning("s5").additions
     assert not any(s1.model_dump().values())
     assert all(s5.model_dump().values())
+
+
+def test_yaw_yields_to_thrust_while_it_saturates():
+    from racer.control.controller import RaceController
+    from racer.flight.messages import StateSample
+
+    track = load_track("austin")
+    # past the take-off, turned away from gate 1 and sinking below the altitude target: the
+    # heading loop wants yaw, the thrust loop wants more than full throttle
+    q = np.array([math.cos(0.5), 0.0, 0.0, math.sin(0.5)])  # 57 deg of yaw off the podium's
+    state = StateSample(2.0, np.array([-2.0, 0.0, -1.2]), np.array([3.0, 0.0, 2.0]), q, np.zeros(3))
+    yaw_rates = {}
+    for name, yields in (("yields", True), ("classic", False)):
+        tun = load_tuning("s5")
+        tun = tun.model_copy(update={"additions": tun.additions.model_copy(update={"boost": False, "yaw_yields_to_thrust": yields})})
+        ctl = RaceController(track, tun)
+        for _ in range(5):
+            cmd = ctl.step(state)
+        assert ctl.thrust.saturated_high
+        yaw_rates[name] = cmd.yaw_rate_radps
+    assert abs(yaw_rates["classic"]) > 0.1
+    assert yaw_rates["yields"] == pytest.approx(0.2 * yaw_rates["classic"], rel=0.05)

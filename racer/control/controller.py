@@ -163,6 +163,11 @@ class RaceController:
         euler_cmd = body_attitude(tilt, flight_yaw_cmd, self.camera_yaw_rad)
         rates = attitude_to_rates(euler_cmd, self._euler_cmd_prev, (roll, pitch, yaw), tu.attitude, math.radians(tu.heading.max_yaw_rate_degps), self.dt_s)
         self._euler_cmd_prev = euler_cmd
+        if add.yaw_yields_to_thrust and self.thrust.saturated_high:
+            # The rate controller's airmode keeps every torque by lowering the collective: a
+            # yaw demand at full throttle costs the thrust the altitude needs (the S-turns of
+            # austin sank the drone 0.5 m). While the thrust loop saturates, yaw waits.
+            rates = (rates[0], rates[1], rates[2] * tu.heading.yaw_rate_when_saturated_frac)
 
         cos_bank = float(state.world_from_body[2, 2])
         throttle = self.thrust.step(self.altitude_m, state.height_m, climb, cos_bank, self.dt_s)

@@ -25,6 +25,7 @@ class Additions(StrictModel):
     final_dive: bool = Field(True, description="S.3: saturating pitch down before the last gate when aligned")
     gate_centerline: bool = Field(True, description="S.4: target on the gate centre-line and alpha_center mixing")
     risk_aware_speed: bool = Field(True, description="S.5: speed from distance, alignment and visibility")
+    yaw_yields_to_thrust: bool = Field(True, description="ours: while the thrust loop saturates high the yaw-rate command is scaled by heading.yaw_rate_when_saturated_frac (airmode otherwise pays for yaw torque with collective thrust)")
 
 
 class Planner(StrictModel):
@@ -40,6 +41,7 @@ class Heading(StrictModel):
     camera: Annotated[str, Field(pattern="^(auto|left|right)$")] = "auto"
     max_yaw_rate_degps: float = _p(180.0, 1.0, 1000.0, "paper: yaw rate limited to 180 deg/s")
     max_yaw_accel_degps2: float = _p(360.0, 1.0, 100000.0, "ours: heading command's yaw acceleration bound; yaw torque is the weakest axis and saturating it costs thrust")
+    yaw_rate_when_saturated_frac: float = _p(0.2, 0.0, 1.0, "ours: yaw-rate command scale while thrust saturates high; measured on austin S.5 (10 seeds): 1.0 -> 6.87 m/s, 0.5 -> 7.04, 0.2 -> 7.07, 0.1 -> 7.09, 0 -> 7.04")
     no_realign_distance_m: float = _p(2.2, 0.0, 20.0, "paper: stop aligning the camera closer than 2.2 m")
     camera_half_fov_deg: float = _p(45.0, 5.0, 90.0, "ours: half field of view of the 720x720 crop, for 'out of sight'")
 
