@@ -56,7 +56,7 @@ class Mhe(StrictModel):
     inlier_position_m: float = _p(0.5, 0.01, 100.0, "ours: RANSAC inlier bound for px, py")
     inlier_yaw_rad: float = _p(0.1, 0.001, 3.2, "ours: RANSAC inlier bound for yaw")
     min_fixes_to_jump: int = Field(18, ge=1, le=10000, description="paper: 27 PnP estimates on the drone, 18 in simulation, before the solution may jump")
-    max_fix_distance_m: float = _p(10.0, 0.5, 1000.0, "ours: fixes of gates farther than this are not buffered (PnP's yaw and range errors grow with distance; paper Fig. 3D)")
+    max_fix_distance_m: float = _p(30.0, 0.5, 1000.0, "ours: fixes of gates farther than this are not buffered. A 10 m bound (PnP errors grow with distance, paper Fig. 3D) was measured worse on austin (5-7 of 16 seeds finish against 7-10 without): early far fixes still help the first approach")
     max_residual_px: float = _p(20.0, 0.1, 1000.0, "ours: fixes with a larger PnP reprojection residual are not buffered")
 
 
