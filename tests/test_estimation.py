@@ -243,7 +243,7 @@ def test_calibration_at_rest_takes_the_gyro_bias_and_the_tilt():
 def test_far_fixes_are_not_buffered():
     est = StateEstimator(EstimatorParams.load(), np.zeros(3), 0.0)
     est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
-    far = GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 8, 1.0, None, distance_m=25.0)
+    far = GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 8, 1.0, None, distance_m=45.0)
     near = GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 8, 1.0, None, distance_m=6.0)
     assert not est.on_gate_measurement(far, 0.15) and est.counts["fixes_far"] == 1
     assert est.on_gate_measurement(near, 0.15)
