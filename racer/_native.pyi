@@ -48,9 +48,11 @@ def snake_gate(
     grid_stride: int = 12,
     step_px: int = 2,
     gap_px: int = 1,
+    refine: bool = True,
 ) -> dict:
-    """The eight corners of the nearest gate (rust/snake_gate): a dict with corners (8, 2),
-    valid (8,), found, pixels_read, start."""
+    """The eight corners of the nearest gate (rust/snake_gate), refined by the sides' edge
+    lines unless refine=False: a dict with corners (8, 2), valid (8,), refined (8,), found,
+    pixels_read (the snake's), refine_pixels_read, start."""
 
 def refine_position_yaw(
     points_world: npt.NDArray[np.float64],

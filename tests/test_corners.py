@@ -79,21 +79,27 @@ def rendered_cases(world, n, seed):
 
 def test_snake_gate_corners_within_2_px_median_at_360(world):
     cam, track, r, crop = world
-    errors, reads, banks = [], [], []
+    errors, raw_errors, reads, refine_reads, banks = [], [], [], [], []
     for rot_b, _pb, rot_c, _pc, frame, gi in rendered_cases(world, 60, seed=11):
         m = mask_360(frame)
         det = snake_gate(m, roll_rad=camera_roll_in_image(rot_c))
+        raw = snake_gate(m, roll_rad=camera_roll_in_image(rot_c), refine=False)
         reads.append(det["pixels_read"] / m.size)
+        refine_reads.append(det["refine_pixels_read"] / m.size)
         banks.append(abs(euler_from_matrix(rot_b)[0]))
         if not det["found"]:
             continue
         truth = crop.to_mask(frame.silhouette_px[gi])
         e = np.linalg.norm(det["corners"] - truth, axis=1)
         errors.extend(e[det["valid"]])
+        raw_errors.extend(np.linalg.norm(raw["corners"] - truth, axis=1)[raw["valid"]])
+    print(f"exact masks: corner error median {np.median(errors):.2f} px refined, {np.median(raw_errors):.2f} px snake alone; "
+          f"reads {100 * np.median(reads):.2f} % + {100 * np.median(refine_reads):.2f} % refining")
     assert max(banks) > math.radians(40)  # banked poses are in the set
     assert len(errors) > 200
-    assert np.median(errors) <= 2.0
-    assert np.median(reads) <= 0.02
+    assert np.median(errors) <= 2.0 and np.median(raw_errors) <= 2.0
+    assert np.median(reads) <= 0.02  # the snake's own reads (paper: 1.64 %)
+    assert np.median(refine_reads) <= 0.005
 
 
 @pytest.mark.parametrize("roll_deg", [45.0, 60.0])

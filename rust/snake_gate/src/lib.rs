@@ -20,6 +20,9 @@
 //! pixels (x right, y down; pixel centres at integers). Never panics and never reads outside
 //! the mask, whatever the input.
 
+pub mod refine;
+pub use refine::{refine, RefineParams, Refined};
+
 /// Read access to a mask; `x`, `y` are always inside `width` x `height` when called.
 pub trait Mask {
     fn width(&self) -> usize;

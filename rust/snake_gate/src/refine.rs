@@ -1,0 +1,250 @@
+//! Side-line refinement of snake-gate's corners (ours; the paper stops at the snake).
+//!
+//! A segmentation network rounds the corners of the frame band: measured on rendered frames
+//! through the lite GateNet, snake-gate's corners sit 2-3 px (at 360 px) inside the true ones,
+//! outer and inner alike, which makes the gate look smaller and further away. The sides are
+//! straight, though. For every side of each contour between two corners, a few probes across
+//! the side (away from the rounded ends) find the band's edge; a line fitted through those
+//! edge points, and the crossing of neighbouring sides' lines, give the corner again. Active
+//! vision still: each probe reads pixels outwards from the side until it meets the edge.
+
+use crate::Mask;
+
+#[derive(Clone, Debug)]
+pub struct RefineParams {
+    /// Probes per half side: each corner is fitted from the halves of its two sides next to
+    /// it (lens distortion bends long sides, so a line through a whole side misses the
+    /// corner), between `from` and `to` of the side's length away from the corner.
+    pub probes: usize,
+    pub from: f64,
+    pub to: f64,
+    /// How far (px) a probe looks for the edge on either side of the snake's side.
+    pub search_px: usize,
+    /// A refined corner further than this from the snake's is not taken.
+    pub max_shift_px: f64,
+    /// Sides shorter than this are left alone.
+    pub min_side_px: f64,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        RefineParams { probes: 5, from: 0.1, to: 0.45, search_px: 14, max_shift_px: 25.0, min_side_px: 6.0 }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refined {
+    pub corners: [[f64; 2]; 8],
+    /// Which corners the side lines moved.
+    pub refined: [bool; 8],
+    pub pixels_read: usize,
+}
+
+type P = [f64; 2];
+
+struct Reader<'m, M: Mask> {
+    mask: &'m M,
+    reads: usize,
+}
+
+impl<M: Mask> Reader<'_, M> {
+    fn at(&mut self, x: f64, y: f64) -> Option<bool> {
+        let (xs, ys) = (x + 0.5, y + 0.5);
+        if !(xs >= 0.0 && ys >= 0.0 && xs < self.mask.width() as f64 && ys < self.mask.height() as f64) {
+            return None;
+        }
+        self.reads += 1;
+        Some(self.mask.white(xs as usize, ys as usize))
+    }
+
+    /// The edge nearest to `p` along `n`: white to black going +n (outer contour) or black to
+    /// white (inner contour), searched outwards from p in both directions.
+    fn edge(&mut self, p: P, n: P, outer: bool, r: usize) -> Option<P> {
+        let r = r as i64;
+        let mut cache: Vec<Option<Option<bool>>> = vec![None; (2 * r + 1) as usize];
+        let mut value = |s: i64, me: &mut Self| -> Option<bool> {
+            let k = (s + r) as usize;
+            if cache[k].is_none() {
+                cache[k] = Some(me.at(p[0] + s as f64 * n[0], p[1] + s as f64 * n[1]));
+            }
+            cache[k].unwrap()
+        };
+        let is_edge = |a: Option<bool>, b: Option<bool>| matches!((a, b), (Some(a), Some(b)) if (outer && a && !b) || (!outer && !a && b));
+        for d in 0..r {
+            // between d and d+1, then between -d-1 and -d
+            for s in [d, -d - 1] {
+                let (a, b) = (value(s, self), value(s + 1, self));
+                if is_edge(a, b) {
+                    let t = s as f64 + 0.5;
+                    return Some([p[0] + t * n[0], p[1] + t * n[1]]);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Total-least-squares line (centroid, unit direction) through the points, after one round
+/// of dropping points far from a first fit; None with fewer than 3 points.
+fn fit_line(pts: &[P]) -> Option<(P, P)> {
+    fn tls(pts: &[P]) -> (P, P) {
+        let n = pts.len() as f64;
+        let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for p in pts {
+            let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+            sxx += dx * dx;
+            sxy += dx * dy;
+            syy += dy * dy;
+        }
+        let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        (c, [theta.cos(), theta.sin()])
+    }
+    if pts.len() < 3 {
+        return None;
+    }
+    let (c, d) = tls(pts);
+    let res: Vec<f64> = pts.iter().map(|p| ((p[0] - c[0]) * -d[1] + (p[1] - c[1]) * d[0]).abs()).collect();
+    let mut sorted = res.clone();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    let bound = (2.5 * sorted[sorted.len() / 2]).max(1.5);
+    let kept: Vec<P> = pts.iter().zip(&res).filter(|(_, &r)| r <= bound).map(|(p, _)| *p).collect();
+    if kept.len() == pts.len() || kept.len() < 3 {
+        return Some((c, d));
+    }
+    Some(tls(&kept))
+}
+
+fn intersect(a: (P, P), b: (P, P)) -> Option<P> {
+    let ((c1, d1), (c2, d2)) = (a, b);
+    let det = d1[0] * -d2[1] + d2[0] * d1[1];
+    if det.abs() < 0.2 {
+        return None; // nearly parallel sides
+    }
+    let (rx, ry) = (c2[0] - c1[0], c2[1] - c1[1]);
+    let t = (rx * -d2[1] + d2[0] * ry) / det;
+    Some([c1[0] + t * d1[0], c1[1] + t * d1[1]])
+}
+
+/// Refines `corners` (snake-gate's order) with `valid` flags; corners are replaced only where
+/// both neighbouring sides gave a line. Never panics, whatever the input.
+pub fn refine<M: Mask>(mask: &M, corners: &[[f64; 2]; 8], valid: &[bool; 8], p: &RefineParams) -> Refined {
+    let mut out = Refined { corners: *corners, refined: [false; 8], pixels_read: 0 };
+    if mask.width() == 0 || mask.height() == 0 {
+        return out;
+    }
+    let mut rd = Reader { mask, reads: 0 };
+    for (base, outer) in [(0usize, true), (4usize, false)] {
+        let c: Vec<P> = corners[base..base + 4].to_vec();
+        if !c.iter().all(|q| q[0].is_finite() && q[1].is_finite()) {
+            continue;
+        }
+        let cen = [c.iter().map(|q| q[0]).sum::<f64>() / 4.0, c.iter().map(|q| q[1]).sum::<f64>() / 4.0];
+        // half-side lines: near[k] = side k's half next to corner k, far[k] = its half next
+        // to corner k + 1
+        let mut near: [Option<(P, P)>; 4] = [None; 4];
+        let mut far: [Option<(P, P)>; 4] = [None; 4];
+        for k in 0..4 {
+            let (a, b) = (c[k], c[(k + 1) % 4]);
+            if !(valid[base + k] || valid[base + (k + 1) % 4]) {
+                continue;
+            }
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len = (dx * dx + dy * dy).sqrt();
+            if !(len >= p.min_side_px) {
+                continue;
+            }
+            let d = [dx / len, dy / len];
+            let mut n = [-d[1], d[0]];
+            let mid = [0.5 * (a[0] + b[0]) - cen[0], 0.5 * (a[1] + b[1]) - cen[1]];
+            if mid[0] * n[0] + mid[1] * n[1] < 0.0 {
+                n = [-n[0], -n[1]];
+            }
+            for (slot, from_a) in [(&mut near[k], true), (&mut far[k], false)] {
+                let mut pts = Vec::with_capacity(p.probes);
+                for j in 0..p.probes {
+                    let g = if p.probes > 1 { p.from + (p.to - p.from) * j as f64 / (p.probes - 1) as f64 } else { 0.5 * (p.from + p.to) };
+                    let f = if from_a { g } else { 1.0 - g };
+                    if let Some(e) = rd.edge([a[0] + f * dx, a[1] + f * dy], n, outer, p.search_px) {
+                        pts.push(e);
+                    }
+                }
+                *slot = fit_line(&pts);
+            }
+        }
+        for k in 0..4 {
+            if let (Some(l_prev), Some(l_next)) = (far[(k + 3) % 4], near[k]) {
+                if let Some(q) = intersect(l_prev, l_next) {
+                    let shift = ((q[0] - c[k][0]).powi(2) + (q[1] - c[k][1]).powi(2)).sqrt();
+                    if shift <= p.max_shift_px {
+                        out.corners[base + k] = q;
+                        out.refined[base + k] = true;
+                    }
+                }
+            }
+        }
+    }
+    out.pixels_read = rd.reads;
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::StridedMask;
+
+    /// A frame band with rounded corners (radius `round` px), as a network draws it.
+    fn rounded_frame(w: usize, h: usize, cx: f64, cy: f64, o: f64, i: f64, round: f64) -> Vec<u8> {
+        let mut m = vec![0u8; w * h];
+        let inside = |x: f64, y: f64, half: f64, r: f64| {
+            let (dx, dy) = ((x - cx).abs() - (half - r), (y - cy).abs() - (half - r));
+            if dx <= 0.0 || dy <= 0.0 {
+                dx <= r && dy <= r
+            } else {
+                dx * dx + dy * dy <= r * r
+            }
+        };
+        for y in 0..h {
+            for x in 0..w {
+                let (xf, yf) = (x as f64, y as f64);
+                if inside(xf, yf, o, round) && !inside(xf, yf, i, 0.01) {
+                    m[y * w + x] = 255;
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn side_lines_undo_rounded_corners() {
+        let (w, h) = (360, 360);
+        let m = rounded_frame(w, h, 180.0, 170.0, 80.0, 58.0, 10.0);
+        let mask = StridedMask::new(&m, w, h, w, 1, 128u8).unwrap();
+        let det = crate::detect(&mask, 0.0, None, &crate::Params::default());
+        assert!(det.found);
+        let r = refine(&mask, &det.corners, &det.valid, &RefineParams::default());
+        let want = [[100.0, 90.0], [260.0, 90.0], [260.0, 250.0], [100.0, 250.0]];
+        for k in 0..4 {
+            let e_snake = ((det.corners[k][0] - want[k][0]).powi(2) + (det.corners[k][1] - want[k][1]).powi(2)).sqrt();
+            let e_ref = ((r.corners[k][0] - want[k][0]).powi(2) + (r.corners[k][1] - want[k][1]).powi(2)).sqrt();
+            assert!(r.refined[k] && e_ref < 1.5 && e_ref < e_snake, "corner {k}: snake {e_snake:.2} refined {e_ref:.2}");
+        }
+        assert!(r.pixels_read < 800, "read {}", r.pixels_read);
+    }
+
+    #[test]
+    fn never_panics_on_odd_input() {
+        let m = vec![255u8; 16];
+        let mask = StridedMask::new(&m, 4, 4, 4, 1, 128u8).unwrap();
+        let nan = [[f64::NAN; 2]; 8];
+        let _ = refine(&mask, &nan, &[true; 8], &RefineParams::default());
+        let far = [[1e12, -1e12]; 8];
+        let _ = refine(&mask, &far, &[true; 8], &RefineParams::default());
+        let same = [[2.0, 2.0]; 8];
+        let r = refine(&mask, &same, &[true; 8], &RefineParams::default());
+        assert_eq!(r.corners, same);
+        let empty: Vec<u8> = vec![];
+        let mask = StridedMask::new(&empty, 0, 0, 0, 1, 128u8).unwrap();
+        let _ = refine(&mask, &nan, &[true; 8], &RefineParams { probes: 0, ..RefineParams::default() });
+    }
+}
