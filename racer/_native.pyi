@@ -61,6 +61,8 @@ def refine_position_yaw(
     position0: npt.NDArray[np.float64],
     yaw0: float,
     max_iter: int = 30,
+    yaw_prior: float | None = None,
+    yaw_prior_weight: float = 0.0,
 ) -> tuple[list[float], float, float, int]:
     """Attitude-aided PnP (rust/pnp): camera position and yaw with roll and pitch held."""
 

@@ -13,15 +13,18 @@ fn rows<const N: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<Vec
     Ok(v.rows().into_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
 }
 
-/// refine_position_yaw(points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30)
+/// refine_position_yaw(points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30, yaw_prior=None, yaw_prior_weight=0.0)
 ///
 /// Camera position (world, m) and yaw (rad) such that world_from_camera = Rz(yaw) @
 /// rest_of_rotation projects `points_world` ((N, 3), N >= 3) onto `normalized` ((N, 2)
 /// undistorted normalised image points), roll and pitch held in `rest_of_rotation` (3, 3).
 /// Starts at (position0, yaw0). Returns (position (3,), yaw_rad, rms, iterations); rms is in
-/// normalised image units. Raises GeometryError when it cannot be solved.
+/// normalised image units. `yaw_prior` with a positive `yaw_prior_weight` (normalised image
+/// units per radian) adds a residual holding the yaw near it. Raises GeometryError when it
+/// cannot be solved.
 #[pyfunction]
-#[pyo3(signature = (points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30))]
+#[pyo3(signature = (points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30, yaw_prior=None, yaw_prior_weight=0.0))]
+#[allow(clippy::too_many_arguments)]
 pub fn refine_position_yaw(
     py: Python<'_>,
     points_world: PyReadonlyArray2<'_, f64>,
@@ -30,6 +33,8 @@ pub fn refine_position_yaw(
     position0: PyReadonlyArray1<'_, f64>,
     yaw0: f64,
     max_iter: usize,
+    yaw_prior: Option<f64>,
+    yaw_prior_weight: f64,
 ) -> Result<([f64; 3], f64, f64, usize), NativeError> {
     let pts = rows::<3>(&points_world, "points_world")?;
     let obs = rows::<2>(&normalized, "normalized")?;
@@ -43,6 +48,7 @@ pub fn refine_position_yaw(
     }
     let a: [[f64; 3]; 3] = [a[0], a[1], a[2]];
     let p0 = [p0[0], p0[1], p0[2]];
-    let s = py.detach(|| ::pnp::refine_position_yaw(&pts, &obs, &a, p0, yaw0, max_iter)).map_err(NativeError::Pnp)?;
+    let prior = yaw_prior.map(|y| (y, yaw_prior_weight));
+    let s = py.detach(|| ::pnp::refine_position_yaw_with_prior(&pts, &obs, &a, p0, yaw0, max_iter, prior)).map_err(NativeError::Pnp)?;
     Ok((s.position, s.yaw_rad, s.rms, s.iterations))
 }

@@ -49,7 +49,7 @@ def test_demo_on_vision_for_several_seeds():
         assert s["state_source"] == "vision"
         assert s["calibration"]["calibrated"] and s["takeoff_t_s"] == pytest.approx(1.0)
     assert sum(s["vision"]["measurements"] for s in results) > 300 and sum(s["estimator"]["mhe_fits"] for s in results) > 60
-    # measured: 8 of seeds 0-9 finish (all but 0 and 9); at least half of these six must
+    # measured: 10 of seeds 0-9 finish; at least half of these six must
     assert sum(s["finished"] for s in results) >= 3, [s["end_detail"] for s in results]
     errors = [e for s in results for e in s["estimate_error_at_gates_m"]]
     assert np.median(errors) < 1.0

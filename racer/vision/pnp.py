@@ -24,6 +24,12 @@ from racer.geometry import euler_from_matrix, rot_x, rot_y, rot_z, wrap_angle
 from racer.track import Gate
 
 
+# ours: weight (normalised image units per radian) of the prior holding the aided solution's
+# yaw near the estimate's. A distant gate says little about the yaw, and a free yaw there
+# trades against the lateral position (seen on austin's podium, 14 m from g1: fixes 3.5 m
+# off). Measured on austin on vision, seeds 0-15: no prior 13 finish, 0.02 14, 0.07 11 (the
+# estimate's own yaw is off by up to the podium's 5 deg before the first gate).
+YAW_PRIOR_WEIGHT = 0.02
 SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
 
 
@@ -106,7 +112,8 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     # world_from_camera = Rz(yaw) @ A with A = Ry(pitch) Rx(roll) body_from_camera
     rest = rot_y(pitch_rad) @ rot_x(roll_rad) @ b
     world = gate.corners_ned_m()[use]
-    pos, yaw, rms, _ = refine_position_yaw(world, np.ascontiguousarray(normalized[use]), rest, np.asarray(cam_pos, dtype=float), float(yaw0))
+    prior = {"yaw_prior": float(predicted_yaw_rad), "yaw_prior_weight": YAW_PRIOR_WEIGHT} if YAW_PRIOR_WEIGHT > 0 else {}
+    pos, yaw, rms, _ = refine_position_yaw(world, np.ascontiguousarray(normalized[use]), rest, np.asarray(cam_pos, dtype=float), float(yaw0), **prior)
     for _ in range(SILHOUETTE_ROUNDS):
         # The mask shows the frame's silhouette, not its near face: a frame 0.2 m deep seen at
         # 30 deg shows an opening narrower, and an outline wider, than its near face by several
@@ -119,7 +126,7 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
         fixed = normalized_points(camera, corners_px - offsets)
         if not np.isfinite(fixed[use]).all():
             break
-        pos2, yaw2, rms2, _ = refine_position_yaw(world, np.ascontiguousarray(fixed[use]), rest, np.asarray(pos, dtype=float), float(yaw))
+        pos2, yaw2, rms2, _ = refine_position_yaw(world, np.ascontiguousarray(fixed[use]), rest, np.asarray(pos, dtype=float), float(yaw), **prior)
         if not (np.isfinite(pos2).all() and math.isfinite(yaw2)):
             break
         pos, yaw, rms = pos2, yaw2, rms2

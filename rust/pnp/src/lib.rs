@@ -57,8 +57,9 @@ fn mul_t(m: &Mat3, v: Vec3) -> Vec3 {
     ]
 }
 
-/// Residuals (2 per point) at parameters x = (px, py, pz, yaw); None if a point is behind.
-fn residuals(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, x: &[f64; 4], out: &mut Vec<f64>) -> Option<()> {
+/// Residuals (2 per point, then the yaw prior's if any) at parameters x = (px, py, pz, yaw);
+/// None if a point is behind.
+fn residuals(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, x: &[f64; 4], prior: Option<(f64, f64)>, out: &mut Vec<f64>) -> Option<()> {
     out.clear();
     let r = rz(x[3]);
     for (p, o) in points.iter().zip(obs) {
@@ -69,6 +70,10 @@ fn residuals(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, x: &[f64; 4], out: &mu
         }
         out.push(c[0] / c[2] - o[0]);
         out.push(c[1] / c[2] - o[1]);
+    }
+    if let Some((yaw_p, w)) = prior {
+        let d = (x[3] - yaw_p + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        out.push(w * d);
     }
     Some(())
 }
@@ -104,6 +109,15 @@ fn solve4(mut m: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
 /// Camera position and yaw from world points and their undistorted normalised image points,
 /// with the rest of the camera rotation `a` held fixed, starting at (position0, yaw0).
 pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position0: Vec3, yaw0: f64, max_iter: usize) -> Result<Solution, PnpError> {
+    refine_position_yaw_with_prior(points, obs, a, position0, yaw0, max_iter, None)
+}
+
+/// The same with a prior on the yaw: `prior = (yaw, weight)` adds the residual weight * (yaw
+/// - prior yaw), in normalised image units per radian (the image's noise over the prior's).
+/// A distant gate says little about the yaw, and a free yaw there trades against the lateral
+/// position; the prior holds it where the image cannot.
+pub fn refine_position_yaw_with_prior(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position0: Vec3, yaw0: f64, max_iter: usize, prior: Option<(f64, f64)>) -> Result<Solution, PnpError> {
+    let prior = prior.filter(|(y, w)| y.is_finite() && w.is_finite() && *w > 0.0);
     if points.len() != obs.len() {
         return Err(PnpError::LengthMismatch { points: points.len(), observations: obs.len() });
     }
@@ -117,7 +131,7 @@ pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position
     let mut x = [position0[0], position0[1], position0[2], yaw0];
     let mut r = Vec::with_capacity(2 * points.len());
     let mut r2 = Vec::with_capacity(2 * points.len());
-    residuals(points, obs, a, &x, &mut r).ok_or(PnpError::BehindCamera)?;
+    residuals(points, obs, a, &x, prior, &mut r).ok_or(PnpError::BehindCamera)?;
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -131,9 +145,9 @@ pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position
             let mut xm = x;
             xp[k] += h;
             xm[k] -= h;
-            residuals(points, obs, a, &xp, &mut r2).ok_or(PnpError::BehindCamera)?;
+            residuals(points, obs, a, &xp, prior, &mut r2).ok_or(PnpError::BehindCamera)?;
             let rp = r2.clone();
-            residuals(points, obs, a, &xm, &mut r2).ok_or(PnpError::BehindCamera)?;
+            residuals(points, obs, a, &xm, prior, &mut r2).ok_or(PnpError::BehindCamera)?;
             for i in 0..r.len() {
                 jac[i][k] = (rp[i] - r2[i]) / (2.0 * h);
             }
@@ -159,7 +173,7 @@ pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position
                 continue;
             };
             let xn = [x[0] + dx[0], x[1] + dx[1], x[2] + dx[2], x[3] + dx[3]];
-            if residuals(points, obs, a, &xn, &mut r2).is_some() {
+            if residuals(points, obs, a, &xn, prior, &mut r2).is_some() {
                 let c: f64 = r2.iter().map(|v| v * v).sum();
                 if c < cost {
                     let step: f64 = dx.iter().map(|v| v.abs()).sum();
@@ -169,7 +183,7 @@ pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position
                     lambda = (lambda * 0.3).max(1e-12);
                     improved = true;
                     if step < 1e-10 {
-                        return Ok(done(x, cost, r.len(), iterations));
+                        return Ok(done(x, &r, 2 * points.len(), iterations));
                     }
                     break;
                 }
@@ -180,12 +194,14 @@ pub fn refine_position_yaw(points: &[Vec3], obs: &[[f64; 2]], a: &Mat3, position
             break;
         }
     }
-    Ok(done(x, cost, r.len(), iterations))
+    Ok(done(x, &r, 2 * points.len(), iterations))
 }
 
-fn done(x: [f64; 4], cost: f64, n: usize, iterations: usize) -> Solution {
+/// The solution; the rms counts the image residuals only (the first `n_image`).
+fn done(x: [f64; 4], r: &[f64], n_image: usize, iterations: usize) -> Solution {
     let yaw = (x[3] + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-    Solution { position: [x[0], x[1], x[2]], yaw_rad: yaw, rms: (cost / (n as f64 / 2.0).max(1.0)).sqrt(), iterations }
+    let cost: f64 = r.iter().take(n_image).map(|v| v * v).sum();
+    Solution { position: [x[0], x[1], x[2]], yaw_rad: yaw, rms: (cost / (n_image as f64 / 2.0).max(1.0)).sqrt(), iterations }
 }
 
 #[cfg(test)]
@@ -240,6 +256,24 @@ mod tests {
         // three corners are enough
         let s3 = refine_position_yaw(&pts[..3], &obs[..3], &a, [2.0, 0.0, -1.0], 0.0, 50).unwrap();
         assert!((s3.position[0] - truth[0]).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_yaw_prior_holds_the_yaw_of_a_distant_gate() {
+        let (pts, a) = setup();
+        let (p, yaw) = ([-30.0, 0.3, -1.6], 0.05);
+        // 30 m away, with a little noise: the free yaw wanders, the held one does not
+        let mut obs = observe(&pts, &a, p, yaw);
+        for (k, o) in obs.iter_mut().enumerate() {
+            o[0] += if k % 2 == 0 { 0.002 } else { -0.002 };
+        }
+        let free = refine_position_yaw(&pts, &obs, &a, [-29.0, 0.0, -1.5], 0.0, 50).unwrap();
+        let held = refine_position_yaw_with_prior(&pts, &obs, &a, [-29.0, 0.0, -1.5], 0.0, 50, Some((yaw, 0.07))).unwrap();
+        assert!((held.yaw_rad - yaw).abs() < (free.yaw_rad - yaw).abs());
+        assert!(held.rms.is_finite() && held.rms >= free.rms - 1e-12);
+        // a non-finite or zero-weight prior is no prior
+        let same = refine_position_yaw_with_prior(&pts, &obs, &a, [-29.0, 0.0, -1.5], 0.0, 50, Some((f64::NAN, 1.0))).unwrap();
+        assert_eq!(same, free);
     }
 
     #[test]
