@@ -163,15 +163,9 @@ pub fn silhouette_offsets_px<'py>(
         Ok(Some(out))
     };
     let (near, far) = (project(&near_camera, "near_camera")?, project(&far_camera, "far_camera")?);
-    let mut off = Array2::zeros((8, 2));
-    if let (Some(n), Some(f)) = (near, far) {
-        let s = ::gate_prior::frame_silhouette(&n, &f);
-        for i in 0..8 {
-            for j in 0..2 {
-                let d = s[i][j] - n[i][j];
-                off[[i, j]] = if d.is_finite() { d } else { 0.0 };
-            }
-        }
-    }
-    Ok(off.into_pyarray(py))
+    let off = match (near, far) {
+        (Some(n), Some(f)) => ::gate_prior::silhouette_offsets(&n, &f),
+        _ => [[0.0; 2]; 8],
+    };
+    Ok(Array2::from_shape_fn((8, 2), |(i, j)| off[i][j]).into_pyarray(py))
 }

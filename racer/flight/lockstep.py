@@ -86,7 +86,8 @@ class FlightRecorder:
     def sensors(self, imu: np.ndarray, rng: np.ndarray, truth: np.ndarray) -> None: ...
     def control(self, state: StateSample, command, internals) -> None: ...  # noqa: ANN001
     def passage(self, passage: GatePassage) -> None: ...
-    def estimate(self, t_s: float, internals: dict) -> None: ...
+    def estimate(self, t_s: float, internals: Callable[[], dict]) -> None:
+        """`internals()` builds the estimator's record; a recorder that keeps none never calls it."""
 
 
 def fly_lockstep(
@@ -167,7 +168,7 @@ def fly_lockstep(
         truth_now = state_from_row(tr[-1]) if len(tr) else drone.truth()
         state = truth_now if est is None else est.state()
         if est is not None:
-            recorder.estimate(tick * dt, est.estimator.internals())
+            recorder.estimate(tick * dt, est.estimator.internals)
         if est is not None and len(referee.passages) > n_before:
             passage_errors.append(float(np.linalg.norm(state.position_ned_m - truth_now.position_ned_m)))
         if progress is not None and tick % 25 == 0:

@@ -100,8 +100,8 @@ class McapFlightLog(FlightRecorder):
         rec = {"t_s": passage.t_s, "gate_index": passage.gate_index, "gate_name": passage.gate_name, "offset_gate_m": list(passage.offset_gate_m), "speed_mps": passage.speed_mps}
         self.write("/race/gate_passage", passage.t_s, rec)
 
-    def estimate(self, t_s: float, internals: dict) -> None:
-        self.write("/estimation/internals", t_s, internals)
+    def estimate(self, t_s: float, internals) -> None:  # noqa: ANN001 - Callable[[], dict]
+        self.write("/estimation/internals", t_s, internals())
 
     def close(self, summary: dict | None = None) -> None:
         if summary is not None:

@@ -11,7 +11,7 @@
 pub type Pt = [f64; 2];
 
 pub mod silhouette;
-pub use silhouette::{clip_convex, frame_silhouette};
+pub use silhouette::{clip_convex, frame_silhouette, silhouette_offsets};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Judgement {

@@ -73,6 +73,20 @@ pub fn frame_silhouette(near: &[Pt; 8], far: &[Pt; 8]) -> [Pt; 8] {
     out
 }
 
+/// Silhouette corners less near-face corners (px): where the mask shows each corner
+/// relative to the near face's projection; zero where that is not finite.
+pub fn silhouette_offsets(near: &[Pt; 8], far: &[Pt; 8]) -> [Pt; 8] {
+    let s = frame_silhouette(near, far);
+    std::array::from_fn(|i| {
+        let d = [s[i][0] - near[i][0], s[i][1] - near[i][1]];
+        if d[0].is_finite() && d[1].is_finite() {
+            d
+        } else {
+            [0.0, 0.0]
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,6 +113,18 @@ mod tests {
         let s = frame_silhouette(&near, &far);
         assert!((s[1][0] - 156.0).abs() < 1e-9 && (s[0][0] - 50.0).abs() < 1e-9); // outer TR from the far face
         assert!((s[4][0] - 66.0).abs() < 1e-9 && (s[5][0] - 140.0).abs() < 1e-9); // opening 74 px wide, not 80
+    }
+
+    #[test]
+    fn offsets_are_silhouette_less_near_face() {
+        let near = square(100.0, 100.0, 50.0, 40.0);
+        let far = square(106.0, 100.0, 50.0, 40.0);
+        let off = silhouette_offsets(&near, &far);
+        assert_eq!(off[1], [6.0, 0.0]); // outer TR from the far face
+        assert!((off[4][0] - 6.0).abs() < 1e-9 && off[5] == [0.0, 0.0]); // the opening narrows on the left
+        let mut bad = near;
+        bad[0] = [f64::NAN, 0.0];
+        assert_eq!(silhouette_offsets(&bad, &far)[0], [0.0, 0.0]);
     }
 
     #[test]

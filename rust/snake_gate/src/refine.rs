@@ -18,7 +18,8 @@ pub struct RefineParams {
     pub probes: usize,
     pub from: f64,
     pub to: f64,
-    /// How far (px) a probe looks for the edge on either side of the snake's side.
+    /// How far (px, at most MAX_SEARCH_PX) a probe looks for the edge on either side of the
+    /// snake's side.
     pub search_px: usize,
     /// A refined corner further than this from the snake's is not taken.
     pub max_shift_px: f64,
@@ -42,6 +43,9 @@ pub struct Refined {
 
 type P = [f64; 2];
 
+/// The longest probe half (px); a larger `search_px` is clamped to it.
+pub const MAX_SEARCH_PX: usize = 64;
+
 struct Reader<'m, M: Mask> {
     mask: &'m M,
     reads: usize,
@@ -60,8 +64,9 @@ impl<M: Mask> Reader<'_, M> {
     /// The edge nearest to `p` along `n`: white to black going +n (outer contour) or black to
     /// white (inner contour), searched outwards from p in both directions.
     fn edge(&mut self, p: P, n: P, outer: bool, r: usize) -> Option<P> {
-        let r = r as i64;
-        let mut cache: Vec<Option<Option<bool>>> = vec![None; (2 * r + 1) as usize];
+        // each pixel along the probe is read once; a stack cache keeps the probe allocation-free
+        let r = r.min(MAX_SEARCH_PX) as i64;
+        let mut cache = [None::<Option<bool>>; 2 * MAX_SEARCH_PX + 1];
         let mut value = |s: i64, me: &mut Self| -> Option<bool> {
             let k = (s + r) as usize;
             if cache[k].is_none() {
