@@ -37,7 +37,7 @@ fn run<M: ::snake_gate::Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p
     (det, refined, reads)
 }
 
-/// snake_gate(mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=1, refine=True)
+/// snake_gate(mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, max_step_px=8, gap_px=1, refine=True)
 ///
 /// The eight corners of the nearest gate in `mask` ((H, W) uint8, or float32 probabilities;
 /// any strides). `threshold`: a pixel is gate when >= threshold (default 128 for uint8, 0.5
@@ -46,7 +46,7 @@ fn run<M: ::snake_gate::Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p
 /// (8, 2) float64 (outer TL TR BR BL, inner TL TR BR BL; NaN where none), valid (8,) bool,
 /// refined (8,) bool, found, pixels_read (the snake's), refine_pixels_read, start (x, y).
 #[pyfunction]
-#[pyo3(signature = (mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, gap_px=1, refine=true))]
+#[pyo3(signature = (mask, roll_rad=0.0, threshold=None, hint=None, grid_stride=12, step_px=2, max_step_px=8, gap_px=1, refine=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn snake_gate<'py>(
     py: Python<'py>,
@@ -56,13 +56,14 @@ pub fn snake_gate<'py>(
     hint: Option<[f64; 2]>,
     grid_stride: usize,
     step_px: usize,
+    max_step_px: usize,
     gap_px: usize,
     refine: bool,
 ) -> Result<Bound<'py, PyDict>, NativeError> {
-    if grid_stride == 0 || step_px == 0 {
-        return Err(NativeError::Value("grid_stride and step_px must be at least 1".into()));
+    if grid_stride == 0 || step_px == 0 || max_step_px == 0 {
+        return Err(NativeError::Value("grid_stride, step_px and max_step_px must be at least 1".into()));
     }
-    let params = ::snake_gate::Params { grid_stride, step_px, gap_px, ..Default::default() };
+    let params = ::snake_gate::Params { grid_stride, step_px, max_step_px, gap_px, ..Default::default() };
     let det = if let Ok(m) = mask.extract::<PyReadonlyArray2<'py, u8>>() {
         let thr = threshold.unwrap_or(128.0).clamp(0.0, 255.0).ceil() as u8;
         let view = m.as_array();

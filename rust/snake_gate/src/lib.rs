@@ -71,8 +71,10 @@ impl<T: Copy + PartialOrd> Mask for StridedMask<'_, T> {
 pub struct Params {
     /// Rows and columns between histogram samples.
     pub grid_stride: usize,
-    /// Pixels per snake step (the sampler slides at this step, then refines at 1 px).
+    /// Pixels of a snake's first step (it gallops up to `max_step_px`, ends at 1 px).
     pub step_px: usize,
+    /// Longest snake step.
+    pub max_step_px: usize,
     /// Steps the snake may cross a hole in the mask of at most this many pixels.
     pub gap_px: usize,
     /// Outer sides shorter than this are no gate.
@@ -85,7 +87,7 @@ pub struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        Params { grid_stride: 12, step_px: 2, gap_px: 1, min_side_px: 6.0, border_px: 1.5, agree_px: 3.0 }
+        Params { grid_stride: 12, step_px: 2, max_step_px: 8, gap_px: 1, min_side_px: 6.0, border_px: 1.5, agree_px: 3.0 }
     }
 }
 
@@ -146,6 +148,29 @@ impl<M: Mask> Sampler<'_, M> {
     }
 }
 
+/// The indices [c0, c1] of the points (x0 + c sx, y0 + c sy), c in 0..n, whose nearest pixel
+/// lies in a w x h image (a convex range, the image being convex); None when there are none.
+/// Loose by one point at either end at most: the per-read bounds check stays exact.
+fn inside_span(x0: f64, y0: f64, sx: f64, sy: f64, w: f64, h: f64, n: usize) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (0.0f64, n as f64 - 1.0);
+    for (p0, d, size) in [(x0, sx, w), (y0, sy, h)] {
+        // -0.5 <= p0 + c d < size - 0.5
+        if d.abs() < 1e-12 {
+            if !(p0 >= -0.5 && p0 < size - 0.5) {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((-0.5 - p0) / d, (size - 0.5 - p0) / d);
+        lo = lo.max(a.min(b).floor());
+        hi = hi.min(a.max(b).ceil());
+    }
+    if lo.is_nan() || hi.is_nan() || lo > hi {
+        return None;
+    }
+    Some((lo.max(0.0) as usize, hi.min(n as f64 - 1.0) as usize))
+}
+
 /// Peak of the sparse row and column histograms, or None for an empty mask. The grid lies in
 /// the sampler's (de-rotated) frame, so that the gate's sides are rows and columns of it and
 /// the peaks fall on the nearest gate's bars whatever the bank; returns image pixels.
@@ -159,20 +184,25 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
     let mut cols = vec![0u32; n];
     let mut rows = vec![0u32; n];
     let mut any = false;
-    // walk each grid row in image coordinates by adding the turned step
+    // walk each grid row in image coordinates by adding the turned step, only over the part
+    // of the row inside the image; counting without a branch on the pixel (on a grid the
+    // colours follow no pattern a branch predictor could learn)
     let (step_x, step_y) = (s.cos * stride, s.sin * stride);
-    for ri in 0..n {
+    for (ri, row) in rows.iter_mut().enumerate() {
         let v = v0 + ri as f64 * stride;
-        let (mut x, mut y) = s.to_image(u0, v);
-        for ci in 0..n {
-            if s.white_image(x, y) == Some(true) {
-                cols[ci] += 1;
-                rows[ri] += 1;
-                any = true;
-            }
+        let (x0, y0) = s.to_image(u0, v);
+        let Some((c0, c1)) = inside_span(x0, y0, step_x, step_y, w, h, n) else { continue };
+        let (mut x, mut y) = (x0 + c0 as f64 * step_x, y0 + c0 as f64 * step_y);
+        let mut in_row = 0u32;
+        for col in cols.iter_mut().take(c1 + 1).skip(c0) {
+            let white = s.white_image(x, y) == Some(true);
+            *col += white as u32;
+            in_row += white as u32;
             x += step_x;
             y += step_y;
         }
+        *row += in_row;
+        any |= in_row > 0;
     }
     if !any {
         return None;
@@ -213,41 +243,62 @@ fn find_white_near<M: Mask>(s: &mut Sampler<'_, M>, x0: usize, y0: usize, stride
 /// stepping half as far back on the other (which follows an edge that leans up to 26 deg the
 /// wrong way: de-rotation by an estimated roll is never exact, and lenses bend edges). Every
 /// move gains at least one step towards the corner, so the walk ends; it ends where no move
-/// is possible. Returns the end and whether it stopped against the image border.
+/// is possible at 1 px. Returns the end and whether it stopped against the image border.
+///
+/// Ours: the step gallops. It starts at `step_px`, doubles after two moves in a row up to
+/// `max_step_px`, and halves when no move is possible, down to 1 px, where a move may also
+/// jump a hole of `gap_px`. A long side costs a few reads per `max_step_px` instead of a few
+/// per `step_px`. A move longer than `step_px` must also find its midpoint of the colour, so
+/// that no jump crosses more than `max_step_px / 2 - 1` pixels of the other colour (to another
+/// gate's frame, say). Only probes at `step_px` or finer count as touching the border: a long
+/// probe leaving the image says nothing about a corner well inside it.
 fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), want_white: bool, p: &Params, max_steps: usize) -> ((f64, f64), bool) {
     let (mut u, mut v) = start;
     let moves = [(dir.0, dir.1), (dir.0, 0.0), (0.0, dir.1), (dir.0, -0.5 * dir.1), (-0.5 * dir.0, dir.1)];
+    let base = p.step_px.max(1) as f64;
+    let top = (p.max_step_px.max(1) as f64).max(base);
+    let mut step = base;
+    let mut streak = 0;
     let mut at_border = false;
-    // coarse pass at step_px, then a fine pass at 1 px
-    for step in [p.step_px.max(1) as f64, 1.0] {
-        let mut n = 0;
-        'walk: while n < max_steps {
-            n += 1;
-            for &(du, dv) in &moves {
-                // a move may jump a hole of up to gap_px along its direction
-                for k in 1..=(1 + p.gap_px) {
-                    let k = k as f64;
-                    let (nu, nv) = (u + du * step * k, v + dv * step * k);
-                    match s.white(nu, nv) {
-                        None => {
-                            at_border = true;
+    for _ in 0..max_steps {
+        let fine = step <= 1.0;
+        let jumps = if fine { 1 + p.gap_px } else { 1 };
+        let mut moved = false;
+        'moves: for &(du, dv) in &moves {
+            // at 1 px a move may jump a hole of up to gap_px along its direction
+            for k in 1..=jumps {
+                let k = k as f64;
+                let (nu, nv) = (u + du * step * k, v + dv * step * k);
+                match s.white(nu, nv) {
+                    None => {
+                        at_border |= step <= base;
+                        break;
+                    }
+                    Some(c) if c == want_white => {
+                        if step > base && s.white(u + 0.5 * du * step, v + 0.5 * dv * step) != Some(want_white) {
                             break;
                         }
-                        Some(c) if c == want_white => {
-                            // only accept a jump when the landing pixel continues the colour
-                            u = nu;
-                            v = nv;
-                            continue 'walk;
-                        }
-                        Some(_) => {
-                            if step > 1.0 {
-                                break; // no jumping in the coarse pass
-                            }
-                        }
+                        // only accept a jump when the landing pixel continues the colour
+                        u = nu;
+                        v = nv;
+                        moved = true;
+                        break 'moves;
                     }
+                    Some(_) => {}
                 }
             }
+        }
+        if moved {
+            streak += 1;
+            if streak >= 2 && step < top {
+                step = (2.0 * step).min(top);
+                streak = 0;
+            }
+        } else if fine {
             break;
+        } else {
+            step = (0.5 * step).max(1.0).floor();
+            streak = 0;
         }
     }
     ((u, v), at_border)
@@ -294,13 +345,13 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
     // there: the corner is reported but flagged.
     let mut agree = [true; 4];
     for k in 0..4 {
-        let next = outer[(k + 1) % 4];
-        let (c, b) = snake(&mut s, next, dirs[k], true, p, max_steps);
         let opposite = |q: (f64, f64), o: &[(f64, f64); 4]| {
             let (a, bb, d) = (o[(k + 3) % 4], o[(k + 1) % 4], o[(k + 2) % 4]);
             let want = (a.0 + bb.0 - d.0, a.1 + bb.1 - d.1);
             (q.0 - want.0).powi(2) + (q.1 - want.1).powi(2)
         };
+        let next = outer[(k + 1) % 4];
+        let (c, b) = snake(&mut s, next, dirs[k], true, p, max_steps);
         let gap = ((c.0 - outer[k].0).powi(2) + (c.1 - outer[k].1).powi(2)).sqrt();
         agree[k] = gap <= p.agree_px || !(b || outer_border[k]);
         if opposite(c, &outer) < opposite(outer[k], &outer) {
@@ -401,6 +452,36 @@ mod tests {
             assert!(e <= 1.5, "corner {k}: {:?} vs {:?}", d.corners[k], want[k]);
         }
         assert!((d.pixels_read as f64) < 0.03 * (w * h) as f64, "read {}", d.pixels_read);
+    }
+
+    #[test]
+    fn the_galloping_step_reads_less_and_finds_the_same_corners() {
+        let (w, h) = (360, 360);
+        let m = frame_mask(w, h, 175.0, 185.0, 150.0, 128.0, 0.2);
+        let fixed = detect(&view(&m, w, h), 0.2, None, &Params { max_step_px: 2, ..Params::default() });
+        let gallop = detect(&view(&m, w, h), 0.2, None, &Params::default());
+        assert!(fixed.found && gallop.found);
+        for k in 0..8 {
+            let e = ((fixed.corners[k][0] - gallop.corners[k][0]).powi(2) + (fixed.corners[k][1] - gallop.corners[k][1]).powi(2)).sqrt();
+            assert!(e <= 1.5 && fixed.valid[k] == gallop.valid[k], "corner {k}: {:?} vs {:?}", fixed.corners[k], gallop.corners[k]);
+        }
+        // the histograms read the same; the walks read far less
+        let hist = detect(&view(&m, w, h), 0.2, Some(fixed.start), &Params::default()).pixels_read;
+        assert!(((gallop.pixels_read as f64) - hist as f64) < 0.6 * ((fixed.pixels_read as f64) - hist as f64), "{} vs {} (histogram {hist})", gallop.pixels_read, fixed.pixels_read);
+    }
+
+    #[test]
+    fn a_long_step_never_jumps_a_gap_to_another_frame() {
+        // two frames side by side, 5 px apart: walks from the left one stay on it
+        let (w, h) = (360, 200);
+        let mut m = frame_mask(w, h, 90.0, 100.0, 80.0, 60.0, 0.0);
+        let right = frame_mask(w, h, 256.0, 100.0, 80.0, 60.0, 0.0);
+        for (a, b) in m.iter_mut().zip(&right) {
+            *a = (*a).max(*b);
+        }
+        let d = detect(&view(&m, w, h), 0.0, Some([20.0, 100.0]), &Params::default());
+        assert!(d.found);
+        assert!((d.corners[1][0] - 170.0).abs() <= 1.5 && (d.corners[2][0] - 170.0).abs() <= 1.5, "{:?}", d.corners);
     }
 
     #[test]
