@@ -122,6 +122,27 @@ class Gate:
         """The same 8 corners in world NED (8, 3)."""
         return self.corners_gate_m(face) @ self.world_from_gate.T + self.center_ned_m
 
+    @cached_property
+    def near_corners_gate_m(self) -> np.ndarray:
+        """corners_gate_m(-1), computed once and read-only."""
+        a = np.ascontiguousarray(self.corners_gate_m(-1))
+        a.setflags(write=False)
+        return a
+
+    @cached_property
+    def near_corners_ned_m(self) -> np.ndarray:
+        """corners_ned_m(-1), computed once and read-only (the perception pipeline's per-frame path)."""
+        a = np.ascontiguousarray(self.corners_ned_m(-1))
+        a.setflags(write=False)
+        return a
+
+    @cached_property
+    def far_corners_ned_m(self) -> np.ndarray:
+        """corners_ned_m(+1), computed once and read-only."""
+        a = np.ascontiguousarray(self.corners_ned_m(+1))
+        a.setflags(write=False)
+        return a
+
     def to_gate(self, points_ned_m: np.ndarray) -> np.ndarray:
         """Points (N, 3) in NED to the gate frame."""
         return (np.asarray(points_ned_m) - self.center_ned_m) @ self.world_from_gate

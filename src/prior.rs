@@ -50,6 +50,68 @@ pub fn judge_gate_corners<'py>(
     Ok((corners, j.accepted.to_vec().into_pyarray(py), j.accepted.to_vec().into_pyarray(py), j.corrected.to_vec().into_pyarray(py)))
 }
 
+fn rows_n<const N: usize, const M: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; M]; N], NativeError> {
+    let v = a.as_array();
+    if v.shape() != [N, M] {
+        return Err(NativeError::Value(format!("{what} must be ({N}, {M}) float64, got {:?}", v.shape())));
+    }
+    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
+}
+
+fn bits(flags: &[bool; 8]) -> u32 {
+    flags.iter().enumerate().map(|(i, &f)| (f as u32) << i).sum()
+}
+
+/// (corners, usable, accepted bits, corrected bits, valid bits, agreed bits).
+type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32, u32, u32, u32);
+
+/// judge_gate_in_image(detected_mask_px, valid, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=False)
+///
+/// One frame of the gate-prior in one call (the pipeline's path; `judge_gate_corners` is the
+/// same judgement on given pixels): snake-gate's corners (8, 2) in mask pixels with `valid`
+/// (8,) go to full-frame pixels by `crop` = (x0, y0, scale) (full pixel = (mask pixel + 0.5)
+/// scale - 0.5 + (x0, y0)); the expected gate, `corners_world` (8, 3) seen from
+/// `camera_world` (3,) turned by `world_from_camera` (3, 3), is projected by the fisheye
+/// model and judged against them (rust/gate_prior judge_in_image). While `recovering`, and the
+/// prior agrees with no corner, the detection is taken as it is. Returns (corners (8, 2) full-frame pixels, usable (8,) bool,
+/// and as bit masks, bit i for corner i: accepted, corrected, valid (finite and flagged),
+/// agreed (with the prior, recovering or not)).
+#[pyfunction]
+#[pyo3(signature = (detected_mask_px, valid, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=false))]
+#[allow(clippy::too_many_arguments)]
+pub fn judge_gate_in_image<'py>(
+    py: Python<'py>,
+    detected_mask_px: PyReadonlyArray2<'py, f64>,
+    valid: PyReadonlyArray1<'py, bool>,
+    corners_world: PyReadonlyArray2<'py, f64>,
+    world_from_camera: PyReadonlyArray2<'py, f64>,
+    camera_world: [f64; 3],
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+    crop: [f64; 3],
+    tolerance: f64,
+    recovering: bool,
+) -> Result<InImage<'py>, NativeError> {
+    let det_mask = pts8(&detected_mask_px, "detected_mask_px")?;
+    let flagged = flags8(&valid, "valid")?;
+    let world = rows_n::<8, 3>(&corners_world, "corners_world")?;
+    let wfc = rows_n::<3, 3>(&world_from_camera, "world_from_camera")?;
+    let [x0, y0, scale] = crop;
+    let det: [[f64; 2]; 8] = std::array::from_fn(|i| [(det_mask[i][0] + 0.5) * scale - 0.5 + x0, (det_mask[i][1] + 0.5) * scale - 0.5 + y0]);
+    let valid: [bool; 8] = std::array::from_fn(|i| flagged[i] && det[i][0].is_finite() && det[i][1].is_finite());
+    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let (j, _prior) = ::gate_prior::judge_in_image(&det, &valid, &cam, &world, &wfc, camera_world, tolerance);
+    // a frame the prior agrees with ends a recovery (the caller's clock then restarts)
+    let recovering = recovering && !j.accepted.iter().any(|&a| a);
+    let (corners, accepted, corrected) = if recovering { (det, valid, [false; 8]) } else { (j.corners, j.accepted, j.corrected) };
+    let usable: Vec<bool> = (0..8).map(|i| accepted[i] || corrected[i]).collect();
+    let corners = Array2::from_shape_fn((8, 2), |(i, c)| corners[i][c]).into_pyarray(py);
+    Ok((corners, usable.into_pyarray(py), bits(&accepted), bits(&corrected), bits(&valid), bits(&j.accepted)))
+}
+
 /// project_fisheye(points_camera, fx, fy, cx, cy, k, min_z=0.05)
 ///
 /// Kannala-Brandt (OpenCV fisheye) projection of camera-frame points (N, 3) to pixels (N, 2)
@@ -126,46 +188,4 @@ pub fn frame_silhouette_px<'py>(py: Python<'py>, near_px: PyReadonlyArray2<'py, 
     let far = pts8(&far_px, "far_px")?;
     let s = ::gate_prior::frame_silhouette(&near, &far);
     Ok(Array2::from_shape_fn((8, 2), |(i, j)| s[i][j]).into_pyarray(py))
-}
-
-/// silhouette_offsets_px(near_camera, far_camera, fx, fy, cx, cy, k, min_z=0.05)
-///
-/// Where (8, 2 px) the silhouette's corners lie relative to the near face's, for the near
-/// and far faces' corners in the camera frame ((8, 3) each); zeros when a corner cannot be
-/// projected (behind the camera or outside the lens model).
-#[pyfunction]
-#[pyo3(signature = (near_camera, far_camera, fx, fy, cx, cy, k, min_z=0.05))]
-#[allow(clippy::too_many_arguments)]
-pub fn silhouette_offsets_px<'py>(
-    py: Python<'py>,
-    near_camera: PyReadonlyArray2<'py, f64>,
-    far_camera: PyReadonlyArray2<'py, f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
-    min_z: f64,
-) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
-    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
-    let project = |a: &PyReadonlyArray2<'py, f64>, what: &str| -> Result<Option<[[f64; 2]; 8]>, NativeError> {
-        let v = a.as_array();
-        if v.shape() != [8, 3] {
-            return Err(NativeError::Value(format!("{what} must be (8, 3) float64, got {:?}", v.shape())));
-        }
-        let mut out = [[0.0; 2]; 8];
-        for i in 0..8 {
-            match cam.project([v[[i, 0]], v[[i, 1]], v[[i, 2]]], min_z) {
-                Some(q) => out[i] = q,
-                None => return Ok(None),
-            }
-        }
-        Ok(Some(out))
-    };
-    let (near, far) = (project(&near_camera, "near_camera")?, project(&far_camera, "far_camera")?);
-    let off = match (near, far) {
-        (Some(n), Some(f)) => ::gate_prior::silhouette_offsets(&n, &f),
-        _ => [[0.0; 2]; 8],
-    };
-    Ok(Array2::from_shape_fn((8, 2), |(i, j)| off[i][j]).into_pyarray(py))
 }

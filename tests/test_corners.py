@@ -215,6 +215,33 @@ def test_gate_prior_accepts_rejects_corrects_and_recovers():
     assert prior.counts.rejected > 0 and prior.counts.corrected >= 1
 
 
+def test_gate_prior_in_one_call_judges_as_the_two_step_path(world):
+    """The pipeline's fused call (mask pixels in, projection inside) against project_gate +
+    step, frame by frame, through a wrong detection, a flagged corner and a recovery."""
+    cam, track, r, crop = world
+    rng = np.random.default_rng(5)
+    fused, plain = GatePrior(), GatePrior()
+    agreed = 0
+    for k, (rot_b, pos_b, rot_c, pos_c, frame, gi) in enumerate(rendered_cases(world, 40, seed=3)):
+        gate = track.gates[gi]
+        est_c = pos_c + rng.normal(0, 0.2, 3)  # the estimate is off a little
+        truth_mask = crop.to_mask(frame.silhouette_px[gi]) + rng.normal(0, 0.7, (8, 2))
+        if k % 5 == 0:
+            truth_mask[2] += [30.0, 25.0]  # ran into another gate
+        valid = np.ones(8, bool)
+        valid[k % 8] = k % 3 != 0
+        if 10 <= k < 36:
+            est_c = gate.center_ned_m + 0.4 * (pos_c - gate.center_ned_m)  # the estimate jumps close: rejections, then a recovery
+        a = fused.step_in_image(0.1 * k, truth_mask, valid, gate, cam, rot_c, est_c, crop.as_tuple)
+        uv, front = project_gate(gate, cam, rot_c, est_c)
+        b = plain.step(0.1 * k, crop.to_full(truth_mask), valid, uv, front)
+        assert np.array_equal(a.usable, b.usable) and a.accepted_bits == b.accepted_bits and a.corrected_bits == b.corrected_bits, k
+        assert np.allclose(a.corners_px, b.corners_px, equal_nan=True) and a.recovering == b.recovering, k
+        agreed += a.accepted.any()
+    assert fused.counts == plain.counts and fused.counts.recoveries == 1 and fused.counts.corrected > 0
+    assert agreed > 10
+
+
 def test_pnp_by_distance_and_attitude_aided_no_worse(world):
     cam, track, r, crop = world
     gate = track.gates[1]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from racer._native import judge_gate_corners, project_fisheye
+from racer._native import judge_gate_corners, judge_gate_in_image, project_fisheye
 from racer.camera import FisheyeCamera
 from racer.track import Gate
 
@@ -48,9 +48,17 @@ class PriorCounts:
 class PriorResult:
     corners_px: np.ndarray  # (8, 2), corrected where the prior replaced a corner
     usable: np.ndarray  # (8,) bool: accepted or corrected
-    accepted: np.ndarray
-    corrected: np.ndarray
+    accepted_bits: int  # bit i: corner i agreed with the prior (or, recovering, was taken as seen)
+    corrected_bits: int  # bit i: corner i was replaced from the prior's shape
     recovering: bool
+
+    @property
+    def accepted(self) -> np.ndarray:
+        return np.array([(self.accepted_bits >> i) & 1 for i in range(8)], dtype=bool)
+
+    @property
+    def corrected(self) -> np.ndarray:
+        return np.array([(self.corrected_bits >> i) & 1 for i in range(8)], dtype=bool)
 
 
 @dataclass
@@ -66,26 +74,53 @@ class GatePrior:
         self._last_accept_s = t_s
         self._recovering = False
 
-    def step(self, t_s: float, detected_px: np.ndarray, detected_valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> PriorResult:
+    def _clock(self, t_s: float) -> bool:
+        """Advances the recovery clock for a frame at t_s; True while recovering."""
         self.counts.frames += 1
         if self._last_accept_s is None:
             self._last_accept_s = t_s
         if not self._recovering and t_s - self._last_accept_s > self.recovery_s:
             self._recovering = True
             self.counts.recoveries += 1
+        return self._recovering
+
+    def _agreed(self, t_s: float, any_agreed: bool) -> None:
+        if any_agreed:
+            self._recovering = False  # the estimate agrees with what is seen again
+            self._last_accept_s = t_s
+
+    def step(self, t_s: float, detected_px: np.ndarray, detected_valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> PriorResult:
+        """One frame on given pixels (full frame): detected corners against the prior's."""
+        recovering = self._clock(t_s)
         det = np.ascontiguousarray(detected_px, dtype=float)
         valid = np.asarray(detected_valid, dtype=bool) & np.isfinite(det).all(axis=1)
         corners, checked, _, corrected = judge_gate_corners(det, valid, np.ascontiguousarray(prior_px, dtype=float),
                                                             np.ascontiguousarray(prior_in_front, dtype=bool), self.tolerance)
-        if self._recovering and checked.any():
-            self._recovering = False  # the estimate agrees with what is seen again
-        if self._recovering:
+        if recovering and not checked.any():  # (a frame the prior agrees with ends the recovery)
             accepted, corrected, corners = valid.copy(), np.zeros(8, dtype=bool), det
         else:
             accepted = checked
-        if checked.any():
-            self._last_accept_s = t_s
+        self._agreed(t_s, bool(checked.any()))
         self.counts.accepted += int(accepted.sum())
         self.counts.corrected += int(corrected.sum())
         self.counts.rejected += int((valid & ~accepted).sum())
-        return PriorResult(corners, accepted | corrected, accepted, corrected, self._recovering)
+        return PriorResult(corners, accepted | corrected, _bits(accepted), _bits(corrected), self._recovering)
+
+    def step_in_image(self, t_s: float, detected_mask_px: np.ndarray, detected_valid: np.ndarray, gate: Gate, camera: FisheyeCamera,
+                      world_from_camera: np.ndarray, camera_ned_m: np.ndarray, crop: tuple[float, float, float]) -> PriorResult:
+        """One frame of the pipeline in one native call: snake-gate's corners in mask pixels
+        (to full-frame by crop = (x0, y0, scale)) against the gate projected from the
+        estimated camera pose; the same judgement as `step` (tests/test_corners.py checks)."""
+        recovering = self._clock(t_s)
+        corners, usable, acc, cor, val, agreed = judge_gate_in_image(
+            detected_mask_px, detected_valid, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
+            camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k, crop, self.tolerance, recovering)
+        self._agreed(t_s, agreed != 0)
+        self.counts.accepted += acc.bit_count()
+        self.counts.corrected += cor.bit_count()
+        self.counts.rejected += (val & ~acc).bit_count()
+        return PriorResult(corners, usable, acc, cor, self._recovering)
+
+
+def _bits(flags: np.ndarray) -> int:
+    return sum(1 << i for i, f in enumerate(flags) if f)

@@ -99,6 +99,36 @@ pub fn similarity(src: &[Pt], dst: &[Pt]) -> Option<[f64; 4]> {
     Some([a, b, md[0] - (a * ms[0] - b * ms[1]), md[1] - (b * ms[0] + a * ms[1])])
 }
 
+/// The expected gate in the image: the pixels of its 8 corners (world frame, m) seen by
+/// `cam` at `camera_world` turned by `world_from_camera` (columns: the camera's axes in the
+/// world), and whether each is in front of the camera (z > min_z); NaN where not.
+pub fn project_corners(cam: &fisheye::Fisheye, corners_world: &[[f64; 3]; 8], world_from_camera: &[[f64; 3]; 3], camera_world: [f64; 3], min_z: f64) -> ([Pt; 8], [bool; 8]) {
+    let mut px = [[f64::NAN; 2]; 8];
+    let mut front = [false; 8];
+    for (i, p) in corners_world.iter().enumerate() {
+        let d = [p[0] - camera_world[0], p[1] - camera_world[1], p[2] - camera_world[2]];
+        // camera frame = world_from_camera^T d
+        let c: [f64; 3] = std::array::from_fn(|j| world_from_camera[0][j] * d[0] + world_from_camera[1][j] * d[1] + world_from_camera[2][j] * d[2]);
+        if let Some(q) = cam.project(c, min_z) {
+            px[i] = q;
+            front[i] = true;
+        }
+    }
+    (px, front)
+}
+
+/// The gate-prior's whole judgement of one frame: the expected gate projected (see
+/// `project_corners`), then `judge`; a contour is judged only when all its prior corners
+/// are in front. Returns the judgement and the prior's pixels.
+pub fn judge_in_image(det: &[Pt; 8], valid: &[bool; 8], cam: &fisheye::Fisheye, corners_world: &[[f64; 3]; 8], world_from_camera: &[[f64; 3]; 3], camera_world: [f64; 3], tolerance: f64) -> (Judgement, [Pt; 8]) {
+    let (prior, front) = project_corners(cam, corners_world, world_from_camera, camera_world, MIN_Z_M);
+    let usable = [front[..4].iter().all(|&f| f), front[4..].iter().all(|&f| f)];
+    (judge(det, valid, &prior, usable, tolerance), prior)
+}
+
+/// Nearest depth (m) at which a prior corner counts as in front of the camera.
+pub const MIN_Z_M: f64 = 0.05;
+
 /// Accepted corners and, where a contour keeps two, the rejected ones corrected.
 pub fn judge(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [bool; 2], tolerance: f64) -> Judgement {
     let accepted = check(det, valid, prior, prior_usable, tolerance);
@@ -129,6 +159,29 @@ mod tests {
 
     fn quad() -> [Pt; 8] {
         [[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0], [120.0, 120.0], [180.0, 120.0], [180.0, 180.0], [120.0, 180.0]]
+    }
+
+    #[test]
+    fn projects_the_expected_gate_and_judges_a_contour_only_when_in_front() {
+        let cam = fisheye::Fisheye { fx: 400.0, fy: 400.0, cx: 600.0, cy: 360.0, k: [0.0; 4] };
+        // camera at the origin looking along world x (OpenCV axes: x right = world y, y down = world z)
+        let wfc = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let mut gate = [[0.0; 3]; 8];
+        for (k, s) in [1.0, 0.75].iter().enumerate() {
+            for (j, (dy, dz)) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].iter().enumerate() {
+                gate[4 * k + j] = [5.0, dy * s, dz * s];
+            }
+        }
+        let (px, front) = project_corners(&cam, &gate, &wfc, [0.0; 3], MIN_Z_M);
+        assert!(front.iter().all(|&f| f));
+        // a 2 m outline at 5 m, centred; TL up-left: theta = atan(sqrt(2) / 5) off the axis
+        let d = 400.0 * (2f64.sqrt() / 5.0).atan() / 2f64.sqrt();
+        assert!((px[0][0] - (600.0 - d)).abs() < 1e-9 && (px[0][1] - (360.0 - d)).abs() < 1e-9 && (px[2][0] - (600.0 + d)).abs() < 1e-9);
+        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [0.0; 3], 0.25);
+        assert!(j.accepted.iter().all(|&a| a) && prior == px);
+        // from behind the gate's plane nothing is in front: nothing can agree
+        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [6.0, 0.0, 0.0], 0.25);
+        assert!(j.accepted.iter().all(|&a| !a) && prior.iter().all(|p| p[0].is_nan()));
     }
 
     #[test]
