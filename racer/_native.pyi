@@ -47,24 +47,13 @@ def snake_gate(
     hint: tuple[float, float] | None = None,
     grid_stride: int = 12,
     step_px: int = 2,
+    max_step_px: int = 8,
     gap_px: int = 1,
     refine: bool = True,
 ) -> dict:
     """The eight corners of the nearest gate (rust/snake_gate), refined by the sides' edge
     lines unless refine=False: a dict with corners (8, 2), valid (8,), refined (8,), found,
     pixels_read (the snake's), refine_pixels_read, start."""
-
-def refine_position_yaw(
-    points_world: npt.NDArray[np.float64],
-    normalized: npt.NDArray[np.float64],
-    rest_of_rotation: npt.NDArray[np.float64],
-    position0: npt.NDArray[np.float64],
-    yaw0: float,
-    max_iter: int = 30,
-    yaw_prior: float | None = None,
-    yaw_prior_weight: float = 0.0,
-) -> tuple[list[float], float, float, int]:
-    """Attitude-aided PnP (rust/pnp): camera position and yaw with roll and pitch held."""
 
 def judge_gate_corners(
     detected: npt.NDArray[np.float64],
@@ -74,6 +63,62 @@ def judge_gate_corners(
     tolerance: float = 0.25,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """Gate-prior judgement (rust/gate_prior): (corners, checked, accepted, corrected)."""
+
+def gate_fix(
+    corners_px: npt.NDArray[np.float64],
+    usable: npt.NDArray[np.bool_],
+    near_world: npt.NDArray[np.float64],
+    far_world: npt.NDArray[np.float64],
+    roll_rad: float,
+    pitch_rad: float,
+    body_from_camera: npt.NDArray[np.float64],
+    camera_in_body_m: npt.ArrayLike,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: tuple[float, float, float, float],
+    predicted_body_world: npt.ArrayLike,
+    predicted_yaw_rad: float,
+    opencv: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.ArrayLike] | None = None,
+    yaw_prior_weight: float = 0.0,
+    silhouette_rounds: int = 1,
+    max_iter: int = 30,
+) -> tuple[tuple[float, float, float], float, float, int, tuple[float, float, float] | None]:
+    """One frame's attitude-aided gate fix (rust/pnp gate_fix): (body position, yaw_rad, rms
+    in normalised image units, corners used, OpenCV's body position or None); `opencv` =
+    (rvec, tvec, world_from_gate, gate centre) starts it at solvePnP's pose."""
+
+def undistort_usable(
+    corners_px: npt.NDArray[np.float64],
+    usable: npt.NDArray[np.bool_],
+    object_points: npt.NDArray[np.float64],
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: tuple[float, float, float, float],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Of the usable corners the lens can undo: object points (n, 3), normalised points
+    (n, 1, 2), and which (8,)."""
+
+def judge_gate_in_image(
+    detected_mask_px: npt.NDArray[np.float64],
+    valid: npt.NDArray[np.bool_],
+    corners_world: npt.NDArray[np.float64],
+    world_from_camera: npt.NDArray[np.float64],
+    camera_world: npt.ArrayLike,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    k: tuple[float, float, float, float],
+    crop: tuple[float, float, float],
+    tolerance: float = 0.25,
+    recovering: bool = False,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], int, int, int, int]:
+    """One frame of the gate-prior: (corners full-frame px, usable, accepted bits, corrected
+    bits, valid bits, agreed bits); bit i is corner i."""
 
 def project_fisheye(
     points_camera: npt.NDArray[np.float64],
@@ -104,6 +149,3 @@ def mhe_fit(t_s: npt.NDArray[np.float64], value: npt.NDArray[np.float64], t_ref_
 def frame_silhouette_px(near_px: npt.NDArray[np.float64], far_px: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """The 8 corners a gate frame with depth shows, from its near and far faces' projected corners (rust/gate_prior)."""
 
-def silhouette_offsets_px(near_camera: npt.NDArray[np.float64], far_camera: npt.NDArray[np.float64], fx: float, fy: float, cx: float, cy: float,
-                          k: list[float], min_z: float = 0.05) -> npt.NDArray[np.float64]:
-    """Silhouette corners less near-face corners (8, 2 px) for the faces' corners in the camera frame; zeros when not projectable."""

@@ -17,12 +17,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
-    m.add_function(wrap_pyfunction!(pnp::refine_position_yaw, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp::gate_fix, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp::undistort_usable, m)?)?;
     m.add_function(wrap_pyfunction!(prior::judge_gate_corners, m)?)?;
+    m.add_function(wrap_pyfunction!(prior::judge_gate_in_image, m)?)?;
     m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(prior::normalize_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(mhe::mhe_fit, m)?)?;
     m.add_function(wrap_pyfunction!(prior::frame_silhouette_px, m)?)?;
-    m.add_function(wrap_pyfunction!(prior::silhouette_offsets_px, m)?)?;
     Ok(())
 }

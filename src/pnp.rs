@@ -1,54 +1,152 @@
-//! Bindings of the pnp crate: the attitude-aided position and yaw refinement.
+//! Bindings of the pnp crate: one frame's attitude-aided gate fix.
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use crate::errors::NativeError;
 
-fn rows<const N: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<Vec<[f64; N]>, NativeError> {
+fn mat3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; 3]; 3], NativeError> {
     let v = a.as_array();
-    if v.ncols() != N {
-        return Err(NativeError::Value(format!("{what} must be (N, {N}) float64, got {:?}", v.shape())));
+    if v.shape() != [3, 3] {
+        return Err(NativeError::Value(format!("{what} must be (3, 3) float64, got {:?}", v.shape())));
     }
-    Ok(v.rows().into_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
+    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
 }
 
-/// refine_position_yaw(points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30, yaw_prior=None, yaw_prior_weight=0.0)
+/// A 3-vector given as OpenCV gives it, (3, 1), or as (1, 3).
+fn vec3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[f64; 3], NativeError> {
+    let v = a.as_array();
+    if v.len() != 3 {
+        return Err(NativeError::Value(format!("{what} must have 3 values, got shape {:?}", v.shape())));
+    }
+    let mut it = v.iter();
+    Ok(std::array::from_fn(|_| *it.next().unwrap_or(&f64::NAN)))
+}
+
+fn rows8<const N: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; N]; 8], NativeError> {
+    let v = a.as_array();
+    if v.shape() != [8, N] {
+        return Err(NativeError::Value(format!("{what} must be (8, {N}) float64, got {:?}", v.shape())));
+    }
+    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
+}
+
+type Fix = ([f64; 3], f64, f64, usize, Option<[f64; 3]>);
+
+/// (object points (n, 3), normalised points (n, 1, 2), used (8,)).
+type Undistorted<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>, Bound<'py, PyArray1<bool>>);
+/// (rvec, tvec, world_from_gate, gate centre).
+type OpenCvArgs<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, [f64; 3]);
+
+/// undistort_usable(corners_px, usable, object_points, fx, fy, cx, cy, k)
 ///
-/// Camera position (world, m) and yaw (rad) such that world_from_camera = Rz(yaw) @
-/// rest_of_rotation projects `points_world` ((N, 3), N >= 3) onto `normalized` ((N, 2)
-/// undistorted normalised image points), roll and pitch held in `rest_of_rotation` (3, 3).
-/// Starts at (position0, yaw0). Returns (position (3,), yaw_rad, rms, iterations); rms is in
-/// normalised image units. `yaw_prior` with a positive `yaw_prior_weight` (normalised image
-/// units per radian) adds a residual holding the yaw near it. Raises GeometryError when it
-/// cannot be solved.
+/// What OpenCV's solvePnP takes from one frame: of the usable corners (8, 2 full-frame
+/// pixels) that are finite and that the lens model can undo, the object points (n, 3) (rows
+/// of `object_points` (8, 3)) and the undistorted normalised points (n, 1, 2); and which those
+/// are (8,) bool (rust/fisheye).
 #[pyfunction]
-#[pyo3(signature = (points_world, normalized, rest_of_rotation, position0, yaw0, max_iter=30, yaw_prior=None, yaw_prior_weight=0.0))]
 #[allow(clippy::too_many_arguments)]
-pub fn refine_position_yaw(
-    py: Python<'_>,
-    points_world: PyReadonlyArray2<'_, f64>,
-    normalized: PyReadonlyArray2<'_, f64>,
-    rest_of_rotation: PyReadonlyArray2<'_, f64>,
-    position0: PyReadonlyArray1<'_, f64>,
-    yaw0: f64,
-    max_iter: usize,
-    yaw_prior: Option<f64>,
+pub fn undistort_usable<'py>(
+    py: Python<'py>,
+    corners_px: PyReadonlyArray2<'py, f64>,
+    usable: PyReadonlyArray1<'py, bool>,
+    object_points: PyReadonlyArray2<'py, f64>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+) -> Result<Undistorted<'py>, NativeError> {
+    let corners = rows8::<2>(&corners_px, "corners_px")?;
+    let usable = flags8(&usable)?;
+    let object = rows8::<3>(&object_points, "object_points")?;
+    let mut obj = Vec::with_capacity(24);
+    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let mut used = [false; 8];
+    let mut pts = Vec::with_capacity(16);
+    for i in (0..8).filter(|&i| usable[i]) {
+        if let Some(n) = cam.normalized(corners[i]) {
+            used[i] = true;
+            pts.extend(n);
+            obj.extend(object[i]);
+        }
+    }
+    let n = pts.len() / 2;
+    let pts = numpy::ndarray::Array3::from_shape_vec((n, 1, 2), pts).map_err(|e| NativeError::Value(e.to_string()))?;
+    let obj = numpy::ndarray::Array2::from_shape_vec((n, 3), obj).map_err(|e| NativeError::Value(e.to_string()))?;
+    Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py)))
+}
+
+fn flags8(a: &PyReadonlyArray1<'_, bool>) -> Result<[bool; 8], NativeError> {
+    let u = a.as_array();
+    if u.len() != 8 {
+        return Err(NativeError::Value(format!("usable must have 8 flags, got {}", u.len())));
+    }
+    Ok(std::array::from_fn(|i| u[i]))
+}
+
+/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
+///
+/// One frame's position fix in one call (rust/pnp gate_fix): the attitude-aided solve of the
+/// usable corners (8, 2 full-frame pixels) against the gate's near face `near_world` (8, 3),
+/// then the silhouette rounds with its far face `far_world`. Roll and pitch are held; the
+/// solve starts at OpenCV's six-DoF solution when `opencv` = (rvec (3,), tvec (3,),
+/// world_from_gate (3, 3), gate centre (3,)) is given (solvePnP's camera-from-gate pose and
+/// the gate's map pose) and finite, else at the prediction. A positive `yaw_prior_weight` holds the yaw
+/// near `predicted_yaw_rad`. Returns (body position (3,), yaw_rad, rms in normalised image
+/// units, the number of corners used, OpenCV's body position or None). Raises GeometryError when there
+/// is no solution.
+#[pyfunction]
+#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30))]
+#[allow(clippy::too_many_arguments)]
+pub fn gate_fix<'py>(
+    corners_px: PyReadonlyArray2<'py, f64>,
+    usable: PyReadonlyArray1<'py, bool>,
+    near_world: PyReadonlyArray2<'py, f64>,
+    far_world: PyReadonlyArray2<'py, f64>,
+    roll_rad: f64,
+    pitch_rad: f64,
+    body_from_camera: PyReadonlyArray2<'py, f64>,
+    camera_in_body_m: [f64; 3],
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k: [f64; 4],
+    predicted_body_world: [f64; 3],
+    predicted_yaw_rad: f64,
+    opencv: Option<OpenCvArgs<'py>>,
     yaw_prior_weight: f64,
-) -> Result<([f64; 3], f64, f64, usize), NativeError> {
-    let pts = rows::<3>(&points_world, "points_world")?;
-    let obs = rows::<2>(&normalized, "normalized")?;
-    let a = rows::<3>(&rest_of_rotation, "rest_of_rotation")?;
-    if a.len() != 3 {
-        return Err(NativeError::Value("rest_of_rotation must be 3x3".into()));
-    }
-    let p0 = position0.as_array();
-    if p0.len() != 3 {
-        return Err(NativeError::Value("position0 must have 3 values".into()));
-    }
-    let a: [[f64; 3]; 3] = [a[0], a[1], a[2]];
-    let p0 = [p0[0], p0[1], p0[2]];
-    let prior = yaw_prior.map(|y| (y, yaw_prior_weight));
-    let s = py.detach(|| ::pnp::refine_position_yaw_with_prior(&pts, &obs, &a, p0, yaw0, max_iter, prior)).map_err(NativeError::Pnp)?;
-    Ok((s.position, s.yaw_rad, s.rms, s.iterations))
+    silhouette_rounds: usize,
+    max_iter: usize,
+) -> Result<Fix, NativeError> {
+    let corners = rows8::<2>(&corners_px, "corners_px")?;
+    let usable = flags8(&usable)?;
+    let near = rows8::<3>(&near_world, "near_world")?;
+    let far = rows8::<3>(&far_world, "far_world")?;
+    let mount = ::pnp::Mount { body_from_camera: mat3(&body_from_camera, "body_from_camera")?, camera_in_body_m };
+    let opencv = match opencv {
+        Some((rvec, tvec, wfg, centre)) => {
+            Some(::pnp::OpenCvPose { rvec: vec3(&rvec, "rvec")?, tvec: vec3(&tvec, "tvec")?, world_from_gate: mat3(&wfg, "world_from_gate")?, gate_center_world_m: centre })
+        }
+        None => None,
+    };
+    let problem = ::pnp::GateFixProblem {
+        camera: ::fisheye::Fisheye { fx, fy, cx, cy, k },
+        mount,
+        corners_px: &corners,
+        usable: &usable,
+        near_world_m: &near,
+        far_world_m: &far,
+        roll_rad,
+        pitch_rad,
+        predicted_body_world_m: predicted_body_world,
+        predicted_yaw_rad,
+        opencv,
+        yaw_prior: (yaw_prior_weight > 0.0).then_some((predicted_yaw_rad, yaw_prior_weight)),
+        silhouette_rounds,
+        max_iter,
+    };
+    let f = ::pnp::gate_fix(&problem).map_err(NativeError::Pnp)?;
+    Ok((f.body_world_m, f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m))
 }

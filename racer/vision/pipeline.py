@@ -19,7 +19,7 @@ from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
-from racer.vision.gate_prior import GatePrior, PriorResult, project_gate
+from racer.vision.gate_prior import GatePrior, PriorResult
 from racer.vision.pnp import GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
@@ -47,6 +47,10 @@ class CropMap:
     def for_camera(cls, camera: FisheyeCamera) -> CropMap:
         s = min(camera.width_px, camera.height_px)
         return cls((camera.width_px - s) / 2, (camera.height_px - s) / 2, s / MASK_PX)
+
+    @property
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.x0, self.y0, self.scale)
 
     def to_full(self, uv_mask: np.ndarray) -> np.ndarray:
         # pixel centres: mask pixel i covers full pixels [i*s, (i+1)*s), centre (i + 0.5) s - 0.5
@@ -103,25 +107,23 @@ class PerceptionPipeline:
         roll, pitch, yaw = attitude_rad
         wfb = matrix_from_euler(roll, pitch, yaw)
         wfc, cam_pos = self.camera.world_from_camera(wfb, predicted_ned_m)
+        roll_in_image = camera_roll_in_image(wfc)  # the attitude estimate's, as the sampler's de-rotation
         t0 = time.perf_counter()
-        det = snake_gate(mask, roll_rad=camera_roll_in_image(wfc))
+        det = snake_gate(mask, roll_rad=roll_in_image)
         t1 = time.perf_counter()
         timings["snake_gate"] = (t1 - t0) * 1e3
-        corners = self.crop.to_full(det["corners"])
-        valid = np.asarray(det["valid"], dtype=bool)
-        nan = np.full((8, 2), np.nan)
         if not det["found"]:
-            timings.update(gate_prior=0.0, pnp=0.0, total=(time.perf_counter() - t_start) * 1e3)
-            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, nan, np.zeros(8, bool), det["pixels_read"], mask.size)
-        prior_px, in_front = project_gate(gate, self.camera, wfc, cam_pos)
+            timings["total"] = (time.perf_counter() - t_start) * 1e3  # the later stages did not run
+            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det["pixels_read"], mask.size)
         if self.use_prior:
-            pr: PriorResult = self.prior.step(t_frame_s, corners, valid, prior_px, in_front)
+            pr: PriorResult = self.prior.step_in_image(t_frame_s, det["corners"], det["valid"], gate, self.camera, wfc, cam_pos, self.crop.as_tuple)
             corners, usable = pr.corners_px, pr.usable
         else:
-            usable = valid
+            corners, usable = self.crop.to_full(det["corners"]), np.asarray(det["valid"], dtype=bool) & np.isfinite(det["corners"]).all(axis=1)
         t2 = time.perf_counter()
         timings["gate_prior"] = (t2 - t1) * 1e3
         measurement, reason = None, "ok"
+        t3 = t2
         if usable.sum() < 3:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
@@ -129,7 +131,7 @@ class PerceptionPipeline:
                 measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
-        t3 = time.perf_counter()
-        timings["pnp"] = (t3 - t2) * 1e3
+            t3 = time.perf_counter()
+            timings["pnp"] = (t3 - t2) * 1e3
         timings["total"] = (t3 - t_start) * 1e3
         return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det["pixels_read"], mask.size)

@@ -8,6 +8,9 @@
 //! Levenberg-Marquardt over (p, yaw) minimises the squared distance to the measured,
 //! undistorted normalised points. Four unknowns: three corners (six residuals) suffice.
 
+pub mod fix;
+pub use fix::{gate_fix, rodrigues, GateFix, GateFixProblem, Mount, OpenCvPose};
+
 pub type Vec3 = [f64; 3];
 pub type Mat3 = [[f64; 3]; 3];
 
