@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from racer._native import snake_gate
 from racer.camera import load_camera_set
 from racer.geometry import euler_from_matrix
 from racer.sim.render import CameraPose, Effects, Renderer
@@ -71,8 +72,10 @@ def render_cases(n: int, seed: int = 0, environment_name: str = "sunlit_atrium")
 
 
 def _stats(xs: list[float]) -> dict:
+    if not xs:
+        return {"median_ms": None, "p99_ms": None, "mean_ms": None, "n": 0}
     a = np.asarray(xs, dtype=float)
-    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "mean_ms": float(np.mean(a))}
+    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)), "mean_ms": float(np.mean(a)), "n": len(xs)}
 
 
 def corner_errors(corners: np.ndarray, valid: np.ndarray, truth: np.ndarray | None) -> list[float]:
@@ -92,7 +95,9 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
     cases = render_cases(frames, seed)
     timings = {s: [] for s in STAGES}
     reads = []
-    snake_err, contour_err, contour_ms = [], [], []
+    snake_err, contour_err = [], []
+    snake_ms: dict[str, list[float]] = {"after_gatenet": [], "warm": []}
+    contour_ms: dict[str, list[float]] = {"after_gatenet": [], "warm": []}
     measured = 0
     reasons: dict[str, int] = {}
     for case in cases[: min(10, len(cases))]:  # warm-up
@@ -102,21 +107,32 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
         pipeline.prior.reset(k * 1.0)
         res = pipeline.process(case.frame_rgb, k * 1.0, gate, case.attitude_rad, case.predicted_ned_m)
         for s in STAGES:
-            timings[s].append(res.timings_ms[s])
+            if s in res.timings_ms:  # a stage that did not run (no gate, too few corners) has no time
+                timings[s].append(res.timings_ms[s])
         reads.append(100.0 * res.pixels_read / res.mask_pixels)
         measured += res.measurement is not None
         reasons[res.reason.split(":")[0]] = reasons.get(res.reason.split(":")[0], 0) + 1
-        # corner accuracy of snake-gate and of the contour baseline on the same GateNet mask
-        mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
+        # Corner accuracy and time of snake-gate and of the contour baseline on the same GateNet
+        # mask. Each is timed twice: as the first call after a GateNet inference (as in the
+        # pipeline, where the network has just pushed the caller's code and data out of the
+        # caches) and right after, warm (the algorithm alone).
         roll = camera_roll_in_image(case.world_from_camera)
-        from racer._native import snake_gate
-
+        mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
+        t0 = time.perf_counter()
         det = snake_gate(mask, roll_rad=roll)
+        t1 = time.perf_counter()
+        snake_gate(mask, roll_rad=roll)
+        snake_ms["after_gatenet"].append((t1 - t0) * 1e3)
+        snake_ms["warm"].append((time.perf_counter() - t1) * 1e3)
         if det["found"]:
             snake_err += corner_errors(det["corners"], np.asarray(det["valid"]), case.silhouette_mask_px)
+        mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
         t0 = time.perf_counter()
         corners, valid = contour_corners(mask, roll)
-        contour_ms.append((time.perf_counter() - t0) * 1e3)
+        t1 = time.perf_counter()
+        contour_corners(mask, roll)
+        contour_ms["after_gatenet"].append((t1 - t0) * 1e3)
+        contour_ms["warm"].append((time.perf_counter() - t1) * 1e3)
         contour_err += corner_errors(corners, valid, case.silhouette_mask_px)
     total = _stats(timings["total"])
     return {
@@ -129,10 +145,12 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
         "measurements": measured,
         "reasons": reasons,
         "snake_gate_corner_error_px": {"median": float(np.median(snake_err)) if snake_err else None, "n": len(snake_err)},
+        "snake_gate_ms": {k: _stats(v) for k, v in snake_ms.items()},
         "baseline": {
             "name": "OpenCV findContours + approxPolyDP",
-            "median_ms": float(np.median(contour_ms)),
-            "p99_ms": float(np.percentile(contour_ms, 99)),
+            "median_ms": float(np.median(contour_ms["after_gatenet"])),
+            "p99_ms": float(np.percentile(contour_ms["after_gatenet"], 99)),
+            "warm_median_ms": float(np.median(contour_ms["warm"])),
             "corner_error_px": {"median": float(np.median(contour_err)) if contour_err else None, "n": len(contour_err)},
         },
         "paper_ms": PAPER_MS,
@@ -141,18 +159,24 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
 
 def print_table(r: dict, echo=print) -> None:  # noqa: ANN001
     echo(f"perception pipeline on {r['frames']} rendered frames, GateNet on {r['backend']} ({r['model']})")
-    echo(f"{'stage':12s} {'median ms':>10s} {'p99 ms':>8s} {'mean ms':>8s} {'paper (Xavier)':>15s}")
+    echo(f"{'stage':12s} {'median ms':>10s} {'p99 ms':>8s} {'mean ms':>8s} {'frames':>7s} {'paper (Xavier)':>15s}")
     for s in STAGES:
         st = r["stages"][s]
         paper = r["paper_ms"].get(s)
         note = f"{paper:.2f}" if paper is not None else "-"
         if s == "snake_gate":
             note += f" (+{r['paper_ms']['derotation']:.2f} de-rotation)"
-        echo(f"{s:12s} {st['median_ms']:10.3f} {st['p99_ms']:8.3f} {st['mean_ms']:8.3f} {note:>15s}")
+        if st["n"] == 0:
+            echo(f"{s:12s} {'-':>10s} {'-':>8s} {'-':>8s} {0:7d} {note:>15s}")
+            continue
+        echo(f"{s:12s} {st['median_ms']:10.3f} {st['p99_ms']:8.3f} {st['mean_ms']:8.3f} {st['n']:7d} {note:>15s}")
     echo(f"pipeline rate {r['rate_hz']:.0f} Hz; snake-gate read {r['pixels_read_pct']:.2f} % of the mask's pixels; {r['measurements']} of {r['frames']} frames gave a measurement")
     echo("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(r["reasons"].items(), key=lambda kv: -kv[1])))
     b = r["baseline"]
     se, be = r["snake_gate_corner_error_px"], b["corner_error_px"]
     fmt = lambda e: "-" if e["median"] is None else f"{e['median']:.2f} px (n={e['n']})"  # noqa: E731
-    echo(f"corners: snake-gate {r['stages']['snake_gate']['median_ms']:.3f} ms, median error {fmt(se)}; "
-         f"{b['name']} {b['median_ms']:.3f} ms, median error {fmt(be)}")
+    sm = r["snake_gate_ms"]
+    echo(f"corners, median error: snake-gate {fmt(se)}; {b['name']} {fmt(be)}")
+    echo(f"corners, median time right after GateNet: snake-gate {sm['after_gatenet']['median_ms']:.3f} ms, {b['name']} {b['median_ms']:.3f} ms "
+         f"({b['median_ms'] / sm['after_gatenet']['median_ms']:.1f}x); warm: {sm['warm']['median_ms']:.3f} ms vs {b['warm_median_ms']:.3f} ms "
+         f"({b['warm_median_ms'] / sm['warm']['median_ms']:.1f}x)")

@@ -11,11 +11,17 @@ def test_bench_latency_json_has_every_stage_and_the_baseline():
     r = json.loads(res.stdout)
     for stage in ("preprocess", "gatenet", "snake_gate", "gate_prior", "pnp", "total"):
         s = r["stages"][stage]
+        if stage in ("preprocess", "gatenet", "snake_gate", "total"):
+            assert s["n"] == 6  # these run on every frame
+        if s["n"] == 0:  # a later stage no frame reached (no gate, too few corners)
+            assert s["median_ms"] is None
+            continue
         assert s["median_ms"] >= 0 and s["p99_ms"] >= s["median_ms"] - 1e-9 and s["mean_ms"] >= 0
     assert r["stages"]["total"]["median_ms"] >= r["stages"]["gatenet"]["median_ms"]
     assert r["rate_hz"] > 0 and 0 < r["pixels_read_pct"] < 10
     assert r["backend"] == "onnxruntime-cpu"
-    assert r["baseline"]["median_ms"] > 0 and "corner_error_px" in r["baseline"]
+    assert r["baseline"]["median_ms"] > 0 and r["baseline"]["warm_median_ms"] > 0 and "corner_error_px" in r["baseline"]
+    assert r["snake_gate_ms"]["after_gatenet"]["n"] == 6 and r["snake_gate_ms"]["warm"]["median_ms"] > 0
     assert r["frames"] == 6
 
 
