@@ -193,14 +193,20 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
         let (x0, y0) = s.to_image(u0, v);
         let Some((c0, c1)) = inside_span(x0, y0, step_x, step_y, w, h, n) else { continue };
         let (mut x, mut y) = (x0 + c0 as f64 * step_x, y0 + c0 as f64 * step_y);
-        let mut in_row = 0u32;
+        let (mut in_row, mut reads) = (0u32, 0usize);
         for col in cols.iter_mut().take(c1 + 1).skip(c0) {
-            let white = s.white_image(x, y) == Some(true);
-            *col += white as u32;
-            in_row += white as u32;
+            // Sampler::white_image inlined, its count kept in a register
+            let (xs, ys) = (x + 0.5, y + 0.5);
+            if xs >= 0.0 && ys >= 0.0 && xs < w && ys < h {
+                reads += 1;
+                let white = s.mask.white(xs as usize, ys as usize) as u32;
+                *col += white;
+                in_row += white;
+            }
             x += step_x;
             y += step_y;
         }
+        s.reads += reads;
         *row += in_row;
         any |= in_row > 0;
     }
@@ -253,8 +259,11 @@ fn find_white_near<M: Mask>(s: &mut Sampler<'_, M>, x0: usize, y0: usize, stride
 /// gate's frame, say). Only probes at `step_px` or finer count as touching the border: a long
 /// probe leaving the image says nothing about a corner well inside it.
 fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), want_white: bool, p: &Params, max_steps: usize) -> ((f64, f64), bool) {
-    let (mut u, mut v) = start;
-    let moves = [(dir.0, dir.1), (dir.0, 0.0), (0.0, dir.1), (dir.0, -0.5 * dir.1), (-0.5 * dir.0, dir.1)];
+    // The walk runs in image pixels: the sampler's moves turned once by the roll, so that a
+    // read costs two additions rather than a rotation.
+    let turn = |du: f64, dv: f64| (s.cos * du - s.sin * dv, s.sin * du + s.cos * dv);
+    let moves = [turn(dir.0, dir.1), turn(dir.0, 0.0), turn(0.0, dir.1), turn(dir.0, -0.5 * dir.1), turn(-0.5 * dir.0, dir.1)];
+    let (mut x, mut y) = s.to_image(start.0, start.1);
     let base = p.step_px.max(1) as f64;
     let top = (p.max_step_px.max(1) as f64).max(base);
     let mut step = base;
@@ -264,23 +273,23 @@ fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), wa
         let fine = step <= 1.0;
         let jumps = if fine { 1 + p.gap_px } else { 1 };
         let mut moved = false;
-        'moves: for &(du, dv) in &moves {
+        'moves: for &(dx, dy) in &moves {
             // at 1 px a move may jump a hole of up to gap_px along its direction
             for k in 1..=jumps {
                 let k = k as f64;
-                let (nu, nv) = (u + du * step * k, v + dv * step * k);
-                match s.white(nu, nv) {
+                let (nx, ny) = (x + dx * step * k, y + dy * step * k);
+                match s.white_image(nx, ny) {
                     None => {
                         at_border |= step <= base;
                         break;
                     }
                     Some(c) if c == want_white => {
-                        if step > base && s.white(u + 0.5 * du * step, v + 0.5 * dv * step) != Some(want_white) {
+                        if step > base && s.white_image(x + 0.5 * dx * step, y + 0.5 * dy * step) != Some(want_white) {
                             break;
                         }
                         // only accept a jump when the landing pixel continues the colour
-                        u = nu;
-                        v = nv;
+                        x = nx;
+                        y = ny;
                         moved = true;
                         break 'moves;
                     }
@@ -301,7 +310,7 @@ fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), wa
             streak = 0;
         }
     }
-    ((u, v), at_border)
+    (s.to_sampler(x, y), at_border)
 }
 
 /// The eight corners of the gate nearest to the camera (see the module documentation).
@@ -376,7 +385,8 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
     let mut inner_ok = [false; 4];
     for k in 0..4 {
         let (du, dv) = (-dirs[k].0, -dirs[k].1);
-        let mut t = 1.0;
+        // 2 px steps (2.8 px along the diagonal): the entry only has to be in the opening
+        let mut t = 2.0;
         let mut entry = None;
         while t < reach {
             let (u, v) = (outer[k].0 + du * t, outer[k].1 + dv * t);
@@ -385,7 +395,7 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
                     entry = Some((u, v));
                     break;
                 }
-                Some(true) => t += 1.0,
+                Some(true) => t += 2.0,
                 None => break,
             }
         }
@@ -457,7 +467,7 @@ mod tests {
     #[test]
     fn the_galloping_step_reads_less_and_finds_the_same_corners() {
         let (w, h) = (360, 360);
-        let m = frame_mask(w, h, 175.0, 185.0, 150.0, 128.0, 0.2);
+        let m = frame_mask(w, h, 175.0, 185.0, 120.0, 100.0, 0.2);
         let fixed = detect(&view(&m, w, h), 0.2, None, &Params { max_step_px: 2, ..Params::default() });
         let gallop = detect(&view(&m, w, h), 0.2, None, &Params::default());
         assert!(fixed.found && gallop.found);

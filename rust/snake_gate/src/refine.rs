@@ -12,7 +12,7 @@ use crate::Mask;
 
 #[derive(Clone, Debug)]
 pub struct RefineParams {
-    /// Probes per half side: each corner is fitted from the halves of its two sides next to
+    /// Probes per half side (at most MAX_PROBES): each corner is fitted from the halves of its two sides next to
     /// it (lens distortion bends long sides, so a line through a whole side misses the
     /// corner), between `from` and `to` of the side's length away from the corner.
     pub probes: usize,
@@ -45,6 +45,8 @@ type P = [f64; 2];
 
 /// The longest probe half (px); a larger `search_px` is clamped to it.
 pub const MAX_SEARCH_PX: usize = 64;
+/// The most probes per half side; more are clamped to it.
+pub const MAX_PROBES: usize = 16;
 
 struct Reader<'m, M: Mask> {
     mask: &'m M,
@@ -108,16 +110,31 @@ fn fit_line(pts: &[P]) -> Option<(P, P)> {
     if pts.len() < 3 {
         return None;
     }
+    // on the stack: this runs for 16 half sides a frame
+    let pts = &pts[..pts.len().min(MAX_PROBES)];
     let (c, d) = tls(pts);
-    let res: Vec<f64> = pts.iter().map(|p| ((p[0] - c[0]) * -d[1] + (p[1] - c[1]) * d[0]).abs()).collect();
-    let mut sorted = res.clone();
+    let mut res = [0.0f64; MAX_PROBES];
+    for (r, p) in res.iter_mut().zip(pts) {
+        *r = ((p[0] - c[0]) * -d[1] + (p[1] - c[1]) * d[0]).abs();
+    }
+    let res = &res[..pts.len()];
+    let mut sorted = [0.0f64; MAX_PROBES];
+    sorted[..res.len()].copy_from_slice(res);
+    let sorted = &mut sorted[..res.len()];
     sorted.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let bound = (2.5 * sorted[sorted.len() / 2]).max(1.5);
-    let kept: Vec<P> = pts.iter().zip(&res).filter(|(_, &r)| r <= bound).map(|(p, _)| *p).collect();
-    if kept.len() == pts.len() || kept.len() < 3 {
+    let mut kept = [[0.0f64; 2]; MAX_PROBES];
+    let mut n = 0;
+    for (p, &r) in pts.iter().zip(res) {
+        if r <= bound {
+            kept[n] = *p;
+            n += 1;
+        }
+    }
+    if n == pts.len() || n < 3 {
         return Some((c, d));
     }
-    Some(tls(&kept))
+    Some(tls(&kept[..n]))
 }
 
 fn intersect(a: (P, P), b: (P, P)) -> Option<P> {
@@ -140,7 +157,7 @@ pub fn refine<M: Mask>(mask: &M, corners: &[[f64; 2]; 8], valid: &[bool; 8], p: 
     }
     let mut rd = Reader { mask, reads: 0 };
     for (base, outer) in [(0usize, true), (4usize, false)] {
-        let c: Vec<P> = corners[base..base + 4].to_vec();
+        let c: [P; 4] = [corners[base], corners[base + 1], corners[base + 2], corners[base + 3]];
         if !c.iter().all(|q| q[0].is_finite() && q[1].is_finite()) {
             continue;
         }
@@ -165,16 +182,19 @@ pub fn refine<M: Mask>(mask: &M, corners: &[[f64; 2]; 8], valid: &[bool; 8], p: 
             if mid[0] * n[0] + mid[1] * n[1] < 0.0 {
                 n = [-n[0], -n[1]];
             }
+            let probes = p.probes.min(MAX_PROBES);
             for (slot, from_a) in [(&mut near[k], true), (&mut far[k], false)] {
-                let mut pts = Vec::with_capacity(p.probes);
-                for j in 0..p.probes {
-                    let g = if p.probes > 1 { p.from + (p.to - p.from) * j as f64 / (p.probes - 1) as f64 } else { 0.5 * (p.from + p.to) };
+                let mut pts = [[0.0f64; 2]; MAX_PROBES];
+                let mut found = 0;
+                for j in 0..probes {
+                    let g = if probes > 1 { p.from + (p.to - p.from) * j as f64 / (probes - 1) as f64 } else { 0.5 * (p.from + p.to) };
                     let f = if from_a { g } else { 1.0 - g };
                     if let Some(e) = rd.edge([a[0] + f * dx, a[1] + f * dy], n, outer, p.search_px) {
-                        pts.push(e);
+                        pts[found] = e;
+                        found += 1;
                     }
                 }
-                *slot = fit_line(&pts);
+                *slot = fit_line(&pts[..found]);
             }
         }
         for k in 0..4 {
