@@ -49,6 +49,9 @@ def test_demo_on_vision_for_several_seeds():
         assert s["state_source"] == "vision"
         assert s["calibration"]["calibrated"] and s["takeoff_t_s"] == pytest.approx(1.0)
     assert sum(s["vision"]["measurements"] for s in results) > 300 and sum(s["estimator"]["mhe_fits"] for s in results) > 60
+    for s in results:  # the stage times of the frames that ran each stage (a table, not a timing test)
+        st = s["vision"]["stage_median_ms"]
+        assert set(st) == {"preprocess", "gatenet", "snake_gate", "gate_prior", "pnp", "total"} and 0 < st["snake_gate"] < st["total"]
     # measured: 10 of seeds 0-9 finish; at least half of these six must
     assert sum(s["finished"] for s in results) >= 3, [s["end_detail"] for s in results]
     errors = [e for s in results for e in s["estimate_error_at_gates_m"]]

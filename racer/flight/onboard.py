@@ -37,12 +37,14 @@ class VisionStats:
     fixes_buffered: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
     compute_ms: list[float] = field(default_factory=list)
+    stage_ms: dict[str, list[float]] = field(default_factory=dict)  # per pipeline stage, the frames that ran it
 
     def to_dict(self) -> dict:
         c = np.asarray(self.compute_ms) if self.compute_ms else np.zeros(1)
         return {"frames_taken": self.frames_taken, "frames_skipped": self.frames_skipped, "measurements": self.measurements,
                 "fixes_buffered": self.fixes_buffered, "reasons": dict(sorted(self.reasons.items(), key=lambda kv: -kv[1])),
-                "compute_median_ms": float(np.median(c)), "compute_p99_ms": float(np.percentile(c, 99))}
+                "compute_median_ms": float(np.median(c)), "compute_p99_ms": float(np.percentile(c, 99)),
+                "stage_median_ms": {k: float(np.median(v)) for k, v in self.stage_ms.items()}}
 
 
 class OnboardEstimation:
@@ -113,6 +115,8 @@ class OnboardEstimation:
         compute_s = time.perf_counter() - w0
         self.stats.frames_taken += 1
         self.stats.compute_ms.append(compute_s * 1e3)
+        for stage, ms in result.timings_ms.items():
+            self.stats.stage_ms.setdefault(stage, []).append(ms)
         key = result.reason.split(":")[0]
         self.stats.reasons[key] = self.stats.reasons.get(key, 0) + 1
         latency = compute_s if self.latency_s is None else self.latency_s
