@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 from racer.errors import RacerError
+from racer.vision.config import CONFIGS
 
 
 def _fails_cleanly(fn):  # noqa: ANN001, ANN202
@@ -98,6 +99,8 @@ def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, est
         click.echo(f"estimate:     position error at the gates median {med:.2f} m ({', '.join(f'{e:.2f}' for e in errs)})" if errs else "estimate:     no gate passed")
         v = summary["vision"]
         click.echo(f"vision:       {v['frames_taken']} frames processed, {v['measurements']} gave a fix, {v['fixes_buffered']} into the MHE; pipeline {v['compute_median_ms']:.1f} ms median")
+        if v.get("stage_median_ms"):
+            click.echo("              stage medians: " + ", ".join(f"{k} {ms:.3f} ms" for k, ms in v["stage_median_ms"].items()))
     click.echo(f"simulated:    {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall")
     click.echo(f"log:          {summary['log'] or '(none)'}")
 
@@ -263,7 +266,7 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
 @main.command()
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Data set folder made by `racer dataset make`.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for checkpoints (last.pt, best.pt) and history.json.")
-@click.option("--config", default="lite", show_default=True, type=click.Choice(["lite", "paper"]), help="GateNet configuration.")
+@click.option("--config", default="lite", show_default=True, type=click.Choice(sorted(CONFIGS)), help="GateNet configuration.")
 @click.option("--epochs", default=20, show_default=True, type=click.IntRange(min=1))
 @click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1))
 @click.option("--lr", "learning_rate", default=2e-3, show_default=True, type=click.FloatRange(min=0, min_open=True))
