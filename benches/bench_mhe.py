@@ -63,7 +63,7 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     except (AttributeError, OSError):
         pass
-    rust_ms, numpy_ms, agree = [], [], []
+    rust_ms, weighted_ms, numpy_ms, agree = [], [], [], []
     rng = np.random.default_rng(0)
     for k in range(args.repeats):
         axes = buffers(k)
@@ -76,10 +76,16 @@ def main() -> None:
             numpy_ms.append((t2 - t1) * 1e3)
             agree.append(max(abs(f["offset"] - b[0]) for f, b in zip(fits, base)))
         rust_ms.append((t1 - t0) * 1e3)
+        # as the estimator fits: each fix weighted by its gate's distance (here 14 m down to 2 m)
+        w = 1.0 / (1.0 + (np.linspace(14.0, 2.0, N) / 5.0) ** 2) ** 2
+        t3 = time.perf_counter()
+        [mhe_fit(t, y, 0.0, iterations=ITER, inlier_threshold=tau, seed=k, weights=w) for t, y, tau in axes]
+        weighted_ms.append((time.perf_counter() - t3) * 1e3)
     r, b = statistics.median(rust_ms), statistics.median(numpy_ms)
     print(f"MHE update of 3 axes, {N} samples, {ITER} iterations each, 30 % outliers, one core")
     print(f"{'implementation':28s} {'median ms':>10s} {'p90 ms':>8s} {'updates':>8s}")
     print(f"{'rust/mhe (racer._native)':28s} {r:10.3f} {np.percentile(rust_ms, 90):8.3f} {len(rust_ms):8d}")
+    print(f"{'rust/mhe, distance-weighted':28s} {statistics.median(weighted_ms):10.3f} {np.percentile(weighted_ms, 90):8.3f} {len(weighted_ms):8d}")
     print(f"{'numpy baseline':28s} {b:10.3f} {np.percentile(numpy_ms, 90):8.3f} {len(numpy_ms):8d}")
     print(f"speed-up {b / r:.0f}x; largest offset difference between the two {max(agree):.3f} (same algorithm, different random draws)")
 

@@ -143,8 +143,10 @@ def normalize_fisheye(
 
 def mhe_fit(t_s: npt.NDArray[np.float64], value: npt.NDArray[np.float64], t_ref_s: float, *, iterations: int = 200,
             hypothesis_samples: int = 2, subset_fraction: float = 0.8, ridge_offset: float = 0.1, ridge_velocity: float = 10.0,
-            inlier_threshold: float = 0.5, min_samples: int = 5, seed: int = 0) -> dict:
-    """RANSAC moving-horizon fit of one axis (rust/mhe): value ~ offset + velocity (t - t_ref)."""
+            inlier_threshold: float = 0.5, min_samples: int = 5, seed: int = 0,
+            weights: npt.NDArray[np.float64] | None = None) -> dict:
+    """RANSAC moving-horizon fit of one axis (rust/mhe): value ~ offset + velocity (t - t_ref);
+    `weights` score the hypotheses and weight the inliers' refit."""
 
 def frame_silhouette_px(near_px: npt.NDArray[np.float64], far_px: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """The 8 corners a gate frame with depth shows, from its near and far faces' projected corners (rust/gate_prior)."""

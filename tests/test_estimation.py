@@ -89,6 +89,22 @@ def test_buffers_hold_at_most_180_samples_and_2_s():
     assert m.active and m.correction["px"].at(m.buffer[-1][0]) == pytest.approx(0.5, abs=0.01)
 
 
+def test_distance_weights_trust_the_near_fixes_and_zero_turns_them_off():
+    """An approach from 12 m to 2 m whose far fixes read 0.4 m off in py: weighted by distance
+    the correction follows the near ones; unweighted (the paper's) it takes the mean."""
+    def approach(m):
+        for k in range(60):
+            d = 12.0 - 10.0 * k / 59
+            m.add(k * 0.02, 0.0, 0.4 if d > 7.0 else 0.0, 0.0, distance_m=d)
+        return m.correction["py"].at(59 * 0.02)
+    plain = approach(MovingHorizon(Mhe(min_fixes_to_jump=18, ridge_velocity=1e6, weight_distance_m=0.0)))
+    weighted = approach(MovingHorizon(Mhe(min_fixes_to_jump=18, ridge_velocity=1e6, weight_distance_m=3.0)))
+    assert plain == pytest.approx(0.4 * 30 / 60, abs=0.05) and abs(weighted) < 0.05
+    m = MovingHorizon(Mhe(weight_distance_m=3.0))
+    assert m.weight(0.0) == 1.0 and m.weight(3.0) == pytest.approx(0.25) and m.weight(float("nan")) == 1.0
+    assert MovingHorizon(Mhe(weight_distance_m=0.0)).weight(10.0) == 1.0 and Mhe().weight_distance_m == 5.0
+
+
 def test_no_jump_before_enough_fixes_and_reset_clears():
     m = MovingHorizon(Mhe(min_fixes_to_jump=27))
     for k in range(26):

@@ -142,7 +142,7 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw = pred[:3]
-        self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - yaw, 2 * math.pi))
+        self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - yaw, 2 * math.pi), m.distance_m)
         return True
 
     def on_gate_passed(self, t_s: float) -> None:

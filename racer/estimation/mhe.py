@@ -40,7 +40,7 @@ class MovingHorizon:
         self.params = params
         self.seed = seed
         self._fits = 0
-        self.buffer: deque[tuple[float, float, float, float]] = deque(maxlen=params.buffer_samples)  # t, dpx, dpy, dyaw
+        self.buffer: deque[tuple[float, float, float, float, float]] = deque(maxlen=params.buffer_samples)  # t, dpx, dpy, dyaw, weight
         self.correction = {a: AxisCorrection() for a in AXES}
         self.active = False
         self.counts = {"fixes": 0, "fits": 0, "nonfinite": 0, "too_few": 0, "resets": 0}
@@ -53,13 +53,21 @@ class MovingHorizon:
         self.active = False
         self.counts["resets"] += 1
 
-    def add(self, t_s: float, d_px_m: float, d_py_m: float, d_yaw_rad: float) -> bool:
-        """One fix minus the prediction at its time. Returns True when the axes were refitted."""
+    def weight(self, distance_m: float) -> float:
+        """A fix's weight from its gate's distance (`weight_distance_m`; 1 when off or unknown)."""
+        d0 = self.params.weight_distance_m
+        if d0 <= 0 or not math.isfinite(distance_m):
+            return 1.0
+        return 1.0 / (1.0 + (distance_m / d0) ** 2) ** 2
+
+    def add(self, t_s: float, d_px_m: float, d_py_m: float, d_yaw_rad: float, distance_m: float = math.nan) -> bool:
+        """One fix minus the prediction at its time, from a gate `distance_m` away. Returns True
+        when the axes were refitted."""
         self.counts["fixes"] += 1
         if not all(math.isfinite(v) for v in (t_s, d_px_m, d_py_m, d_yaw_rad)):
             self.counts["nonfinite"] += 1
             return False
-        self.buffer.append((t_s, d_px_m, d_py_m, math.remainder(d_yaw_rad, 2 * math.pi)))
+        self.buffer.append((t_s, d_px_m, d_py_m, math.remainder(d_yaw_rad, 2 * math.pi), self.weight(distance_m)))
         while self.buffer and self.buffer[0][0] < t_s - self.params.buffer_s:
             self.buffer.popleft()
         if len(self.buffer) < self.params.min_fixes_to_jump:
@@ -70,6 +78,7 @@ class MovingHorizon:
     def fit(self, t_ref_s: float) -> None:
         p = self.params
         b = np.asarray(self.buffer, dtype=float)
+        weights = b[:, 4] if p.weight_distance_m > 0 else None
         for k, axis in enumerate(AXES, start=1):
             values = b[:, k]
             if axis == "yaw":  # keep the buffer on one branch around its circular mean
@@ -79,7 +88,7 @@ class MovingHorizon:
                 fit = mhe_fit(b[:, 0], values, t_ref_s, iterations=p.iterations, hypothesis_samples=p.hypothesis_samples,
                               subset_fraction=p.subset_fraction, ridge_offset=p.ridge_offset, ridge_velocity=p.ridge_velocity,
                               inlier_threshold=p.inlier_yaw_rad if axis == "yaw" else p.inlier_position_m,
-                              min_samples=min(p.min_fixes_to_jump, 5), seed=self.seed + self._fits)
+                              min_samples=min(p.min_fixes_to_jump, 5), seed=self.seed + self._fits, weights=weights)
             except EstimationError:
                 self.counts["too_few"] += 1
                 continue

@@ -181,11 +181,15 @@ struct Sums {
 
 impl Sums {
     fn add(&mut self, t: f64, y: f64) {
-        self.n += 1.0;
-        self.t += t;
-        self.tt += t * t;
-        self.y += y;
-        self.ty += t * y;
+        self.add_weighted(t, y, 1.0);
+    }
+
+    fn add_weighted(&mut self, t: f64, y: f64, w: f64) {
+        self.n += w;
+        self.t += w * t;
+        self.tt += w * t * t;
+        self.y += w * y;
+        self.ty += w * t * y;
     }
 
     fn minus(&self, o: &Sums) -> Sums {
@@ -211,20 +215,40 @@ impl Sums {
 /// Fit one axis. `t_s` and `value` are the buffer (any order); `t_ref_s` the reference time of
 /// the offset. Non-finite samples are dropped and counted; never panics.
 pub fn fit_axis(t_s: &[f64], value: &[f64], t_ref_s: f64, cfg: &MheConfig, rng: &mut Rng) -> Result<MheFit, MheError> {
+    fit_axis_weighted(t_s, value, None, t_ref_s, cfg, rng)
+}
+
+/// The same with a weight per sample (ours; e.g. a fix's confidence): the hypotheses are
+/// drawn and fitted as before, but they are scored and the inliers refitted with the weights
+/// (scaled to a mean of 1, so that the ridge priors keep their strength). A sample whose
+/// weight is not finite and positive is dropped and counted as non-finite.
+pub fn fit_axis_weighted(t_s: &[f64], value: &[f64], weights: Option<&[f64]>, t_ref_s: f64, cfg: &MheConfig, rng: &mut Rng) -> Result<MheFit, MheError> {
     cfg.validate()?;
     if t_s.len() != value.len() {
         return Err(MheError::LengthMismatch { times: t_s.len(), values: value.len() });
+    }
+    if let Some(w) = weights {
+        if w.len() != t_s.len() {
+            return Err(MheError::LengthMismatch { times: t_s.len(), values: w.len() });
+        }
     }
     if !t_ref_s.is_finite() {
         return Err(MheError::BadConfig(format!("t_ref_s: expected a finite time, got {t_ref_s}")));
     }
     let mut dt = Vec::with_capacity(t_s.len());
     let mut y = Vec::with_capacity(t_s.len());
-    for (&t, &v) in t_s.iter().zip(value) {
-        if t.is_finite() && v.is_finite() {
+    let mut wt = Vec::with_capacity(t_s.len());
+    for (i, (&t, &v)) in t_s.iter().zip(value).enumerate() {
+        let w = weights.map_or(1.0, |w| w[i]);
+        if t.is_finite() && v.is_finite() && w.is_finite() && w > 0.0 {
             dt.push(t - t_ref_s);
             y.push(v);
+            wt.push(w);
         }
+    }
+    let mean_w = wt.iter().sum::<f64>() / wt.len().max(1) as f64;
+    for w in wt.iter_mut() {
+        *w /= mean_w;
     }
     let used = dt.len();
     let rejected_nonfinite = t_s.len() - used;
@@ -232,8 +256,10 @@ pub fn fit_axis(t_s: &[f64], value: &[f64], t_ref_s: f64, cfg: &MheConfig, rng: 
         return Err(MheError::TooFewSamples { have: used, need: cfg.min_samples });
     }
     let mut total = Sums::default();
+    let mut total_w = Sums::default();
     for i in 0..used {
         total.add(dt[i], y[i]);
+        total_w.add_weighted(dt[i], y[i], wt[i]);
     }
     let keep = if cfg.hypothesis_samples >= 2 {
         cfg.hypothesis_samples.min(used)
@@ -248,12 +274,12 @@ pub fn fit_axis(t_s: &[f64], value: &[f64], t_ref_s: f64, cfg: &MheConfig, rng: 
         let mut s = 0.0;
         for i in 0..used {
             let r = y[i] - p - v * dt[i];
-            s += (r * r).min(tau2);
+            s += wt[i] * (r * r).min(tau2);
         }
         s
     };
     let mut order: Vec<usize> = (0..used).collect();
-    let mut best = total.solve(cfg);
+    let mut best = total_w.solve(cfg);
     let mut best_score = score(best.0, best.1);
     if drop > 0 {
         for _ in 0..cfg.iterations {
@@ -278,7 +304,7 @@ pub fn fit_axis(t_s: &[f64], value: &[f64], t_ref_s: f64, cfg: &MheConfig, rng: 
     let mut inl = Sums::default();
     for i in 0..used {
         if (y[i] - best.0 - best.1 * dt[i]).abs() <= cfg.inlier_threshold {
-            inl.add(dt[i], y[i]);
+            inl.add_weighted(dt[i], y[i], wt[i]);
         }
     }
     let (p, v) = if inl.n > 0.0 { inl.solve(cfg) } else { best };
@@ -313,6 +339,27 @@ mod tests {
             y.push(yi);
         }
         (t, y)
+    }
+
+    #[test]
+    fn weights_favour_the_trusted_samples_and_none_is_unweighted() {
+        // the older half reads 0.3 too high (a far gate's fixes), the newer half is right
+        let n = 100;
+        let t: Vec<f64> = (0..n).map(|i| -2.0 + 2.0 * i as f64 / (n - 1) as f64).collect();
+        let y: Vec<f64> = t.iter().map(|&ti| 0.5 + if ti < -1.0 { 0.3 } else { 0.0 }).collect();
+        let cfg = MheConfig { ridge_velocity: 1e6, ridge_offset: 0.0, inlier_threshold: 1.0, ..MheConfig::default() };
+        let plain = fit_axis(&t, &y, 0.0, &cfg, &mut Rng::new(3)).unwrap();
+        let same = fit_axis_weighted(&t, &y, Some(&vec![2.0; n]), 0.0, &cfg, &mut Rng::new(3)).unwrap();
+        assert!((plain.offset - same.offset).abs() < 1e-12 && (plain.offset - 0.65).abs() < 0.01, "{plain:?}");
+        let w: Vec<f64> = t.iter().map(|&ti| if ti < -1.0 { 0.05 } else { 1.0 }).collect();
+        let weighted = fit_axis_weighted(&t, &y, Some(&w), 0.0, &cfg, &mut Rng::new(3)).unwrap();
+        assert!((weighted.offset - 0.5).abs() < 0.03, "{weighted:?}");
+        // a bad weight drops its sample; a wrong length is an error
+        let mut bad = w.clone();
+        bad[0] = f64::NAN;
+        bad[1] = 0.0;
+        assert_eq!(fit_axis_weighted(&t, &y, Some(&bad), 0.0, &cfg, &mut Rng::new(3)).unwrap().rejected_nonfinite, 2);
+        assert!(fit_axis_weighted(&t, &y, Some(&w[..10]), 0.0, &cfg, &mut Rng::new(3)).is_err());
     }
 
     #[test]
