@@ -3,33 +3,8 @@
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
+use crate::arrays::{fixed, flags, vec3};
 use crate::errors::NativeError;
-
-fn mat3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; 3]; 3], NativeError> {
-    let v = a.as_array();
-    if v.shape() != [3, 3] {
-        return Err(NativeError::Value(format!("{what} must be (3, 3) float64, got {:?}", v.shape())));
-    }
-    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
-}
-
-/// A 3-vector given as OpenCV gives it, (3, 1), or as (1, 3).
-fn vec3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[f64; 3], NativeError> {
-    let v = a.as_array();
-    if v.len() != 3 {
-        return Err(NativeError::Value(format!("{what} must have 3 values, got shape {:?}", v.shape())));
-    }
-    let mut it = v.iter();
-    Ok(std::array::from_fn(|_| *it.next().unwrap_or(&f64::NAN)))
-}
-
-fn rows8<const N: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; N]; 8], NativeError> {
-    let v = a.as_array();
-    if v.shape() != [8, N] {
-        return Err(NativeError::Value(format!("{what} must be (8, {N}) float64, got {:?}", v.shape())));
-    }
-    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
-}
 
 type Fix = ([f64; 3], f64, f64, usize, Option<[f64; 3]>);
 
@@ -57,9 +32,9 @@ pub fn undistort_usable<'py>(
     cy: f64,
     k: [f64; 4],
 ) -> Result<Undistorted<'py>, NativeError> {
-    let corners = rows8::<2>(&corners_px, "corners_px")?;
-    let usable = flags8(&usable)?;
-    let object = rows8::<3>(&object_points, "object_points")?;
+    let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
+    let usable = flags::<8>(&usable, "usable")?;
+    let object = fixed::<8, 3>(&object_points, "object_points")?;
     let mut obj = Vec::with_capacity(24);
     let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
     let mut used = [false; 8];
@@ -75,14 +50,6 @@ pub fn undistort_usable<'py>(
     let pts = numpy::ndarray::Array3::from_shape_vec((n, 1, 2), pts).map_err(|e| NativeError::Value(e.to_string()))?;
     let obj = numpy::ndarray::Array2::from_shape_vec((n, 3), obj).map_err(|e| NativeError::Value(e.to_string()))?;
     Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py)))
-}
-
-fn flags8(a: &PyReadonlyArray1<'_, bool>) -> Result<[bool; 8], NativeError> {
-    let u = a.as_array();
-    if u.len() != 8 {
-        return Err(NativeError::Value(format!("usable must have 8 flags, got {}", u.len())));
-    }
-    Ok(std::array::from_fn(|i| u[i]))
 }
 
 /// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
@@ -120,14 +87,14 @@ pub fn gate_fix<'py>(
     silhouette_rounds: usize,
     max_iter: usize,
 ) -> Result<Fix, NativeError> {
-    let corners = rows8::<2>(&corners_px, "corners_px")?;
-    let usable = flags8(&usable)?;
-    let near = rows8::<3>(&near_world, "near_world")?;
-    let far = rows8::<3>(&far_world, "far_world")?;
-    let mount = ::pnp::Mount { body_from_camera: mat3(&body_from_camera, "body_from_camera")?, camera_in_body_m };
+    let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
+    let usable = flags::<8>(&usable, "usable")?;
+    let near = fixed::<8, 3>(&near_world, "near_world")?;
+    let far = fixed::<8, 3>(&far_world, "far_world")?;
+    let mount = ::pnp::Mount { body_from_camera: fixed::<3, 3>(&body_from_camera, "body_from_camera")?, camera_in_body_m };
     let opencv = match opencv {
         Some((rvec, tvec, wfg, centre)) => {
-            Some(::pnp::OpenCvPose { rvec: vec3(&rvec, "rvec")?, tvec: vec3(&tvec, "tvec")?, world_from_gate: mat3(&wfg, "world_from_gate")?, gate_center_world_m: centre })
+            Some(::pnp::OpenCvPose { rvec: vec3(&rvec, "rvec")?, tvec: vec3(&tvec, "tvec")?, world_from_gate: fixed::<3, 3>(&wfg, "world_from_gate")?, gate_center_world_m: centre })
         }
         None => None,
     };

@@ -4,25 +4,10 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
+use crate::arrays::{bits, fixed, flags};
 use crate::errors::NativeError;
 
 type Judged<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
-
-fn pts8(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; 2]; 8], NativeError> {
-    let v = a.as_array();
-    if v.shape() != [8, 2] {
-        return Err(NativeError::Value(format!("{what} must be (8, 2) float64, got {:?}", v.shape())));
-    }
-    Ok(std::array::from_fn(|k| [v[[k, 0]], v[[k, 1]]]))
-}
-
-fn flags8(a: &PyReadonlyArray1<'_, bool>, what: &str) -> Result<[bool; 8], NativeError> {
-    let v = a.as_array();
-    if v.len() != 8 {
-        return Err(NativeError::Value(format!("{what} must have 8 flags, got {}", v.len())));
-    }
-    Ok(std::array::from_fn(|i| v[i]))
-}
 
 /// judge_gate_corners(detected, valid, prior, prior_in_front, tolerance=0.25)
 ///
@@ -40,26 +25,14 @@ pub fn judge_gate_corners<'py>(
     prior_in_front: PyReadonlyArray1<'py, bool>,
     tolerance: f64,
 ) -> Result<Judged<'py>, NativeError> {
-    let det = pts8(&detected, "detected")?;
-    let valid = flags8(&valid, "valid")?;
-    let prior = pts8(&prior, "prior")?;
-    let front = flags8(&prior_in_front, "prior_in_front")?;
+    let det = fixed::<8, 2>(&detected, "detected")?;
+    let valid = flags::<8>(&valid, "valid")?;
+    let prior = fixed::<8, 2>(&prior, "prior")?;
+    let front = flags::<8>(&prior_in_front, "prior_in_front")?;
     let usable = [front[..4].iter().all(|&f| f), front[4..].iter().all(|&f| f)];
     let j = ::gate_prior::judge(&det, &valid, &prior, usable, tolerance);
     let corners = Array2::from_shape_fn((8, 2), |(i, k)| j.corners[i][k]).into_pyarray(py);
     Ok((corners, j.accepted.to_vec().into_pyarray(py), j.accepted.to_vec().into_pyarray(py), j.corrected.to_vec().into_pyarray(py)))
-}
-
-fn rows_n<const N: usize, const M: usize>(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[[f64; M]; N], NativeError> {
-    let v = a.as_array();
-    if v.shape() != [N, M] {
-        return Err(NativeError::Value(format!("{what} must be ({N}, {M}) float64, got {:?}", v.shape())));
-    }
-    Ok(std::array::from_fn(|i| std::array::from_fn(|j| v[[i, j]])))
-}
-
-fn bits(flags: &[bool; 8]) -> u32 {
-    flags.iter().enumerate().map(|(i, &f)| (f as u32) << i).sum()
 }
 
 /// (corners, usable, accepted bits, corrected bits, valid bits, agreed bits).
@@ -95,10 +68,10 @@ pub fn judge_gate_in_image<'py>(
     tolerance: f64,
     recovering: bool,
 ) -> Result<InImage<'py>, NativeError> {
-    let det_mask = pts8(&detected_mask_px, "detected_mask_px")?;
-    let flagged = flags8(&valid, "valid")?;
-    let world = rows_n::<8, 3>(&corners_world, "corners_world")?;
-    let wfc = rows_n::<3, 3>(&world_from_camera, "world_from_camera")?;
+    let det_mask = fixed::<8, 2>(&detected_mask_px, "detected_mask_px")?;
+    let flagged = flags::<8>(&valid, "valid")?;
+    let world = fixed::<8, 3>(&corners_world, "corners_world")?;
+    let wfc = fixed::<3, 3>(&world_from_camera, "world_from_camera")?;
     let [x0, y0, scale] = crop;
     let det: [[f64; 2]; 8] = std::array::from_fn(|i| [(det_mask[i][0] + 0.5) * scale - 0.5 + x0, (det_mask[i][1] + 0.5) * scale - 0.5 + y0]);
     let valid: [bool; 8] = std::array::from_fn(|i| flagged[i] && det[i][0].is_finite() && det[i][1].is_finite());
@@ -184,8 +157,8 @@ pub fn normalize_fisheye<'py>(
 /// corners (8, 2) of its near and far faces (rust/gate_prior, silhouette).
 #[pyfunction]
 pub fn frame_silhouette_px<'py>(py: Python<'py>, near_px: PyReadonlyArray2<'py, f64>, far_px: PyReadonlyArray2<'py, f64>) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
-    let near = pts8(&near_px, "near_px")?;
-    let far = pts8(&far_px, "far_px")?;
+    let near = fixed::<8, 2>(&near_px, "near_px")?;
+    let far = fixed::<8, 2>(&far_px, "far_px")?;
     let s = ::gate_prior::frame_silhouette(&near, &far);
     Ok(Array2::from_shape_fn((8, 2), |(i, j)| s[i][j]).into_pyarray(py))
 }
