@@ -84,12 +84,13 @@ def gate_fix(
     yaw_prior_weight: float = 0.0,
     silhouette_rounds: int = 1,
     max_iter: int = 30,
-) -> tuple[tuple[float, float, float], float, float, int, tuple[float, float, float] | None]:
-    """One frame's attitude-aided gate fix (rust/pnp gate_fix): (body position, yaw_rad, rms
-    in normalised image units, corners used, OpenCV's body position or None); `opencv` =
-    (rvec, tvec, world_from_gate, gate centre) starts it at solvePnP's pose."""
+) -> tuple[npt.NDArray[np.float64], float, float, int, npt.NDArray[np.float64] | None, float]:
+    """One frame's attitude-aided gate fix (rust/pnp gate_fix): (body position (3,), yaw_rad,
+    rms in normalised image units, corners used, OpenCV's body position or None, distance to
+    the gate's centre); `opencv` = (rvec, tvec, world_from_gate, gate centre) starts it at
+    solvePnP's pose."""
 
-def undistort_usable(
+def pnp_inputs(
     corners_px: npt.NDArray[np.float64],
     usable: npt.NDArray[np.bool_],
     object_points: npt.NDArray[np.float64],
@@ -98,9 +99,10 @@ def undistort_usable(
     cx: float,
     cy: float,
     k: tuple[float, float, float, float],
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_],
+           tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None]:
     """Of the usable corners the lens can undo: object points (n, 3), normalised points
-    (n, 1, 2), and which (8,)."""
+    (n, 1, 2), which (8,), and the homography's camera-from-target start (rvec, tvec) or None."""
 
 def judge_gate_in_image(
     detected_mask_px: npt.NDArray[np.float64],

@@ -19,7 +19,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
     m.add_function(wrap_pyfunction!(pnp::gate_fix, m)?)?;
-    m.add_function(wrap_pyfunction!(pnp::undistort_usable, m)?)?;
+    m.add_function(wrap_pyfunction!(pnp::pnp_inputs, m)?)?;
     m.add_function(wrap_pyfunction!(prior::judge_gate_corners, m)?)?;
     m.add_function(wrap_pyfunction!(prior::judge_gate_in_image, m)?)?;
     m.add_function(wrap_pyfunction!(prior::project_fisheye, m)?)?;

@@ -6,22 +6,27 @@ use pyo3::prelude::*;
 use crate::arrays::{fixed, flags, vec3};
 use crate::errors::NativeError;
 
-type Fix = ([f64; 3], f64, f64, usize, Option<[f64; 3]>);
+/// (body position (3,), yaw, rms, corners used, OpenCV's body position (3,) or None, distance to the gate).
+type Fix<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, usize, Option<Bound<'py, PyArray1<f64>>>, f64);
 
-/// (object points (n, 3), normalised points (n, 1, 2), used (8,)).
-type Undistorted<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>, Bound<'py, PyArray1<bool>>);
+/// (rvec (3, 1), tvec (3, 1)) as OpenCV takes them.
+type PoseArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+/// (object points (n, 3), normalised points (n, 1, 2), used (8,), the planar start or None).
+type PnpInputs<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>, Bound<'py, PyArray1<bool>>, Option<PoseArrays<'py>>);
 /// (rvec, tvec, world_from_gate, gate centre).
 type OpenCvArgs<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, [f64; 3]);
 
-/// undistort_usable(corners_px, usable, object_points, fx, fy, cx, cy, k)
+/// pnp_inputs(corners_px, usable, object_points, fx, fy, cx, cy, k)
 ///
-/// What OpenCV's solvePnP takes from one frame: of the usable corners (8, 2 full-frame
-/// pixels) that are finite and that the lens model can undo, the object points (n, 3) (rows
-/// of `object_points` (8, 3)) and the undistorted normalised points (n, 1, 2); and which those
-/// are (8,) bool (rust/fisheye).
+/// What OpenCV's Levenberg-Marquardt PnP takes from one frame: of the usable corners (8, 2
+/// full-frame pixels) that are finite and that the lens model can undo, the object points
+/// (n, 3) (rows of `object_points` (8, 3), one plane x = const) and the undistorted normalised
+/// points (n, 1, 2); which those are (8,) bool (rust/fisheye); and the camera-from-target
+/// start (rvec (3, 1), tvec (3, 1)) from their homography (rust/pnp planar_start), or None
+/// with fewer than 4 or a degenerate view.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-pub fn undistort_usable<'py>(
+pub fn pnp_inputs<'py>(
     py: Python<'py>,
     corners_px: PyReadonlyArray2<'py, f64>,
     usable: PyReadonlyArray1<'py, bool>,
@@ -31,7 +36,7 @@ pub fn undistort_usable<'py>(
     cx: f64,
     cy: f64,
     k: [f64; 4],
-) -> Result<Undistorted<'py>, NativeError> {
+) -> Result<PnpInputs<'py>, NativeError> {
     let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
     let usable = flags::<8>(&usable, "usable")?;
     let object = fixed::<8, 3>(&object_points, "object_points")?;
@@ -47,9 +52,14 @@ pub fn undistort_usable<'py>(
         }
     }
     let n = pts.len() / 2;
+    let (o3, i2): (Vec<[f64; 3]>, Vec<[f64; 2]>) = ((0..n).map(|i| [obj[3 * i], obj[3 * i + 1], obj[3 * i + 2]]).collect(), (0..n).map(|i| [pts[2 * i], pts[2 * i + 1]]).collect());
+    let start = ::pnp::planar_start(&o3, &i2).map(|(r, t)| {
+        let col = |v: [f64; 3]| numpy::ndarray::Array2::from_shape_fn((3, 1), |(i, _)| v[i]).into_pyarray(py);
+        (col(r), col(t))
+    });
     let pts = numpy::ndarray::Array3::from_shape_vec((n, 1, 2), pts).map_err(|e| NativeError::Value(e.to_string()))?;
     let obj = numpy::ndarray::Array2::from_shape_vec((n, 3), obj).map_err(|e| NativeError::Value(e.to_string()))?;
-    Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py)))
+    Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py), start))
 }
 
 /// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
@@ -61,12 +71,14 @@ pub fn undistort_usable<'py>(
 /// world_from_gate (3, 3), gate centre (3,)) is given (solvePnP's camera-from-gate pose and
 /// the gate's map pose) and finite, else at the prediction. A positive `yaw_prior_weight` holds the yaw
 /// near `predicted_yaw_rad`. Returns (body position (3,), yaw_rad, rms in normalised image
-/// units, the number of corners used, OpenCV's body position or None). Raises GeometryError when there
+/// units, the number of corners used, OpenCV's body position or None, the distance from the
+/// body to the gate's centre). Raises GeometryError when there
 /// is no solution.
 #[pyfunction]
 #[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30))]
 #[allow(clippy::too_many_arguments)]
 pub fn gate_fix<'py>(
+    py: Python<'py>,
     corners_px: PyReadonlyArray2<'py, f64>,
     usable: PyReadonlyArray1<'py, bool>,
     near_world: PyReadonlyArray2<'py, f64>,
@@ -86,7 +98,7 @@ pub fn gate_fix<'py>(
     yaw_prior_weight: f64,
     silhouette_rounds: usize,
     max_iter: usize,
-) -> Result<Fix, NativeError> {
+) -> Result<Fix<'py>, NativeError> {
     let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
     let usable = flags::<8>(&usable, "usable")?;
     let near = fixed::<8, 3>(&near_world, "near_world")?;
@@ -115,5 +127,6 @@ pub fn gate_fix<'py>(
         max_iter,
     };
     let f = ::pnp::gate_fix(&problem).map_err(NativeError::Pnp)?;
-    Ok((f.body_world_m, f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m))
+    let arr = |v: [f64; 3]| v.to_vec().into_pyarray(py);
+    Ok((arr(f.body_world_m), f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m.map(arr), f.distance_m))
 }

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from racer._native import gate_fix, judge_gate_in_image, snake_gate, undistort_usable
+from racer._native import gate_fix, judge_gate_in_image, snake_gate, pnp_inputs
 from racer.camera import load_camera_set
 from racer.errors import GeometryError, ParameterError, RacerError
 from racer.geometry import euler_from_matrix
@@ -181,7 +181,7 @@ def test_bindings_take_any_layout_and_fail_cleanly():
     with pytest.raises(ParameterError, match=r"corners_world must be \(8, 3\)"):
         judge_gate_in_image(p8, np.ones(8, bool), np.zeros((4, 3)), eye, (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 1.0))
     with pytest.raises(ParameterError, match="usable must have 8 flags"):
-        undistort_usable(p8, np.ones(7, bool), np.zeros((8, 3)), *lens)
+        pnp_inputs(p8, np.ones(7, bool), np.zeros((8, 3)), *lens)
     with pytest.raises(ParameterError, match=r"body_from_camera must be \(3, 3\)"):
         gate_fix(p8, np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, np.eye(2), (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 0.0), 0.0)
     with pytest.raises(GeometryError, match="at least 3"):

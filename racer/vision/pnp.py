@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from racer._native import gate_fix, undistort_usable
+from racer._native import gate_fix, pnp_inputs
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import wrap_angle
@@ -62,22 +62,24 @@ class GateMeasurement:
         }
 
 
-def plain_pnp(object_points: np.ndarray, normalized: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:
     """OpenCV's camera-from-gate pose (rvec, tvec) from the gate-frame corners (n, 3) and
     their undistorted normalised points (n, 1, 2), or None (fewer than 4 or no solution).
 
-    OpenCV's iterative Levenberg-Marquardt (solvePnPRefineLM) started from its analytic planar
-    solution (SOLVEPNP_IPPE; a gate's face is planar). SOLVEPNP_ITERATIVE runs the same
-    Levenberg-Marquardt from a homography; measured on the bench's corners the two agree to
-    1e-5 m (median), and this is 1.3x faster (200 against 258 us in the pipeline)."""
+    OpenCV's iterative Levenberg-Marquardt (solvePnPRefineLM) started, as SOLVEPNP_ITERATIVE
+    starts on planar points, from the homography's pose (`start`, rust/pnp planar_start); from
+    OpenCV's planar IPPE solution when there is none. Measured on the bench's corners: the
+    three agree to 1e-5 m (median); ITERATIVE costs 258 us cold, IPPE + LM 200 us, this 120 us."""
     if len(normalized) < 4:
         return None
-    obj = object_points
     try:
-        ok, rvec, tvec = cv2.solvePnP(obj, normalized, _EYE3, None, flags=cv2.SOLVEPNP_IPPE)
-        if not ok:
-            return None
-        rvec, tvec = cv2.solvePnPRefineLM(obj, normalized, _EYE3, None, rvec, tvec)
+        if start is None:
+            ok, rvec, tvec = cv2.solvePnP(object_points, normalized, _EYE3, None, flags=cv2.SOLVEPNP_IPPE)
+            if not ok:
+                return None
+        else:
+            rvec, tvec = start
+        rvec, tvec = cv2.solvePnPRefineLM(object_points, normalized, _EYE3, None, rvec, tvec)
     except cv2.error:  # degenerate point sets (e.g. 4 nearly collinear corners) raise instead of failing
         return None
     return rvec, tvec  # (gate_fix starts at the prediction instead when these are not finite)
@@ -95,14 +97,12 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     its silhouette rounds are one native call (rust/pnp gate_fix)."""
     corners_px = np.ascontiguousarray(corners_px, dtype=float)
     k = (camera.fx_px, camera.fy_px, camera.cx_px, camera.cy_px, camera.k)
-    obj, normalized, used = undistort_usable(corners_px, np.asarray(use, dtype=bool), gate.near_corners_gate_m, *k)
+    obj, normalized, used, start = pnp_inputs(corners_px, np.asarray(use, dtype=bool), gate.near_corners_gate_m, *k)
     if len(normalized) < 3:
         raise GeometryError(f"PnP needs at least 3 usable corners the lens model can undo, got {len(normalized)}")
-    plain = plain_pnp(obj, normalized)
+    plain = plain_pnp(obj, normalized, start)
     opencv = None if plain is None else (plain[0], plain[1], gate.world_from_gate, gate.center_ned_m)
-    body, yaw, rms, n_used, plain_body = gate_fix(
+    body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
         *k, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=YAW_PRIOR_WEIGHT, silhouette_rounds=SILHOUETTE_ROUNDS)
-    c = gate.center_ned_m
-    return GateMeasurement(t_frame_s, gate.index, np.array(body), yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px,
-                           None if plain_body is None else np.array(plain_body), math.dist(body, (c[0], c[1], c[2])))
+    return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m)

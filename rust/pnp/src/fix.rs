@@ -93,6 +93,8 @@ pub struct GateFix {
     pub used: [bool; 8],
     /// The body position by OpenCV's solution, when it was used.
     pub opencv_body_world_m: Option<Vec3>,
+    /// From the body to the gate's centre (the middle of its 16 corners).
+    pub distance_m: f64,
 }
 
 fn matmul(a: &Mat3, b: &Mat3) -> Mat3 {
@@ -101,6 +103,10 @@ fn matmul(a: &Mat3, b: &Mat3) -> Mat3 {
 
 fn mul(m: &Mat3, v: Vec3) -> Vec3 {
     std::array::from_fn(|i| m[i][0] * v[0] + m[i][1] * v[1] + m[i][2] * v[2])
+}
+
+fn norm3(v: Vec3) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
 fn transpose(m: &Mat3) -> Mat3 {
@@ -180,7 +186,9 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
     if !(body.iter().all(|v| v.is_finite()) && s.yaw_rad.is_finite()) {
         return Err(PnpError::NonFinite);
     }
-    Ok(GateFix { body_world_m: body, yaw_rad: s.yaw_rad, rms: s.rms, used, opencv_body_world_m: opencv_body })
+    let centre: Vec3 = std::array::from_fn(|k| p.near_world_m.iter().chain(p.far_world_m).map(|q| q[k]).sum::<f64>() / 16.0);
+    let distance_m = norm3([body[0] - centre[0], body[1] - centre[1], body[2] - centre[2]]);
+    Ok(GateFix { body_world_m: body, yaw_rad: s.yaw_rad, rms: s.rms, used, opencv_body_world_m: opencv_body, distance_m })
 }
 
 #[cfg(test)]

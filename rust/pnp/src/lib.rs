@@ -9,7 +9,9 @@
 //! undistorted normalised points. Four unknowns: three corners (six residuals) suffice.
 
 pub mod fix;
+pub mod planar;
 pub use fix::{gate_fix, rodrigues, GateFix, GateFixProblem, Mount, OpenCvPose};
+pub use planar::{planar_start, rotation_vector};
 
 pub type Vec3 = [f64; 3];
 pub type Mat3 = [[f64; 3]; 3];
@@ -133,7 +135,8 @@ pub fn refine_position_yaw_with_prior(points: &[Vec3], obs: &[[f64; 2]], a: &Mat
     }
     let mut x = [position0[0], position0[1], position0[2], yaw0];
     let mut r = Vec::with_capacity(2 * points.len());
-    let mut r2 = Vec::with_capacity(2 * points.len());
+    let mut r2 = Vec::with_capacity(2 * points.len() + 1);
+    let mut rp = Vec::with_capacity(2 * points.len() + 1);
     residuals(points, obs, a, &x, prior, &mut r).ok_or(PnpError::BehindCamera)?;
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
     let mut lambda = 1e-3;
@@ -148,8 +151,7 @@ pub fn refine_position_yaw_with_prior(points: &[Vec3], obs: &[[f64; 2]], a: &Mat
             let mut xm = x;
             xp[k] += h;
             xm[k] -= h;
-            residuals(points, obs, a, &xp, prior, &mut r2).ok_or(PnpError::BehindCamera)?;
-            let rp = r2.clone();
+            residuals(points, obs, a, &xp, prior, &mut rp).ok_or(PnpError::BehindCamera)?;
             residuals(points, obs, a, &xm, prior, &mut r2).ok_or(PnpError::BehindCamera)?;
             for i in 0..r.len() {
                 jac[i][k] = (rp[i] - r2[i]) / (2.0 * h);
