@@ -68,8 +68,9 @@ def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np
 
     OpenCV's iterative Levenberg-Marquardt (solvePnPRefineLM) started, as SOLVEPNP_ITERATIVE
     starts on planar points, from the homography's pose (`start`, rust/pnp planar_start); from
-    OpenCV's planar IPPE solution when there is none. Measured on the bench's corners: the
-    three agree to 1e-5 m (median); ITERATIVE costs 258 us cold, IPPE + LM 200 us, this 120 us."""
+    OpenCV's planar IPPE solution when there is none. Measured on the bench's 75 corner sets:
+    this and SOLVEPNP_ITERATIVE agree to 1.2e-6 m (median; 1.8e-4 m at most); cold after
+    GateNet ITERATIVE costs 258 us, IPPE + LM 200 us, this 115-140 us."""
     if len(normalized) < 4:
         return None
     try:
