@@ -95,6 +95,11 @@ class FisheyeCamera:
     body_from_camera: np.ndarray  # 3x3 rotation, camera (OpenCV) axes to body FRD axes
     camera_in_body_m: np.ndarray
 
+    @cached_property
+    def lens(self) -> tuple[float, float, float, float, tuple[float, float, float, float]]:
+        """(fx, fy, cx, cy, k): the lens as racer._native's fisheye functions take it."""
+        return (self.fx_px, self.fy_px, self.cx_px, self.cy_px, self.k)
+
     def distort_theta(self, theta: np.ndarray) -> np.ndarray:
         t2 = theta * theta
         k1, k2, k3, k4 = self.k

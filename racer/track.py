@@ -85,6 +85,12 @@ class TrackSpec(StrictModel):
         return self
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True)
 class Gate:
     """One gate in race order. The gate frame: x through the opening in the flight direction,
@@ -122,26 +128,18 @@ class Gate:
         """The same 8 corners in world NED (8, 3)."""
         return self.corners_gate_m(face) @ self.world_from_gate.T + self.center_ned_m
 
+    # Computed once and read-only: the perception pipeline's per-frame path reads these.
     @cached_property
     def near_corners_gate_m(self) -> np.ndarray:
-        """corners_gate_m(-1), computed once and read-only."""
-        a = np.ascontiguousarray(self.corners_gate_m(-1))
-        a.setflags(write=False)
-        return a
+        return _read_only(self.corners_gate_m(-1))
 
     @cached_property
     def near_corners_ned_m(self) -> np.ndarray:
-        """corners_ned_m(-1), computed once and read-only (the perception pipeline's per-frame path)."""
-        a = np.ascontiguousarray(self.corners_ned_m(-1))
-        a.setflags(write=False)
-        return a
+        return _read_only(self.corners_ned_m(-1))
 
     @cached_property
     def far_corners_ned_m(self) -> np.ndarray:
-        """corners_ned_m(+1), computed once and read-only."""
-        a = np.ascontiguousarray(self.corners_ned_m(+1))
-        a.setflags(write=False)
-        return a
+        return _read_only(self.corners_ned_m(+1))
 
     def to_gate(self, points_ned_m: np.ndarray) -> np.ndarray:
         """Points (N, 3) in NED to the gate frame."""

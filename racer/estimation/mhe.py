@@ -78,7 +78,7 @@ class MovingHorizon:
     def fit(self, t_ref_s: float) -> None:
         p = self.params
         b = np.asarray(self.buffer, dtype=float)
-        weights = b[:, 4] if p.weight_distance_m > 0 else None
+        weights = np.ascontiguousarray(b[:, 4])  # all 1 when weight_distance_m is 0: the paper's fit
         for k, axis in enumerate(AXES, start=1):
             values = b[:, k]
             if axis == "yaw":  # keep the buffer on one branch around its circular mean

@@ -193,20 +193,14 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
         let (x0, y0) = s.to_image(u0, v);
         let Some((c0, c1)) = inside_span(x0, y0, step_x, step_y, w, h, n) else { continue };
         let (mut x, mut y) = (x0 + c0 as f64 * step_x, y0 + c0 as f64 * step_y);
-        let (mut in_row, mut reads) = (0u32, 0usize);
+        let mut in_row = 0u32;
         for col in cols.iter_mut().take(c1 + 1).skip(c0) {
-            // Sampler::white_image inlined, its count kept in a register
-            let (xs, ys) = (x + 0.5, y + 0.5);
-            if xs >= 0.0 && ys >= 0.0 && xs < w && ys < h {
-                reads += 1;
-                let white = s.mask.white(xs as usize, ys as usize) as u32;
-                *col += white;
-                in_row += white;
-            }
+            let white = (s.white_image(x, y) == Some(true)) as u32;
+            *col += white;
+            in_row += white;
             x += step_x;
             y += step_y;
         }
-        s.reads += reads;
         *row += in_row;
         any |= in_row > 0;
     }
