@@ -91,6 +91,17 @@ impl Default for Params {
     }
 }
 
+/// The longest grid stride, step and gap `detect` uses (px); larger ones are clamped to it, so
+/// that the fixed-point walks cannot overflow.
+pub const MAX_STEP_PX: usize = 4096;
+
+impl Params {
+    fn clamped(&self) -> Params {
+        let c = |v: usize| v.min(MAX_STEP_PX);
+        Params { grid_stride: c(self.grid_stride), step_px: c(self.step_px), max_step_px: c(self.max_step_px), gap_px: c(self.gap_px), ..self.clone() }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Detection {
     /// Outer TL, TR, BR, BL, inner TL, TR, BR, BL in image pixels.
@@ -148,27 +159,23 @@ impl<M: Mask> Sampler<'_, M> {
     }
 }
 
-/// The indices [c0, c1] of the points (x0 + c sx, y0 + c sy), c in 0..n, whose nearest pixel
-/// lies in a w x h image (a convex range, the image being convex); None when there are none.
-/// Loose by one point at either end at most: the per-read bounds check stays exact.
-fn inside_span(x0: f64, y0: f64, sx: f64, sy: f64, w: f64, h: f64, n: usize) -> Option<(usize, usize)> {
-    let (mut lo, mut hi) = (0.0f64, n as f64 - 1.0);
-    for (p0, d, size) in [(x0, sx, w), (y0, sy, h)] {
-        // -0.5 <= p0 + c d < size - 0.5
-        if d.abs() < 1e-12 {
-            if !(p0 >= -0.5 && p0 < size - 0.5) {
-                return None;
-            }
-            continue;
-        }
-        let (a, b) = ((-0.5 - p0) / d, (size - 0.5 - p0) / d);
-        lo = lo.max(a.min(b).floor());
-        hi = hi.min(a.max(b).ceil());
-    }
-    if lo.is_nan() || hi.is_nan() || lo > hi {
-        return None;
-    }
-    Some((lo.max(0.0) as usize, hi.min(n as f64 - 1.0) as usize))
+/// Fixed point with 24 fractional bits: image coordinates up to 2^38 px, steps exact to 6e-8 px.
+pub(crate) const FRACTION_BITS: u32 = 24;
+
+/// The indices c in 0..n for which 0 <= p0 + c d < size, all in fixed point (exact, in
+/// integers), as an inclusive range (empty when lo > hi). The image being convex, the points of
+/// a line inside it form one range.
+fn span_inside(p0: i64, d: i64, size: i64, n: i64) -> (i64, i64) {
+    let floor_div = |a: i64, b: i64| a.div_euclid(b); // b > 0
+    let ceil_div = |a: i64, b: i64| -(-a).div_euclid(b);
+    let (lo, hi) = match d.signum() {
+        0 if (0..size).contains(&p0) => (0, n - 1),
+        0 => (1, 0),
+        // p0 + c d >= 0 and <= size - 1
+        1 => (ceil_div(-p0, d), floor_div(size - 1 - p0, d)),
+        _ => (ceil_div(p0 - (size - 1), -d), floor_div(p0, -d)),
+    };
+    (lo.max(0), hi.min(n - 1))
 }
 
 /// Peak of the sparse row and column histograms, or None for an empty mask. The grid lies in
@@ -184,26 +191,42 @@ fn histogram_start<M: Mask>(s: &mut Sampler<'_, M>, stride: usize) -> Option<(us
     let mut cols = vec![0u32; n];
     let mut rows = vec![0u32; n];
     let mut any = false;
-    // walk each grid row in image coordinates by adding the turned step, only over the part
-    // of the row inside the image; counting without a branch on the pixel (on a grid the
-    // colours follow no pattern a branch predictor could learn)
-    let (step_x, step_y) = (s.cos * stride, s.sin * stride);
+    // Each grid row is walked in image pixels in fixed point: a read costs two integer
+    // additions and two shifts instead of float arithmetic and saturating conversions (it
+    // halved the histograms' time at 900 reads a frame). The part of the row whose nearest
+    // pixels lie in the image is found exactly first, so the loop has no test; the pixel is
+    // counted without a branch on its colour (on a grid the colours follow no pattern a branch
+    // predictor could learn).
+    let one = (1i64 << FRACTION_BITS) as f64;
+    let fixed = |q: f64| (q * one) as i64;
+    let (wf, hf) = ((s.mask.width() as i64) << FRACTION_BITS, (s.mask.height() as i64) << FRACTION_BITS);
+    let (step_x, step_y) = (fixed(s.cos * stride), fixed(s.sin * stride));
+    let mut reads = 0;
     for (ri, row) in rows.iter_mut().enumerate() {
-        let v = v0 + ri as f64 * stride;
-        let (x0, y0) = s.to_image(u0, v);
-        let Some((c0, c1)) = inside_span(x0, y0, step_x, step_y, w, h, n) else { continue };
-        let (mut x, mut y) = (x0 + c0 as f64 * step_x, y0 + c0 as f64 * step_y);
+        let (x0, y0) = s.to_image(u0, v0 + ri as f64 * stride);
+        // a pixel centre at integer p covers [p - 0.5, p + 0.5): shifted by half a pixel, the
+        // nearest pixel is the integer part
+        let (x0, y0) = (fixed(x0 + 0.5), fixed(y0 + 0.5));
+        let (ax, bx) = span_inside(x0, step_x, wf, n as i64);
+        let (ay, by) = span_inside(y0, step_y, hf, n as i64);
+        let (c0, c1) = (ax.max(ay), bx.min(by));
+        if c0 > c1 {
+            continue;
+        }
+        let (mut x, mut y) = (x0 + c0 * step_x, y0 + c0 * step_y);
         let mut in_row = 0u32;
-        for col in cols.iter_mut().take(c1 + 1).skip(c0) {
-            let white = (s.white_image(x, y) == Some(true)) as u32;
+        for col in &mut cols[c0 as usize..=c1 as usize] {
+            let white = s.mask.white((x >> FRACTION_BITS) as usize, (y >> FRACTION_BITS) as usize) as u32;
             *col += white;
             in_row += white;
             x += step_x;
             y += step_y;
         }
+        reads += (c1 + 1 - c0) as usize;
         *row += in_row;
         any |= in_row > 0;
     }
+    s.reads += reads;
     if !any {
         return None;
     }
@@ -253,32 +276,44 @@ fn find_white_near<M: Mask>(s: &mut Sampler<'_, M>, x0: usize, y0: usize, stride
 /// gate's frame, say). Only probes at `step_px` or finer count as touching the border: a long
 /// probe leaving the image says nothing about a corner well inside it.
 fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), want_white: bool, p: &Params, max_steps: usize) -> ((f64, f64), bool) {
-    // The walk runs in image pixels: the sampler's moves turned once by the roll, so that a
-    // read costs two additions rather than a rotation.
-    let turn = |du: f64, dv: f64| (s.cos * du - s.sin * dv, s.sin * du + s.cos * dv);
+    // The walk runs in image pixels in the histograms' fixed point, shifted by half a pixel
+    // (the nearest pixel is the integer part): the sampler's moves turned once by the roll,
+    // so that a read costs integer additions and shifts, not a rotation and float conversions.
+    let one = (1i64 << FRACTION_BITS) as f64;
+    let fixed = |q: f64| (q * one) as i64;
+    let turn = |du: f64, dv: f64| (fixed(s.cos * du - s.sin * dv), fixed(s.sin * du + s.cos * dv));
     let moves = [turn(dir.0, dir.1), turn(dir.0, 0.0), turn(0.0, dir.1), turn(dir.0, -0.5 * dir.1), turn(-0.5 * dir.0, dir.1)];
-    let (mut x, mut y) = s.to_image(start.0, start.1);
-    let base = p.step_px.max(1) as f64;
-    let top = (p.max_step_px.max(1) as f64).max(base);
+    let (x0, y0) = s.to_image(start.0, start.1);
+    let (mut x, mut y) = (fixed(x0 + 0.5), fixed(y0 + 0.5));
+    let (w, h) = (s.mask.width() as i64, s.mask.height() as i64);
+    let mut read = |x: i64, y: i64, reads: &mut usize| -> Option<bool> {
+        if x < 0 || y < 0 || x >> FRACTION_BITS >= w || y >> FRACTION_BITS >= h {
+            return None;
+        }
+        *reads += 1;
+        Some(s.mask.white((x >> FRACTION_BITS) as usize, (y >> FRACTION_BITS) as usize))
+    };
+    let mut reads = 0;
+    let base = p.step_px.max(1) as i64;
+    let top = (p.max_step_px.max(1) as i64).max(base);
     let mut step = base;
     let mut streak = 0;
     let mut at_border = false;
     for _ in 0..max_steps {
-        let fine = step <= 1.0;
-        let jumps = if fine { 1 + p.gap_px } else { 1 };
+        let fine = step <= 1;
+        let jumps = if fine { 1 + p.gap_px as i64 } else { 1 };
         let mut moved = false;
         'moves: for &(dx, dy) in &moves {
             // at 1 px a move may jump a hole of up to gap_px along its direction
             for k in 1..=jumps {
-                let k = k as f64;
                 let (nx, ny) = (x + dx * step * k, y + dy * step * k);
-                match s.white_image(nx, ny) {
+                match read(nx, ny, &mut reads) {
                     None => {
                         at_border |= step <= base;
                         break;
                     }
                     Some(c) if c == want_white => {
-                        if step > base && s.white_image(x + 0.5 * dx * step, y + 0.5 * dy * step) != Some(want_white) {
+                        if step > base && read(x + (dx * step) / 2, y + (dy * step) / 2, &mut reads) != Some(want_white) {
                             break;
                         }
                         // only accept a jump when the landing pixel continues the colour
@@ -294,17 +329,18 @@ fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), wa
         if moved {
             streak += 1;
             if streak >= 2 && step < top {
-                step = (2.0 * step).min(top);
+                step = (2 * step).min(top);
                 streak = 0;
             }
         } else if fine {
             break;
         } else {
-            step = (0.5 * step).max(1.0).floor();
+            step = (step / 2).max(1);
             streak = 0;
         }
     }
-    (s.to_sampler(x, y), at_border)
+    s.reads += reads;
+    (s.to_sampler(x as f64 / one - 0.5, y as f64 / one - 0.5), at_border)
 }
 
 /// The eight corners of the gate nearest to the camera (see the module documentation).
@@ -312,9 +348,11 @@ fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), wa
 /// `hint`: a start point in image pixels to use instead of the histograms (e.g. the prior).
 pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Params) -> Detection {
     let (w, h) = (mask.width(), mask.height());
-    if w == 0 || h == 0 {
+    // (the fixed point covers 2^38 px a side; no mask comes near)
+    if w == 0 || h == 0 || w.max(h) >> 38 != 0 {
         return Detection::none(0);
     }
+    let p = &p.clamped();
     let roll = if roll_rad.is_finite() { roll_rad } else { 0.0 };
     let mut s = Sampler { mask, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0, cos: roll.cos(), sin: roll.sin(), reads: 0 };
     let start_px = match hint.filter(|q| q[0].is_finite() && q[1].is_finite()) {
@@ -489,6 +527,31 @@ mod tests {
     }
 
     #[test]
+    fn the_histograms_read_exactly_the_grid_points_inside_the_image() {
+        // the fixed-point spans against the points counted one by one in floats: on an empty
+        // mask the snake reads nothing but the histograms' grid
+        let stride = 12.0;
+        for (w, h) in [(360usize, 360usize), (200, 90), (7, 300), (1, 1), (13, 2)] {
+            let m = vec![0u8; w * h];
+            for k in 0..40 {
+                let roll = k as f64 * 0.173 - 3.4;
+                let d = detect(&view(&m, w, h), roll, None, &Params::default());
+                let (cx, cy, half) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0, 0.5 * ((w * w + h * h) as f64).sqrt());
+                let n = ((2.0 * half) / stride).ceil() as usize + 1;
+                let mut want = 0;
+                for r in 0..n {
+                    for c in 0..n {
+                        let (du, dv) = (c as f64 * stride - half, r as f64 * stride - half);
+                        let (x, y) = (cx + roll.cos() * du - roll.sin() * dv + 0.5, cy + roll.sin() * du + roll.cos() * dv + 0.5);
+                        want += (x >= 0.0 && y >= 0.0 && x < w as f64 && y < h as f64) as usize;
+                    }
+                }
+                assert_eq!(d.pixels_read, want, "{w}x{h} roll {roll}");
+            }
+        }
+    }
+
+    #[test]
     fn roll_beyond_45_deg_keeps_the_corner_order() {
         let (w, h) = (360, 360);
         let rot = 60f64.to_radians();
@@ -519,6 +582,10 @@ mod tests {
         let m = frame_mask(200, 200, 10.0, 100.0, 60.0, 40.0, 0.0);
         let d = detect(&view(&m, 200, 200), 0.0, None, &p);
         assert!(d.found && !d.valid[0] && !d.valid[3]);
+        // steps and strides beyond MAX_STEP_PX are clamped (the fixed point cannot overflow)
+        let huge = Params { grid_stride: usize::MAX, step_px: usize::MAX, max_step_px: usize::MAX, gap_px: usize::MAX, ..p.clone() };
+        let _ = detect(&view(&m, 200, 200), 0.7, None, &huge);
+        let _ = detect(&view(&m, 200, 200), 0.7, Some([100.0, 100.0]), &huge);
         // NaN roll and hint are ignored
         let _ = detect(&view(&m, 200, 200), f64::NAN, Some([f64::NAN, 3.0]), &p);
         let _ = detect(&view(&m, 200, 200), 1e300, Some([-1e9, 1e9]), &p);

@@ -8,7 +8,10 @@
 //! edge points, and the crossing of neighbouring sides' lines, give the corner again. Active
 //! vision still: each probe reads pixels outwards from the side until it meets the edge.
 
-use crate::Mask;
+use crate::{Mask, FRACTION_BITS};
+
+/// Probe centres beyond this (px) are not searched (the fixed point covers 2^38 px).
+const FIXED_LIMIT_PX: f64 = (1u64 << 36) as f64;
 
 #[derive(Clone, Debug)]
 pub struct RefineParams {
@@ -54,25 +57,28 @@ struct Reader<'m, M: Mask> {
 }
 
 impl<M: Mask> Reader<'_, M> {
-    fn at(&mut self, x: f64, y: f64) -> Option<bool> {
-        let (xs, ys) = (x + 0.5, y + 0.5);
-        if !(xs >= 0.0 && ys >= 0.0 && xs < self.mask.width() as f64 && ys < self.mask.height() as f64) {
-            return None;
-        }
-        self.reads += 1;
-        Some(self.mask.white(xs as usize, ys as usize))
-    }
-
     /// The edge nearest to `p` along `n`: white to black going +n (outer contour) or black to
     /// white (inner contour), searched outwards from p in both directions.
     fn edge(&mut self, p: P, n: P, outer: bool, r: usize) -> Option<P> {
+        // The probe's pixels are read in snake-gate's fixed point (shifted by half a pixel, so
+        // that the nearest pixel is the integer part): integer additions, no float conversions.
+        let one = (1i64 << FRACTION_BITS) as f64;
+        // (far outside any mask, and NaN, would overflow the fixed point: no edge there)
+        if !(p[0].abs() < FIXED_LIMIT_PX && p[1].abs() < FIXED_LIMIT_PX) {
+            return None;
+        }
+        let (px, py, nx, ny) = (((p[0] + 0.5) * one) as i64, ((p[1] + 0.5) * one) as i64, (n[0] * one) as i64, (n[1] * one) as i64);
+        let (w, h) = (self.mask.width() as i64, self.mask.height() as i64);
         // each pixel along the probe is read once; a stack cache keeps the probe allocation-free
         let r = r.min(MAX_SEARCH_PX) as i64;
         let mut cache = [None::<Option<bool>>; 2 * MAX_SEARCH_PX + 1];
         let mut value = |s: i64, me: &mut Self| -> Option<bool> {
             let k = (s + r) as usize;
             if cache[k].is_none() {
-                cache[k] = Some(me.at(p[0] + s as f64 * n[0], p[1] + s as f64 * n[1]));
+                let (x, y) = (px + s * nx, py + s * ny);
+                let inside = x >= 0 && y >= 0 && x >> FRACTION_BITS < w && y >> FRACTION_BITS < h;
+                me.reads += inside as usize;
+                cache[k] = Some(inside.then(|| me.mask.white((x >> FRACTION_BITS) as usize, (y >> FRACTION_BITS) as usize)));
             }
             cache[k].unwrap()
         };
@@ -104,8 +110,23 @@ fn fit_line(pts: &[P]) -> Option<(P, P)> {
             sxy += dx * dy;
             syy += dy * dy;
         }
-        let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-        (c, [theta.cos(), theta.sin()])
+        // the direction at half the angle atan2(2 sxy, sxx - syy), by the half-angle formulas
+        // rather than atan2, cos and sin (a tenth of the refinement's time): the larger of
+        // cos and sin from its square, the other from their product, sin(2 theta) / 2
+        let (a, b) = (sxx - syy, 2.0 * sxy);
+        let r = a.hypot(b);
+        if !(r > 0.0) {
+            return (c, [1.0, 0.0]);
+        }
+        let cos2 = a / r;
+        let d = if cos2 >= 0.0 {
+            let cos = (0.5 * (1.0 + cos2)).sqrt();
+            [cos, b / (2.0 * r * cos)]
+        } else {
+            let sin = (0.5 * (1.0 - cos2)).sqrt().copysign(b);
+            [b / (2.0 * r * sin), sin]
+        };
+        (c, d)
     }
     if pts.len() < 3 {
         return None;
@@ -238,6 +259,28 @@ mod tests {
             }
         }
         m
+    }
+
+    #[test]
+    fn line_fit_direction_is_the_principal_axis_at_every_angle() {
+        // the half-angle formulas against atan2, cos and sin, on points along lines at every
+        // angle (horizontal, vertical and the ambiguous quadrant boundaries included)
+        for k in 0..=720 {
+            let a = (k as f64 * 0.25 - 90.0).to_radians();
+            let pts: Vec<P> = (0..7).map(|j| {
+                let t = j as f64 * 3.0 - 9.0;
+                let off = if j % 2 == 0 { 0.05 } else { -0.05 };
+                [10.0 + t * a.cos() - off * a.sin(), 20.0 + t * a.sin() + off * a.cos()]
+            }).collect();
+            let (_, d) = fit_line(&pts).unwrap();
+            assert!((d[0].hypot(d[1]) - 1.0).abs() < 1e-12, "angle {k}: {d:?}");
+            // the same line, up to its sign
+            let cross = d[0] * a.sin() - d[1] * a.cos();
+            assert!(cross.abs() < 1e-9, "angle {k}: {d:?}");
+        }
+        // all points equal: no direction to find, and no NaN
+        let (_, d) = fit_line(&[[1.0, 1.0]; 4]).unwrap();
+        assert!(d[0].is_finite() && d[1].is_finite());
     }
 
     #[test]
