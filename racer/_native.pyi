@@ -40,6 +40,27 @@ def fill_polygons(
     """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
     (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
 
+class SnakeGateDetection:
+    """What snake_gate found; the corners stay in Rust until asked for (the gate-prior's
+    binding reads them directly). SnakeGateDetection(corners, valid) wraps other corners."""
+
+    def __init__(self, corners: npt.NDArray[np.float64], valid: npt.NDArray[np.bool_]) -> None: ...
+    @property
+    def corners(self) -> npt.NDArray[np.float64]:
+        """(8, 2): outer TL TR BR BL, inner TL TR BR BL, mask pixels; NaN where none."""
+    @property
+    def valid(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def refined(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def found(self) -> bool: ...
+    @property
+    def pixels_read(self) -> int: ...
+    @property
+    def refine_pixels_read(self) -> int: ...
+    @property
+    def start(self) -> tuple[float, float]: ...
+
 def snake_gate(
     mask: npt.NDArray[np.uint8] | npt.NDArray[np.float32],
     roll_rad: float = 0.0,
@@ -50,10 +71,9 @@ def snake_gate(
     max_step_px: int = 8,
     gap_px: int = 1,
     refine: bool = True,
-) -> dict:
+) -> SnakeGateDetection:
     """The eight corners of the nearest gate (rust/snake_gate), refined by the sides' edge
-    lines unless refine=False: a dict with corners (8, 2), valid (8,), refined (8,), found,
-    pixels_read (the snake's), refine_pixels_read, start."""
+    lines unless refine=False."""
 
 def judge_gate_corners(
     detected: npt.NDArray[np.float64],
@@ -105,8 +125,7 @@ def pnp_inputs(
     (n, 1, 2), which (8,), and the homography's camera-from-target start (rvec, tvec) or None."""
 
 def judge_gate_in_image(
-    detected_mask_px: npt.NDArray[np.float64],
-    valid: npt.NDArray[np.bool_],
+    detection: SnakeGateDetection,
     corners_world: npt.NDArray[np.float64],
     world_from_camera: npt.NDArray[np.float64],
     camera_world: npt.ArrayLike,

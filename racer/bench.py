@@ -117,16 +117,16 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
         # pipeline, where the network has just pushed the caller's code and data out of the
         # caches) and right after, warm (the algorithm alone).
         roll = camera_roll_in_image(case.world_from_camera)
-        mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
+        mask, _, _ = pipeline.gate_mask(case.frame_rgb)
         t0 = time.perf_counter()
         det = snake_gate(mask, roll_rad=roll)
         t1 = time.perf_counter()
         snake_gate(mask, roll_rad=roll)
         snake_ms["after_gatenet"].append((t1 - t0) * 1e3)
         snake_ms["warm"].append((time.perf_counter() - t1) * 1e3)
-        if det["found"]:
-            snake_err += corner_errors(det["corners"], np.asarray(det["valid"]), case.silhouette_mask_px)
-        mask, _, _ = pipeline.mask_probabilities(case.frame_rgb)
+        if det.found:
+            snake_err += corner_errors(det.corners, np.asarray(det.valid), case.silhouette_mask_px)
+        mask, _, _ = pipeline.gate_mask(case.frame_rgb)
         t0 = time.perf_counter()
         corners, valid = contour_corners(mask, roll)
         t1 = time.perf_counter()

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 use crate::arrays::{bits, fixed, flags};
 use crate::errors::NativeError;
+use crate::snake::PyDetection;
 
 type Judged<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
 
@@ -38,11 +39,11 @@ pub fn judge_gate_corners<'py>(
 /// (corners, usable, accepted bits, corrected bits, valid bits, agreed bits).
 type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32, u32, u32, u32);
 
-/// judge_gate_in_image(detected_mask_px, valid, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=False)
+/// judge_gate_in_image(detection, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=False)
 ///
 /// One frame of the gate-prior in one call (the pipeline's path; `judge_gate_corners` is the
-/// same judgement on given pixels): snake-gate's corners (8, 2) in mask pixels with `valid`
-/// (8,) go to full-frame pixels by `crop` = (x0, y0, scale) (full pixel = (mask pixel + 0.5)
+/// same judgement on given pixels): the corners of `detection` (a SnakeGateDetection, read
+/// without numpy), in mask pixels, go to full-frame pixels by `crop` = (x0, y0, scale) (full pixel = (mask pixel + 0.5)
 /// scale - 0.5 + (x0, y0)); the expected gate, `corners_world` (8, 3) seen from
 /// `camera_world` (3,) turned by `world_from_camera` (3, 3), is projected by the fisheye
 /// model and judged against them (rust/gate_prior judge_in_image). While `recovering`, and the
@@ -50,12 +51,11 @@ type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32,
 /// and as bit masks, bit i for corner i: accepted, corrected, valid (finite and flagged),
 /// agreed (with the prior, recovering or not)).
 #[pyfunction]
-#[pyo3(signature = (detected_mask_px, valid, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=false))]
+#[pyo3(signature = (detection, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn judge_gate_in_image<'py>(
     py: Python<'py>,
-    detected_mask_px: PyReadonlyArray2<'py, f64>,
-    valid: PyReadonlyArray1<'py, bool>,
+    detection: PyRef<'py, PyDetection>,
     corners_world: PyReadonlyArray2<'py, f64>,
     world_from_camera: PyReadonlyArray2<'py, f64>,
     camera_world: [f64; 3],
@@ -68,8 +68,7 @@ pub fn judge_gate_in_image<'py>(
     tolerance: f64,
     recovering: bool,
 ) -> Result<InImage<'py>, NativeError> {
-    let det_mask = fixed::<8, 2>(&detected_mask_px, "detected_mask_px")?;
-    let flagged = flags::<8>(&valid, "valid")?;
+    let (det_mask, flagged) = (&detection.det.corners, &detection.det.valid);
     let world = fixed::<8, 3>(&corners_world, "corners_world")?;
     let wfc = fixed::<3, 3>(&world_from_camera, "world_from_camera")?;
     let [x0, y0, scale] = crop;

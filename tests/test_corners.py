@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from racer._native import gate_fix, judge_gate_in_image, snake_gate, pnp_inputs
+from racer._native import SnakeGateDetection, gate_fix, judge_gate_in_image, snake_gate, pnp_inputs
 from racer.camera import load_camera_set
 from racer.errors import GeometryError, ParameterError, RacerError
 from racer.geometry import euler_from_matrix
@@ -84,15 +84,15 @@ def test_snake_gate_corners_within_2_px_median_at_360(world):
         m = mask_360(frame)
         det = snake_gate(m, roll_rad=camera_roll_in_image(rot_c))
         raw = snake_gate(m, roll_rad=camera_roll_in_image(rot_c), refine=False)
-        reads.append(det["pixels_read"] / m.size)
-        refine_reads.append(det["refine_pixels_read"] / m.size)
+        reads.append(det.pixels_read / m.size)
+        refine_reads.append(det.refine_pixels_read / m.size)
         banks.append(abs(euler_from_matrix(rot_b)[0]))
-        if not det["found"]:
+        if not det.found:
             continue
         truth = crop.to_mask(frame.silhouette_px[gi])
-        e = np.linalg.norm(det["corners"] - truth, axis=1)
-        errors.extend(e[det["valid"]])
-        raw_errors.extend(np.linalg.norm(raw["corners"] - truth, axis=1)[raw["valid"]])
+        e = np.linalg.norm(det.corners - truth, axis=1)
+        errors.extend(e[det.valid])
+        raw_errors.extend(np.linalg.norm(raw.corners - truth, axis=1)[raw.valid])
     print(f"exact masks: corner error median {np.median(errors):.2f} px refined, {np.median(raw_errors):.2f} px snake alone; "
           f"reads {100 * np.median(reads):.2f} % + {100 * np.median(refine_reads):.2f} % refining")
     assert max(banks) > math.radians(40)  # banked poses are in the set
@@ -113,13 +113,13 @@ def test_banked_beyond_45_deg_keeps_the_corner_order(world, roll_deg):
     det = snake_gate(mask_360(frame), roll_rad=camera_roll_in_image(rot_c))
     truth = crop.to_mask(frame.silhouette_px[2])
     assert ((truth > 2) & (truth < MASK_PX - 3)).all()  # the whole gate is in the crop
-    e = np.linalg.norm(det["corners"] - truth, axis=1)
-    assert det["valid"][:4].all()
-    assert np.median(e[det["valid"]]) < 2.5
+    e = np.linalg.norm(det.corners - truth, axis=1)
+    assert det.valid[:4].all()
+    assert np.median(e[det.valid]) < 2.5
     # without de-rotation the order mixes up at these banks
     plain = snake_gate(mask_360(frame), roll_rad=0.0)
-    e0 = np.linalg.norm(plain["corners"] - truth, axis=1)
-    assert np.nanmedian(e0) > np.median(e[det["valid"]])
+    e0 = np.linalg.norm(plain.corners - truth, axis=1)
+    assert np.nanmedian(e0) > np.median(e[det.valid])
 
 
 def test_gate_cut_by_the_border_marks_its_corners(world):
@@ -148,11 +148,11 @@ def test_gate_cut_by_the_border_marks_its_corners(world):
         if not (outside[:4].any() and (~outside[:4]).any()):
             continue
         det = snake_gate(mask_360(frame), roll_rad=camera_roll_in_image(rot_c))
-        if not det["found"]:
+        if not det.found:
             continue
         hit += 1
         # corners outside the crop are never reported valid
-        assert not (det["valid"][:4] & outside[:4]).any()
+        assert not (det.valid[:4] & outside[:4]).any()
     assert hit >= 2
 
 
@@ -161,17 +161,17 @@ def test_bindings_take_any_layout_and_fail_cleanly():
     cv2.rectangle(m, (50, 40), (250, 180), 255, -1)
     cv2.rectangle(m, (80, 70), (220, 150), 0, -1)
     base = snake_gate(m)
-    assert base["found"] and base["valid"].all()
-    assert np.allclose(base["corners"][0], [50, 40], atol=1.0) and np.allclose(base["corners"][6], [220, 150], atol=1.0)
+    assert base.found and base.valid.all()
+    assert np.allclose(base.corners[0], [50, 40], atol=1.0) and np.allclose(base.corners[6], [220, 150], atol=1.0)
     prob = snake_gate(m.astype(np.float32) / 255.0)
-    assert np.allclose(prob["corners"], base["corners"])
+    assert np.allclose(prob.corners, base.corners)
     wide = np.zeros((200, 600), np.uint8)
     wide[:, ::2] = m
     strided = snake_gate(wide[:, ::2])
-    assert np.allclose(strided["corners"], base["corners"])
+    assert np.allclose(strided.corners, base.corners)
     for bad in (np.zeros((0, 0), np.uint8), np.full((50, 50), 255, np.uint8), np.zeros((1, 1), np.uint8), np.full((1, 1), 255, np.uint8)):
         out = snake_gate(bad)
-        assert out["corners"].shape == (8, 2)
+        assert out.corners.shape == (8, 2)
     with pytest.raises(ParameterError, match="uint8 or float32"):
         snake_gate(np.zeros((4, 4, 3), np.uint8))
     assert issubclass(ParameterError, RacerError) and issubclass(GeometryError, RacerError)
@@ -179,7 +179,14 @@ def test_bindings_take_any_layout_and_fail_cleanly():
     lens = (400.0, 400.0, 600.0, 360.0, (0.0, 0.0, 0.0, 0.0))
     eye, p8 = np.eye(3), np.zeros((8, 2))
     with pytest.raises(ParameterError, match=r"corners_world must be \(8, 3\)"):
-        judge_gate_in_image(p8, np.ones(8, bool), np.zeros((4, 3)), eye, (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 1.0))
+        judge_gate_in_image(SnakeGateDetection(p8, np.ones(8, bool)), np.zeros((4, 3)), eye, (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 1.0))
+    with pytest.raises(ParameterError, match="valid must have 8 flags"):
+        SnakeGateDetection(p8, np.ones(7, bool))
+    # a detection made from other corners holds them as given
+    flags = np.arange(8) % 3 != 0
+    own = SnakeGateDetection(base.corners + 0.25, flags)
+    assert np.array_equal(own.corners, base.corners + 0.25) and np.array_equal(own.valid, flags) and own.found
+    assert not SnakeGateDetection(p8, np.zeros(8, bool)).found and "valid corners=8" in repr(base)
     with pytest.raises(ParameterError, match="usable must have 8 flags"):
         pnp_inputs(p8, np.ones(7, bool), np.zeros((8, 3)), *lens)
     with pytest.raises(ParameterError, match=r"body_from_camera must be \(3, 3\)"):
@@ -196,8 +203,8 @@ def test_snake_gate_is_as_accurate_as_the_contour_baseline(world):
         truth = crop.to_mask(frame.silhouette_px[gi])
         roll = camera_roll_in_image(rot_c)
         det = snake_gate(m, roll_rad=roll)
-        if det["found"]:
-            snake_err.extend(np.linalg.norm(det["corners"] - truth, axis=1)[det["valid"]])
+        if det.found:
+            snake_err.extend(np.linalg.norm(det.corners - truth, axis=1)[det.valid])
         corners, valid = contour_corners(m, roll)
         contour_err.extend(np.linalg.norm(corners - truth, axis=1)[valid])
     assert np.median(snake_err) <= np.median(contour_err) + 0.5
@@ -243,7 +250,7 @@ def test_gate_prior_in_one_call_judges_as_the_two_step_path(world):
         valid[k % 8] = k % 3 != 0
         if 10 <= k < 36:
             est_c = gate.center_ned_m + 0.4 * (pos_c - gate.center_ned_m)  # the estimate jumps close: rejections, then a recovery
-        a = fused.step_in_image(0.1 * k, truth_mask, valid, gate, cam, rot_c, est_c, crop.as_tuple)
+        a = fused.step_in_image(0.1 * k, SnakeGateDetection(truth_mask, valid), gate, cam, rot_c, est_c, crop.as_tuple)
         uv, front = project_gate(gate, cam, rot_c, est_c)
         b = plain.step(0.1 * k, crop.to_full(truth_mask), valid, uv, front)
         assert np.array_equal(a.usable, b.usable) and a.accepted_bits == b.accepted_bits and a.corrected_bits == b.corrected_bits, k

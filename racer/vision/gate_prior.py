@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from racer._native import judge_gate_corners, judge_gate_in_image, project_fisheye
+from racer._native import SnakeGateDetection, judge_gate_corners, judge_gate_in_image, project_fisheye
 from racer.camera import FisheyeCamera
 from racer.track import Gate
 
@@ -106,14 +106,14 @@ class GatePrior:
         self.counts.rejected += int((valid & ~accepted).sum())
         return PriorResult(corners, accepted | corrected, _bits(accepted), _bits(corrected), self._recovering)
 
-    def step_in_image(self, t_s: float, detected_mask_px: np.ndarray, detected_valid: np.ndarray, gate: Gate, camera: FisheyeCamera,
+    def step_in_image(self, t_s: float, detection: SnakeGateDetection, gate: Gate, camera: FisheyeCamera,
                       world_from_camera: np.ndarray, camera_ned_m: np.ndarray, crop: tuple[float, float, float]) -> PriorResult:
         """One frame of the pipeline in one native call: snake-gate's corners in mask pixels
-        (to full-frame by crop = (x0, y0, scale)) against the gate projected from the
+        (to full-frame by crop = (x0, y0, scale), read in Rust from the detection) against the gate projected from the
         estimated camera pose; the same judgement as `step` (tests/test_corners.py checks)."""
         recovering = self._clock(t_s)
         corners, usable, acc, cor, val, agreed = judge_gate_in_image(
-            detected_mask_px, detected_valid, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
+            detection, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
             *camera.lens, crop, self.tolerance, recovering)
         self._agreed(t_s, agreed != 0)
         self.counts.accepted += acc.bit_count()

@@ -82,12 +82,19 @@ class PerceptionPipeline:
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
 
-    def mask_probabilities(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
+    def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """GateNet's mask of a frame at MASK_PX, uint8 (the probability times 255), and the
+        pre-processing and network times (ms).
+
+        uint8 rather than float32: the probability is only ever compared with a threshold, and
+        a quarter of the bytes keeps the whole mask in the cache for the corner finder, which
+        reads it scattered (snake-gate after GateNet: 0.024 -> 0.019 ms). The 160 px output is
+        quantised before it is resized, so the resize works on bytes too."""
         t0 = time.perf_counter()
         x = to_network(frame_rgb, self.runtime.input_size_px)
         t1 = time.perf_counter()
         prob = self.runtime.infer(x)
-        mask = cv2.resize(prob, (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
+        mask = cv2.resize(cv2.convertScaleAbs(prob, alpha=255.0), (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
         t2 = time.perf_counter()
         return mask, (t1 - t0) * 1e3, (t2 - t1) * 1e3
 
@@ -96,12 +103,13 @@ class PerceptionPipeline:
         """attitude_rad: (roll, pitch, yaw) estimate of the body at the exposure; the yaw and
         predicted_ned_m place the prior."""
         t_start = time.perf_counter()
-        mask, t_pre, t_net = self.mask_probabilities(frame_rgb)
+        mask, t_pre, t_net = self.gate_mask(frame_rgb)
         return self.process_mask(mask, t_frame_s, gate, attitude_rad, predicted_ned_m, {"preprocess": t_pre, "gatenet": t_net}, t_start)
 
     def process_mask(self, mask: np.ndarray, t_frame_s: float, gate: Gate, attitude_rad: tuple[float, float, float], predicted_ned_m: np.ndarray,
                      timings: dict[str, float] | None = None, t_start: float | None = None) -> PerceptionResult:
-        """The stages after GateNet, on a MASK_PX x MASK_PX mask (probabilities or 0/255)."""
+        """The stages after GateNet, on a MASK_PX x MASK_PX mask (uint8, gate at 128 or more, or
+        float32 probabilities)."""
         t_start = time.perf_counter() if t_start is None else t_start
         timings = dict(timings or {"preprocess": 0.0, "gatenet": 0.0})
         roll, pitch, yaw = attitude_rad
@@ -112,14 +120,15 @@ class PerceptionPipeline:
         det = snake_gate(mask, roll_rad=roll_in_image)
         t1 = time.perf_counter()
         timings["snake_gate"] = (t1 - t0) * 1e3
-        if not det["found"]:
+        if not det.found:
             timings["total"] = (time.perf_counter() - t_start) * 1e3  # the later stages did not run
-            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det["pixels_read"], mask.size)
+            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det.pixels_read, mask.size)
         if self.use_prior:
-            pr: PriorResult = self.prior.step_in_image(t_frame_s, det["corners"], det["valid"], gate, self.camera, wfc, cam_pos, self.crop.as_tuple)
+            pr: PriorResult = self.prior.step_in_image(t_frame_s, det, gate, self.camera, wfc, cam_pos, self.crop.as_tuple)
             corners, usable = pr.corners_px, pr.usable
         else:
-            corners, usable = self.crop.to_full(det["corners"]), np.asarray(det["valid"], dtype=bool) & np.isfinite(det["corners"]).all(axis=1)
+            c = det.corners
+            corners, usable = self.crop.to_full(c), det.valid & np.isfinite(c).all(axis=1)
         t2 = time.perf_counter()
         timings["gate_prior"] = (t2 - t1) * 1e3
         measurement, reason = None, "ok"
@@ -134,4 +143,4 @@ class PerceptionPipeline:
             t3 = time.perf_counter()
             timings["pnp"] = (t3 - t2) * 1e3
         timings["total"] = (t3 - t_start) * 1e3
-        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det["pixels_read"], mask.size)
+        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det.pixels_read, mask.size)

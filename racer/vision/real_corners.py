@@ -63,11 +63,11 @@ def evaluate_real_corners(root: Path) -> RealCornerResult:
             continue
         images += 1
         det = snake_gate(np.ascontiguousarray(mask), roll_rad=0.0)
-        if not det["found"]:
+        if not det.found:
             continue
         found += 1
-        inner = np.asarray(det["corners"])[4:]
-        valid = np.asarray(det["valid"], dtype=bool)[4:]
+        inner = np.asarray(det.corners)[4:]
+        valid = np.asarray(det.valid, dtype=bool)[4:]
         if not valid.any():
             continue
         centre = inner[valid].mean(axis=0)
