@@ -38,7 +38,8 @@ class RealCornerResult:
                 "within_5px_pct": float(100 * (e <= 5).mean()) if e.size else None}
 
 
-def read_corner_labels(root: Path) -> dict[str, list[np.ndarray]]:
+def read_corner_labels(root: Path | str) -> dict[str, list[np.ndarray]]:
+    root = Path(root)
     labels: dict[str, list[np.ndarray]] = {}
     try:
         with open(root / "corners.csv", newline="") as f:
@@ -53,7 +54,8 @@ def read_corner_labels(root: Path) -> dict[str, list[np.ndarray]]:
     return labels
 
 
-def evaluate_real_corners(root: Path) -> RealCornerResult:
+def evaluate_real_corners(root: Path | str) -> RealCornerResult:
+    root = Path(root)
     labels = read_corner_labels(root)
     errors: list[float] = []
     found = matched = images = 0
