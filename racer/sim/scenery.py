@@ -80,16 +80,26 @@ ENVIRONMENTS: tuple[Environment, ...] = (
 def randomized(env: Environment, rng: np.random.Generator) -> Environment:
     """A variant of `env` for one block of training samples (domain randomisation, ours): every
     surface colour scaled per channel by up to +-35 %, the gate blue by +-20 %, the ambient light
-    by +-0.15, the clutter counts by a few. The variant keeps the name: it is that environment
+    by +-0.15, the clutter counts by a few, and floor patches of other colours, the gate's blue
+    among them. The variant keeps the name: it is that environment
     in other light, and test environments stay apart from training ones."""
 
     def tint(c: Rgb, amount: float) -> Rgb:
         return tuple(int(np.clip(v * rng.uniform(1 - amount, 1 + amount), 0, 255)) for v in c)  # type: ignore[return-value]
 
+    # Hard negatives (format 3): floor patches in a colour drawn from anywhere, and in one
+    # variant of two in the gate's own blue, so that a colour alone never says "gate". The
+    # version 2 model marked the blue floor patches of an unseen hall as gate: 70 % of its lost
+    # test IoU was false positives.
+    extra: list[Rgb] = []
+    if rng.random() < 0.5:
+        extra.append(tuple(int(c) for c in rng.integers(0, 256, size=3)))  # type: ignore[arg-type]
+    if rng.random() < 0.5:
+        extra.append(tint(env.gate_blue, 0.35))
     return replace(
         env,
         floor=tint(env.floor, 0.35),
-        floor_patches=tuple(tint(c, 0.35) for c in env.floor_patches),
+        floor_patches=tuple(tint(c, 0.35) for c in env.floor_patches) + tuple(extra),
         wall=tint(env.wall, 0.35),
         ceiling=tint(env.ceiling, 0.35),
         lamp=tint(env.lamp, 0.1),

@@ -1,6 +1,6 @@
 """Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S]`.
 
-Layout on disk (format 2; 1 had no colour randomisation):
+Layout on disk (format 3; 1 had no colour randomisation, 2 no floor patches in other colours):
 
     OUT/dataset.json                 what was asked (n, seed, calibration) and the splits
     OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95)
@@ -40,7 +40,7 @@ from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import Environment, build_scene, environments, randomized
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 2
+FORMAT = 3
 SPLITS = ("train", "val", "test")
 BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 
