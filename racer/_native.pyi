@@ -5,6 +5,9 @@ import numpy.typing as npt
 
 TRUTH_COLUMNS: int
 
+# FisheyeCamera.lens: (fx, fy, cx, cy, k), the one lens argument of every binding that projects
+Lens = tuple[float, float, float, float, tuple[float, float, float, float]]
+
 class RacerError(Exception): ...
 class ParameterError(RacerError): ...
 class GeometryError(RacerError): ...
@@ -93,11 +96,7 @@ def gate_fix(
     pitch_rad: float,
     body_from_camera: npt.NDArray[np.float64],
     camera_in_body_m: npt.ArrayLike,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    k: tuple[float, float, float, float],
+    lens: Lens,
     predicted_body_world: npt.ArrayLike,
     predicted_yaw_rad: float,
     opencv: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.ArrayLike] | None = None,
@@ -114,11 +113,7 @@ def pnp_inputs(
     corners_px: npt.NDArray[np.float64],
     usable: npt.NDArray[np.bool_],
     object_points: npt.NDArray[np.float64],
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    k: tuple[float, float, float, float],
+    lens: Lens,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_],
            tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]] | None]:
     """Of the usable corners the lens can undo: object points (n, 3), normalised points
@@ -129,11 +124,7 @@ def judge_gate_in_image(
     corners_world: npt.NDArray[np.float64],
     world_from_camera: npt.NDArray[np.float64],
     camera_world: npt.ArrayLike,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    k: tuple[float, float, float, float],
+    lens: Lens,
     crop: tuple[float, float, float],
     tolerance: float = 0.25,
     recovering: bool = False,
@@ -143,22 +134,14 @@ def judge_gate_in_image(
 
 def project_fisheye(
     points_camera: npt.NDArray[np.float64],
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    k: tuple[float, float, float, float],
+    lens: Lens,
     min_z: float = 0.05,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
     """Fisheye projection of a few camera-frame points (rust/fisheye): (pixels, in_front)."""
 
 def normalize_fisheye(
     pixels: npt.NDArray[np.float64],
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
-    k: tuple[float, float, float, float],
+    lens: Lens,
 ) -> npt.NDArray[np.float64]:
     """Undistorted normalised image points of a few pixels (rust/fisheye)."""
 

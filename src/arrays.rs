@@ -36,3 +36,12 @@ pub fn vec3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> Result<[f64; 3], Nativ
 pub fn bits<const N: usize>(flags: &[bool; N]) -> u32 {
     flags.iter().enumerate().map(|(i, &f)| (f as u32) << i).sum()
 }
+
+/// A camera's lens as Python hands it over, `FisheyeCamera.lens`: (fx, fy, cx, cy, k) with k the
+/// four Kannala-Brandt coefficients. One argument for every binding that projects.
+pub type Lens = (f64, f64, f64, f64, [f64; 4]);
+
+/// The lens model of rust/fisheye.
+pub fn fisheye((fx, fy, cx, cy, k): Lens) -> ::fisheye::Fisheye {
+    ::fisheye::Fisheye { fx, fy, cx, cy, k }
+}

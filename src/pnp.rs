@@ -3,7 +3,7 @@
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::arrays::{fixed, flags, vec3};
+use crate::arrays::{fisheye, fixed, flags, vec3, Lens};
 use crate::errors::NativeError;
 
 /// (body position (3,), yaw, rms, corners used, OpenCV's body position (3,) or None, distance to the gate).
@@ -16,7 +16,7 @@ type PnpInputs<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray3<f64>>, Bou
 /// (rvec, tvec, world_from_gate, gate centre).
 type OpenCvArgs<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, [f64; 3]);
 
-/// pnp_inputs(corners_px, usable, object_points, fx, fy, cx, cy, k)
+/// pnp_inputs(corners_px, usable, object_points, lens)
 ///
 /// What OpenCV's Levenberg-Marquardt PnP takes from one frame: of the usable corners (8, 2
 /// full-frame pixels) that are finite and that the lens model can undo, the object points
@@ -25,23 +25,18 @@ type OpenCvArgs<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, 
 /// start (rvec (3, 1), tvec (3, 1)) from their homography (rust/pnp planar_start), or None
 /// with fewer than 4 or a degenerate view.
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 pub fn pnp_inputs<'py>(
     py: Python<'py>,
     corners_px: PyReadonlyArray2<'py, f64>,
     usable: PyReadonlyArray1<'py, bool>,
     object_points: PyReadonlyArray2<'py, f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
+    lens: Lens,
 ) -> Result<PnpInputs<'py>, NativeError> {
     let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
     let usable = flags::<8>(&usable, "usable")?;
     let object = fixed::<8, 3>(&object_points, "object_points")?;
     let mut obj = Vec::with_capacity(24);
-    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let cam = fisheye(lens);
     let mut used = [false; 8];
     let mut pts = Vec::with_capacity(16);
     for i in (0..8).filter(|&i| usable[i]) {
@@ -62,7 +57,7 @@ pub fn pnp_inputs<'py>(
     Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py), start))
 }
 
-/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
+/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
 ///
 /// One frame's position fix in one call (rust/pnp gate_fix): the attitude-aided solve of the
 /// usable corners (8, 2 full-frame pixels) against the gate's near face `near_world` (8, 3),
@@ -75,7 +70,7 @@ pub fn pnp_inputs<'py>(
 /// body to the gate's centre). Raises GeometryError when there
 /// is no solution.
 #[pyfunction]
-#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, fx, fy, cx, cy, k, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30))]
+#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30))]
 #[allow(clippy::too_many_arguments)]
 pub fn gate_fix<'py>(
     py: Python<'py>,
@@ -87,11 +82,7 @@ pub fn gate_fix<'py>(
     pitch_rad: f64,
     body_from_camera: PyReadonlyArray2<'py, f64>,
     camera_in_body_m: [f64; 3],
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
+    lens: Lens,
     predicted_body_world: [f64; 3],
     predicted_yaw_rad: f64,
     opencv: Option<OpenCvArgs<'py>>,
@@ -111,7 +102,7 @@ pub fn gate_fix<'py>(
         None => None,
     };
     let problem = ::pnp::GateFixProblem {
-        camera: ::fisheye::Fisheye { fx, fy, cx, cy, k },
+        camera: fisheye(lens),
         mount,
         corners_px: &corners,
         usable: &usable,

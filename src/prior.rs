@@ -4,7 +4,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::arrays::{bits, fixed, flags};
+use crate::arrays::{bits, fisheye, fixed, flags, Lens};
 use crate::errors::NativeError;
 use crate::snake::PyDetection;
 
@@ -39,7 +39,7 @@ pub fn judge_gate_corners<'py>(
 /// (corners, usable, accepted bits, corrected bits, valid bits, agreed bits).
 type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32, u32, u32, u32);
 
-/// judge_gate_in_image(detection, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=False)
+/// judge_gate_in_image(detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=False)
 ///
 /// One frame of the gate-prior in one call (the pipeline's path; `judge_gate_corners` is the
 /// same judgement on given pixels): the corners of `detection` (a SnakeGateDetection, read
@@ -51,7 +51,7 @@ type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32,
 /// and as bit masks, bit i for corner i: accepted, corrected, valid (finite and flagged),
 /// agreed (with the prior, recovering or not)).
 #[pyfunction]
-#[pyo3(signature = (detection, corners_world, world_from_camera, camera_world, fx, fy, cx, cy, k, crop, tolerance=0.25, recovering=false))]
+#[pyo3(signature = (detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn judge_gate_in_image<'py>(
     py: Python<'py>,
@@ -59,11 +59,7 @@ pub fn judge_gate_in_image<'py>(
     corners_world: PyReadonlyArray2<'py, f64>,
     world_from_camera: PyReadonlyArray2<'py, f64>,
     camera_world: [f64; 3],
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
+    lens: Lens,
     crop: [f64; 3],
     tolerance: f64,
     recovering: bool,
@@ -74,7 +70,7 @@ pub fn judge_gate_in_image<'py>(
     let [x0, y0, scale] = crop;
     let det: [[f64; 2]; 8] = std::array::from_fn(|i| [(det_mask[i][0] + 0.5) * scale - 0.5 + x0, (det_mask[i][1] + 0.5) * scale - 0.5 + y0]);
     let valid: [bool; 8] = std::array::from_fn(|i| flagged[i] && det[i][0].is_finite() && det[i][1].is_finite());
-    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let cam = fisheye(lens);
     let (j, _prior) = ::gate_prior::judge_in_image(&det, &valid, &cam, &world, &wfc, camera_world, tolerance);
     // a frame the prior agrees with ends a recovery (the caller's clock then restarts)
     let recovering = recovering && !j.accepted.iter().any(|&a| a);
@@ -84,30 +80,29 @@ pub fn judge_gate_in_image<'py>(
     Ok((corners, usable.into_pyarray(py), bits(&accepted), bits(&corrected), bits(&valid), bits(&j.accepted)))
 }
 
-/// project_fisheye(points_camera, fx, fy, cx, cy, k, min_z=0.05)
+/// (pixels (N, 2), in front (N,)).
+type Projected<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>);
+
+/// project_fisheye(points_camera, lens, min_z=0.05)
 ///
 /// Kannala-Brandt (OpenCV fisheye) projection of camera-frame points (N, 3) to pixels (N, 2)
 /// (NaN where not in front) and the in-front flags (N,), rust/fisheye. For the few points of
-/// one gate; the vectorised numpy projection in racer.camera serves large batches.
+/// one gate; the vectorised numpy projection in racer.camera serves large batches. `lens` =
+/// (fx, fy, cx, cy, k), as FisheyeCamera.lens gives it, here and in every binding that projects.
 #[pyfunction]
-#[pyo3(signature = (points_camera, fx, fy, cx, cy, k, min_z=0.05))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (points_camera, lens, min_z=0.05))]
 pub fn project_fisheye<'py>(
     py: Python<'py>,
     points_camera: PyReadonlyArray2<'py, f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
+    lens: Lens,
     min_z: f64,
-) -> Result<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>), NativeError> {
+) -> Result<Projected<'py>, NativeError> {
     let p = points_camera.as_array();
     if p.ncols() != 3 {
         return Err(NativeError::Value(format!("points_camera must be (N, 3) float64, got {:?}", p.shape())));
     }
     let n = p.nrows();
-    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let cam = fisheye(lens);
     let mut uv = Array2::from_elem((n, 2), f64::NAN);
     let mut front = vec![false; n];
     for i in 0..n {
@@ -120,26 +115,21 @@ pub fn project_fisheye<'py>(
     Ok((uv.into_pyarray(py), front.into_pyarray(py)))
 }
 
-/// normalize_fisheye(pixels, fx, fy, cx, cy, k)
+/// normalize_fisheye(pixels, lens)
 ///
 /// Undistorted normalised image points (x/z, y/z) (N, 2) of pixels (N, 2), NaN where a pixel
 /// has none (rust/fisheye).
 #[pyfunction]
-#[allow(clippy::too_many_arguments)]
 pub fn normalize_fisheye<'py>(
     py: Python<'py>,
     pixels: PyReadonlyArray2<'py, f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    k: [f64; 4],
+    lens: Lens,
 ) -> Result<Bound<'py, PyArray2<f64>>, NativeError> {
     let p = pixels.as_array();
     if p.ncols() != 2 {
         return Err(NativeError::Value(format!("pixels must be (N, 2) float64, got {:?}", p.shape())));
     }
-    let cam = ::fisheye::Fisheye { fx, fy, cx, cy, k };
+    let cam = fisheye(lens);
     let mut out = Array2::from_elem((p.nrows(), 2), f64::NAN);
     for i in 0..p.nrows() {
         if let Some(q) = cam.normalized([p[[i, 0]], p[[i, 1]]]) {

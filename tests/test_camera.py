@@ -91,8 +91,8 @@ def test_rust_fisheye_agrees_with_the_numpy_model(cams):
     cam = cams.active("right")
     pts = np.array([[0.0, 0.0, 3.0], [1.5, -0.7, 2.0], [-2.5, 1.1, 1.2], [0.3, 0.2, -1.0]])
     uv_np, _ = cam.project(pts)
-    uv_rs, front = project_fisheye(pts, cam.fx_px, cam.fy_px, cam.cx_px, cam.cy_px, cam.k)
+    uv_rs, front = project_fisheye(pts, cam.lens)
     assert front.tolist() == [True, True, True, False]
     assert np.allclose(uv_rs[:3], uv_np[:3], atol=1e-9) and np.isnan(uv_rs[3]).all()
-    norm = normalize_fisheye(uv_rs[:3], cam.fx_px, cam.fy_px, cam.cx_px, cam.cy_px, cam.k)
+    norm = normalize_fisheye(uv_rs[:3], cam.lens)
     assert np.allclose(norm, pts[:3, :2] / pts[:3, 2:], atol=1e-9)

@@ -179,7 +179,7 @@ def test_bindings_take_any_layout_and_fail_cleanly():
     lens = (400.0, 400.0, 600.0, 360.0, (0.0, 0.0, 0.0, 0.0))
     eye, p8 = np.eye(3), np.zeros((8, 2))
     with pytest.raises(ParameterError, match=r"corners_world must be \(8, 3\)"):
-        judge_gate_in_image(SnakeGateDetection(p8, np.ones(8, bool)), np.zeros((4, 3)), eye, (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 1.0))
+        judge_gate_in_image(SnakeGateDetection(p8, np.ones(8, bool)), np.zeros((4, 3)), eye, (0.0, 0.0, 0.0), lens, (0.0, 0.0, 1.0))
     with pytest.raises(ParameterError, match="valid must have 8 flags"):
         SnakeGateDetection(p8, np.ones(7, bool))
     # a detection made from other corners holds them as given
@@ -188,11 +188,11 @@ def test_bindings_take_any_layout_and_fail_cleanly():
     assert np.array_equal(own.corners, base.corners + 0.25) and np.array_equal(own.valid, flags) and own.found
     assert not SnakeGateDetection(p8, np.zeros(8, bool)).found and "valid corners=8" in repr(base)
     with pytest.raises(ParameterError, match="usable must have 8 flags"):
-        pnp_inputs(p8, np.ones(7, bool), np.zeros((8, 3)), *lens)
+        pnp_inputs(p8, np.ones(7, bool), np.zeros((8, 3)), lens)
     with pytest.raises(ParameterError, match=r"body_from_camera must be \(3, 3\)"):
-        gate_fix(p8, np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, np.eye(2), (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 0.0), 0.0)
+        gate_fix(p8, np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, np.eye(2), (0.0, 0.0, 0.0), lens, (0.0, 0.0, 0.0), 0.0)
     with pytest.raises(GeometryError, match="at least 3"):
-        gate_fix(np.full((8, 2), np.nan), np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, eye, (0.0, 0.0, 0.0), *lens, (0.0, 0.0, 0.0), 0.0)
+        gate_fix(np.full((8, 2), np.nan), np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, eye, (0.0, 0.0, 0.0), lens, (0.0, 0.0, 0.0), 0.0)
 
 
 def test_snake_gate_is_as_accurate_as_the_contour_baseline(world):

@@ -29,7 +29,7 @@ from racer.track import Gate
 def project_gate(gate: Gate, camera: FisheyeCamera, world_from_camera: np.ndarray, camera_ned_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Expected pixels (8, 2) of the gate's corners and whether each is in front."""
     pc = np.ascontiguousarray((gate.corners_ned_m() - camera_ned_m) @ world_from_camera)
-    return project_fisheye(pc, *camera.lens)
+    return project_fisheye(pc, camera.lens)
 
 
 @dataclass
@@ -114,7 +114,7 @@ class GatePrior:
         recovering = self._clock(t_s)
         corners, usable, acc, cor, val, agreed = judge_gate_in_image(
             detection, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
-            *camera.lens, crop, self.tolerance, recovering)
+            camera.lens, crop, self.tolerance, recovering)
         self._agreed(t_s, agreed != 0)
         self.counts.accepted += acc.bit_count()
         self.counts.corrected += cor.bit_count()

@@ -286,7 +286,7 @@ fn snake<M: Mask>(s: &mut Sampler<'_, M>, start: (f64, f64), dir: (f64, f64), wa
     let (x0, y0) = s.to_image(start.0, start.1);
     let (mut x, mut y) = (fixed(x0 + 0.5), fixed(y0 + 0.5));
     let (w, h) = (s.mask.width() as i64, s.mask.height() as i64);
-    let mut read = |x: i64, y: i64, reads: &mut usize| -> Option<bool> {
+    let read = |x: i64, y: i64, reads: &mut usize| -> Option<bool> {
         if x < 0 || y < 0 || x >> FRACTION_BITS >= w || y >> FRACTION_BITS >= h {
             return None;
         }
