@@ -105,6 +105,49 @@ def test_gatenet_shapes_and_sum_skips():
     assert 3_000_000 < parameter_count(paper) < 6_000_000
 
 
+def test_convolutions_per_level_and_their_json_round_trip():
+    cfg = GateNetConfig("deep", 64, width=0.125, convs_per_level=(1, 1, 2, 3))
+    assert cfg.convs == (1, 1, 2, 3) and TINY.convs == (1, 1, 1, 1)
+    again = GateNetConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg and again.to_dict() == cfg.to_dict()
+    for bad in ((1, 2, 3), (1, 0, 1, 1), 0, (1, 1, 1, 1.5)):
+        with pytest.raises(ValueError, match="convs_per_level"):
+            GateNetConfig("bad", 64, convs_per_level=bad)
+    from racer.training.gatenet import GateNet
+
+    net = GateNet(cfg)
+    convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    # encoder 1+1+2+3, decoder 1+1+2 at the three finer levels, 3 laterals, the head
+    assert len(convs) == 7 + 4 + 3 + 1
+
+
+def test_a_grown_network_starts_as_the_shallow_one():
+    from racer.training.gatenet import GateNet, grow_from
+
+    torch.manual_seed(3)
+    shallow = GateNet(TINY).eval()
+    deep = GateNet(GateNetConfig("deep", 64, width=0.125, convs_per_level=(1, 2, 2, 3))).eval()
+    assert grow_from(deep, shallow.state_dict(), TINY) == 1 + 1 + 2 + 1 + 1
+    x = torch.rand(2, 3, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(deep(x), shallow(x))
+        # and it is a different network: its new convolutions learn
+        before = deep(x).clone()
+        for m in deep.modules():
+            if isinstance(m, torch.nn.Conv2d):
+                m.weight.add_(0.01)
+        assert not torch.equal(deep(x), before)
+    with pytest.raises(ValueError, match="lose"):
+        grow_from(GateNet(TINY), deep.state_dict(), deep.config)
+    # wider too: (8, 16, 32, 32) channels into (12, 16, 48, 64), one more convolution deep down
+    wide = GateNet(GateNetConfig("wide", 64, filters=(12, 16, 48, 64), width=1.0, convs_per_level=(1, 1, 1, 2))).eval()
+    assert grow_from(wide, shallow.state_dict(), TINY) == 1
+    with torch.no_grad():
+        assert torch.allclose(wide(x), shallow(x), atol=1e-6)
+    with pytest.raises(ValueError, match="channels"):
+        grow_from(GateNet(TINY), wide.state_dict(), wide.config)
+
+
 def test_a_few_steps_lower_the_loss(tiny_set):
     from racer.training.gatenet import GateNet
     from racer.training.train import SquareCache, TrainOptions, _to_tensor, loss_fn
@@ -147,6 +190,27 @@ def test_train_cli_checkpoints_resume_and_export(tiny_set, tmp_path):
     assert 0.0 <= result["mean_iou"] <= 1.0
     res = subprocess.run([*racer, "train", "--data", str(tiny_set), "--out", str(out), "--resume", str(onnx_path)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 2 and "checkpoint" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_train_grows_a_checkpoint_into_a_deeper_config(tiny_set, tmp_path, monkeypatch):
+    from racer.training import train as training
+    from racer.training.gatenet import GateNet
+
+    deep = GateNetConfig("deep", 64, width=0.125, convs_per_level=(1, 1, 2, 2))
+    monkeypatch.setitem(training.CONFIGS, "tiny", TINY)
+    monkeypatch.setitem(training.CONFIGS, "deep", deep)
+    torch.manual_seed(0)
+    start = tmp_path / "tiny.pt"
+    torch.save({"config": TINY.to_dict(), "model": GateNet(TINY).state_dict()}, start)
+    said: list[str] = []
+    opts = training.TrainOptions(config="deep", epochs=1, batch_size=4, max_train=8)
+    result = training.train(tiny_set, tmp_path / "run", opts, init=start, report=said.append)
+    assert "grown by 3 identity convolutions" in said[0] and len(result["history"]) == 1
+    assert training.load_checkpoint(tmp_path / "run" / "last.pt")["config"] == deep.to_dict()
+    # the other way round loses convolutions: a clear error, not a traceback
+    with pytest.raises(training.TrainError, match="lose convolutions"):
+        training.train(tiny_set, tmp_path / "back", training.TrainOptions(config="tiny", epochs=1, max_train=8),
+                       init=tmp_path / "run" / "last.pt", report=said.append)
 
 
 @pytest.fixture(scope="module")

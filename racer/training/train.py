@@ -24,7 +24,7 @@ from racer.errors import RacerError
 from racer.training.augment import AugmentParams, augment
 from racer.vision.config import CONFIGS, GateNetConfig
 from racer.training.dataset import list_pairs, read_pair
-from racer.training.gatenet import GateNet
+from racer.training.gatenet import GateNet, grow_from
 from racer.vision.preprocess import centre_crop_square, iou
 
 import cv2
@@ -173,10 +173,16 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         report(f"resumed from {resume} after epoch {start_epoch}")
     elif init is not None:
         ck = load_checkpoint(init)
-        if ck["config"] != config.to_dict():
-            raise TrainError(f"{init}: checkpoint is of config {ck['config']['name']!r}, asked {config.name!r}")
-        model.load_state_dict(ck["model"])
-        report(f"fine-tuning from the weights of {init}")
+        if ck["config"] == config.to_dict():
+            model.load_state_dict(ck["model"])
+            report(f"fine-tuning from the weights of {init}")
+        else:
+            # A deeper config may start from a shallower one's weights (see grow_from).
+            try:
+                added = grow_from(model, ck["model"], GateNetConfig.from_dict(ck["config"]))
+            except ValueError as exc:
+                raise TrainError(f"{init}: checkpoint is of config {ck['config']['name']!r}, asked {config.name!r} ({exc})") from None
+            report(f"fine-tuning from the weights of {init}, grown by {added} identity convolutions")
 
     for epoch in range(start_epoch, opts.epochs):
         model.train()

@@ -17,15 +17,30 @@ class GateNetConfig:
     input_size_px: int
     filters: tuple[int, int, int, int] = (64, 128, 256, 256)
     width: float = 1.0
-    convs_per_level: int = 2
+    # One count for every level, or four (full resolution first): the decoder's level k has as
+    # many convolutions as the encoder's. Extra convolutions at the coarse levels cost little
+    # time and widen what each output pixel sees.
+    convs_per_level: int | tuple[int, int, int, int] = 2
 
     def __post_init__(self) -> None:
         if self.input_size_px % 8 or self.input_size_px < 32:
             raise ValueError(f"input_size_px must be a multiple of 8 and at least 32, got {self.input_size_px}")
         if not 0 < self.width <= 4:
             raise ValueError(f"width must be in (0, 4], got {self.width}")
-        if self.convs_per_level < 1:
-            raise ValueError("convs_per_level must be at least 1")
+        if isinstance(self.convs_per_level, int) and not isinstance(self.convs_per_level, bool):
+            counts: tuple = (self.convs_per_level,)
+        elif isinstance(self.convs_per_level, tuple) and len(self.convs_per_level) == 4:
+            counts = self.convs_per_level
+        else:
+            raise ValueError(f"convs_per_level must be an int or four ints, got {self.convs_per_level!r}")
+        if any(not isinstance(n, int) or n < 1 for n in counts):
+            raise ValueError(f"convs_per_level must be at least 1 at every level, got {self.convs_per_level!r}")
+
+    @property
+    def convs(self) -> tuple[int, int, int, int]:
+        """Convolutions at each level, full resolution first."""
+        n = self.convs_per_level
+        return (n, n, n, n) if isinstance(n, int) else n
 
     @property
     def channels(self) -> tuple[int, ...]:
@@ -37,7 +52,14 @@ class GateNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> GateNetConfig:
         return cls(name=str(d["name"]), input_size_px=int(d["input_size_px"]), filters=tuple(int(f) for f in d["filters"]),  # type: ignore[arg-type]
-                   width=float(d["width"]), convs_per_level=int(d["convs_per_level"]))
+                   width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]))
+
+
+def _counts(value: object) -> int | tuple[int, int, int, int]:
+    """convs_per_level from JSON or a checkpoint: an int, or four as a list or tuple."""
+    if isinstance(value, (list, tuple)):
+        return tuple(int(v) for v in value)  # type: ignore[return-value]
+    return int(value)  # type: ignore[arg-type]
 
 
 PAPER = GateNetConfig("paper", 360)
