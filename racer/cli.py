@@ -274,10 +274,13 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="torch CPU threads.")
 @click.option("--max-train", type=click.IntRange(min=1), default=None, help="Use only the first N training samples.")
 @click.option("--resume", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Continue from a checkpoint (last.pt).")
-@click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Fine-tune from a checkpoint's weights.")
+@click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Fine-tune from a checkpoint's weights (of this config, or a smaller one to grow from).")
+@click.option("--positive-weight", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="Weight of a gate pixel against a background pixel in the cross-entropy.")
 @_fails_cleanly
 def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, learning_rate: float, seed: int, threads: int,
-          max_train: int | None, resume: Path | None, init: Path | None) -> None:
+          max_train: int | None, resume: Path | None, init: Path | None, positive_weight: float) -> None:
     """Train GateNet on a rendered data set.
 
     Weighted BCE + soft-Dice, the paper's augmentation, a checkpoint per epoch, resumable."""
@@ -286,7 +289,7 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
     except ImportError as exc:
         raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
     opts = training.TrainOptions(config=config, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
-                                 threads=threads, max_train=max_train)
+                                 threads=threads, max_train=max_train, positive_weight=positive_weight)
     state = {"bar": None}
 
     def report(line: str) -> None:

@@ -148,6 +148,19 @@ def test_a_grown_network_starts_as_the_shallow_one():
         grow_from(GateNet(TINY), wide.state_dict(), wide.config)
 
 
+def test_positive_weight_charges_missed_gate_pixels_more():
+    from racer.training.train import TrainOptions, loss_fn
+
+    target = torch.zeros(1, 1, 8, 8)
+    target[..., 2:4, :] = 1.0
+    missed = torch.full((1, 1, 8, 8), -3.0)  # says background everywhere
+    plain, heavy = TrainOptions(dice_weight=0.0), TrainOptions(dice_weight=0.0, positive_weight=4.0)
+    assert loss_fn(missed, target, heavy).item() > 3.0 * loss_fn(missed, target, plain).item()
+    false_alarm = torch.full((1, 1, 8, 8), 3.0)  # says gate everywhere, on an empty frame
+    empty = torch.zeros(1, 1, 8, 8)
+    assert loss_fn(false_alarm, empty, heavy).item() == pytest.approx(loss_fn(false_alarm, empty, plain).item())
+
+
 def test_a_few_steps_lower_the_loss(tiny_set):
     from racer.training.gatenet import GateNet
     from racer.training.train import SquareCache, TrainOptions, _to_tensor, loss_fn
@@ -205,7 +218,7 @@ def test_train_grows_a_checkpoint_into_a_deeper_config(tiny_set, tmp_path, monke
     said: list[str] = []
     opts = training.TrainOptions(config="deep", epochs=1, batch_size=4, max_train=8)
     result = training.train(tiny_set, tmp_path / "run", opts, init=start, report=said.append)
-    assert "grown by 3 identity convolutions" in said[0] and len(result["history"]) == 1
+    assert "(3 new convolutions start as identities)" in said[0] and len(result["history"]) == 1
     assert training.load_checkpoint(tmp_path / "run" / "last.pt")["config"] == deep.to_dict()
     # the other way round loses convolutions: a clear error, not a traceback
     with pytest.raises(training.TrainError, match="lose convolutions"):

@@ -1,7 +1,8 @@
 """`racer train`: GateNet on a rendered data set, with the paper's loss and augmentation.
 
 Loss: bce_weight * binary cross-entropy + dice_weight * soft-Dice (the paper's "weighted
-combination"). Adam with cosine decay. A checkpoint after every epoch (`last.pt`, and `best.pt`
+combination"); the cross-entropy may weigh gate pixels positive_weight times a background pixel
+(the thin frames of distant gates are few pixels, and most of what a small network loses). Adam with cosine decay. A checkpoint after every epoch (`last.pt`, and `best.pt`
 for the best validation IoU) holds the model, the optimiser, the epoch and the generators'
 states, so `--resume` continues exactly and `--init` fine-tunes from another checkpoint's
 weights. Seeded: the same data, seed and threads give the same weights.
@@ -45,6 +46,7 @@ class TrainOptions:
     weight_decay: float = 1e-5
     bce_weight: float = 0.5
     dice_weight: float = 0.5
+    positive_weight: float = 1.0
     seed: int = 0
     threads: int = 2
     max_train: int | None = None
@@ -58,7 +60,8 @@ def soft_dice_loss(prob: torch.Tensor, target: torch.Tensor, eps: float = 1.0) -
 
 
 def loss_fn(logits: torch.Tensor, target: torch.Tensor, opts: TrainOptions) -> torch.Tensor:
-    bce = F.binary_cross_entropy_with_logits(logits, target)
+    pos = None if opts.positive_weight == 1.0 else torch.tensor(opts.positive_weight, dtype=logits.dtype)
+    bce = F.binary_cross_entropy_with_logits(logits, target, pos_weight=pos)
     return opts.bce_weight * bce + opts.dice_weight * soft_dice_loss(torch.sigmoid(logits), target)
 
 
@@ -178,11 +181,13 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
             report(f"fine-tuning from the weights of {init}")
         else:
             # A deeper config may start from a shallower one's weights (see grow_from).
+            old = GateNetConfig.from_dict(ck["config"])
             try:
-                added = grow_from(model, ck["model"], GateNetConfig.from_dict(ck["config"]))
+                added = grow_from(model, ck["model"], old)
             except ValueError as exc:
                 raise TrainError(f"{init}: checkpoint is of config {ck['config']['name']!r}, asked {config.name!r} ({exc})") from None
-            report(f"fine-tuning from the weights of {init}, grown by {added} identity convolutions")
+            report(f"fine-tuning from the weights of {init}, grown from channels {old.channels} and convolutions "
+                   f"{old.convs} to {config.channels} and {config.convs} ({added} new convolutions start as identities)")
 
     for epoch in range(start_epoch, opts.epochs):
         model.train()
