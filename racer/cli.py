@@ -263,6 +263,18 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
     click.echo(f"{out}: {counts['made']} rendered, {counts['skipped']} already there, {counts['n']} in all")
 
 
+def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | None:
+    if value is None:
+        return None
+    try:
+        counts = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        counts = ()
+    if len(counts) != 4 or min(counts) < 1:
+        raise click.BadParameter(f"expected four positive integers like 8,16,48,64, got {value!r}", param_hint=option)
+    return counts  # type: ignore[return-value]
+
+
 @main.command()
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Data set folder made by `racer dataset make`.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for checkpoints (last.pt, best.pt) and history.json.")
@@ -278,9 +290,14 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
               help="Fine-tune from a checkpoint's weights (of this config, or a smaller one to grow from).")
 @click.option("--positive-weight", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
               help="Weight of a gate pixel against a background pixel in the cross-entropy.")
+@click.option("--filters", default=None, metavar="A,B,C,D", callback=lambda c, p, v: _four_ints(v, "--filters"),
+              help="Override the config's filters: four counts, full resolution first, taken as they are.")
+@click.option("--convs", default=None, metavar="A,B,C,D", callback=lambda c, p, v: _four_ints(v, "--convs"),
+              help="Override the config's convolutions per level: four counts, full resolution first.")
 @_fails_cleanly
 def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, learning_rate: float, seed: int, threads: int,
-          max_train: int | None, resume: Path | None, init: Path | None, positive_weight: float) -> None:
+          max_train: int | None, resume: Path | None, init: Path | None, positive_weight: float,
+          filters: tuple[int, int, int, int] | None, convs: tuple[int, int, int, int] | None) -> None:
     """Train GateNet on a rendered data set.
 
     Weighted BCE + soft-Dice, the paper's augmentation, a checkpoint per epoch, resumable."""
@@ -289,7 +306,8 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
     except ImportError as exc:
         raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
     opts = training.TrainOptions(config=config, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
-                                 threads=threads, max_train=max_train, positive_weight=positive_weight)
+                                 threads=threads, max_train=max_train, positive_weight=positive_weight, filters=filters,
+                                 convs_per_level=convs)
     state = {"bar": None}
 
     def report(line: str) -> None:

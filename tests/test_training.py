@@ -161,6 +161,21 @@ def test_positive_weight_charges_missed_gate_pixels_more():
     assert loss_fn(false_alarm, empty, heavy).item() == pytest.approx(loss_fn(false_alarm, empty, plain).item())
 
 
+def test_filters_and_convolutions_override_the_named_config(tiny_set):
+    from racer.training.train import TrainError, TrainOptions, network_config
+
+    cfg = network_config(TrainOptions(config="lite", filters=(8, 16, 32, 32), convs_per_level=(1, 1, 2, 2)))
+    assert cfg.name == "lite" and cfg.channels == (8, 16, 32, 32) and cfg.convs == (1, 1, 2, 2)
+    assert network_config(TrainOptions(config="lite")) == LITE
+    with pytest.raises(TrainError, match="convs_per_level"):
+        network_config(TrainOptions(config="lite", convs_per_level=(1, 0, 1, 1)))
+    for bad in ("8,16,32", "8,16,x,32", "8,16,32,0"):
+        res = subprocess.run([sys.executable, "-m", "racer", "train", "--data", str(tiny_set), "--out", "unused", "--filters", bad],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2 and "--filters" in res.stderr and "four positive integers" in res.stderr
+        assert "Traceback" not in res.stderr
+
+
 def test_a_few_steps_lower_the_loss(tiny_set):
     from racer.training.gatenet import GateNet
     from racer.training.train import SquareCache, TrainOptions, _to_tensor, loss_fn

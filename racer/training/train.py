@@ -14,7 +14,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,10 @@ class TrainOptions:
     bce_weight: float = 0.5
     dice_weight: float = 0.5
     positive_weight: float = 1.0
+    # Overrides of the named config: four filter counts taken as they are (width 1), and the
+    # convolutions per level; how a grown network's intermediate sizes are trained.
+    filters: tuple[int, int, int, int] | None = None
+    convs_per_level: tuple[int, int, int, int] | None = None
     seed: int = 0
     threads: int = 2
     max_train: int | None = None
@@ -138,6 +142,19 @@ def model_from_checkpoint(path: Path) -> GateNet:
     return model.eval()
 
 
+def network_config(opts: TrainOptions) -> GateNetConfig:
+    """The named config with the options' overrides."""
+    config = CONFIGS[opts.config]
+    try:
+        if opts.filters is not None:
+            config = replace(config, filters=tuple(opts.filters), width=1.0)
+        if opts.convs_per_level is not None:
+            config = replace(config, convs_per_level=tuple(opts.convs_per_level))
+    except ValueError as exc:
+        raise TrainError(f"config {opts.config!r} with these overrides: {exc}") from None
+    return config
+
+
 def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = None, init: Path | None = None,
           report: Callable[[str], None] = print, batch_progress: Callable[[int, float], None] | None = None) -> dict:
     """Trains and returns the history; checkpoints in out_dir (last.pt, best.pt)."""
@@ -148,7 +165,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     # slower (our first 12-epoch run slowed from 80 s to 300 s an epoch); flush them to zero.
     torch.set_flush_denormal(True)
     torch.manual_seed(opts.seed)
-    config = CONFIGS[opts.config]
+    config = network_config(opts)
     size = config.input_size_px
     cache_px = min(2 * size, 400)
     out_dir = Path(out_dir)
