@@ -63,8 +63,11 @@ def _counts(value: object) -> int | tuple[int, int, int, int]:
 
 
 PAPER = GateNetConfig("paper", 360)
-# Ours: 1/8 of the paper's filters, one convolution a level, 160 px input; about 4 ms on two
-# CPU cores with onnxruntime (benches/bench_gatenet.py), which leaves room in a 60 Hz frame.
-LITE = GateNetConfig("lite", 160, width=0.125, convs_per_level=1)
+# Ours, for two CPU cores: 160 px input; 1/8 of the paper's filters at full and half
+# resolution, where every channel is costly, and more at the coarse levels (48 and 64 at 1/4 and
+# 1/8), with two and three convolutions there, where they are cheap and widen what each output
+# pixel sees. Version 3 (8, 16, 32, 32, one convolution a level) took 2.6 ms; this takes about
+# 3.8 ms (benches/bench_gatenet.py) and grew from it (racer.training.gatenet.grow_from).
+LITE = GateNetConfig("lite", 160, filters=(8, 16, 48, 64), width=1.0, convs_per_level=(1, 1, 2, 3))
 
 CONFIGS = {c.name: c for c in (PAPER, LITE)}
