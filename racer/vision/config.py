@@ -66,8 +66,8 @@ PAPER = GateNetConfig("paper", 360)
 # Ours, for two CPU cores: 160 px input; 1/8 of the paper's filters at full and half
 # resolution, where every channel is costly, and more at the coarse levels (48 and 64 at 1/4 and
 # 1/8), with two and three convolutions there, where they are cheap and widen what each output
-# pixel sees. Version 3 (8, 16, 32, 32, one convolution a level) took 2.6 ms; this takes about
-# 3.8 ms (benches/bench_gatenet.py) and grew from it (racer.training.gatenet.grow_from).
+# pixel sees. Version 3 (8, 16, 32, 32, one convolution a level) took 2.7-2.8 ms; this takes
+# 3.8-4.1 ms (benches/bench_gatenet.py) and grew from it (racer.training.gatenet.grow_from).
 LITE = GateNetConfig("lite", 160, filters=(8, 16, 48, 64), width=1.0, convs_per_level=(1, 1, 2, 3))
 
 CONFIGS = {c.name: c for c in (PAPER, LITE)}
