@@ -62,7 +62,7 @@ def grow_from(model: GateNet, state: dict[str, torch.Tensor], old: GateNetConfig
         raise ValueError(f"cannot grow {old.name!r} into {new.name!r}: it would lose channels")
     if any(a > b for a, b in zip(old.convs, new.convs)):
         raise ValueError(f"cannot grow {old.name!r} into {new.name!r}: it would lose convolutions")
-    own = model.state_dict()
+    own = model.state_dict()  # shares the parameters' storage: writing it writes the model
     unknown = [k for k in state if k not in own]
     if unknown:
         raise ValueError(f"cannot grow {old.name!r} into {new.name!r}: weights {unknown[:3]} have no place")
@@ -82,7 +82,6 @@ def grow_from(model: GateNet, state: dict[str, torch.Tensor], old: GateNetConfig
                 t[: v.shape[0], : v.shape[1]] = v
             else:
                 t[: v.shape[0]] = v
-    model.load_state_dict(own)
     return added
 
 

@@ -2,10 +2,12 @@
 
 Loss: bce_weight * binary cross-entropy + dice_weight * soft-Dice (the paper's "weighted
 combination"); the cross-entropy may weigh gate pixels positive_weight times a background pixel
-(the thin frames of distant gates are few pixels, and most of what a small network loses). Adam with cosine decay. A checkpoint after every epoch (`last.pt`, and `best.pt`
-for the best validation IoU) holds the model, the optimiser, the epoch and the generators'
-states, so `--resume` continues exactly and `--init` fine-tunes from another checkpoint's
-weights. Seeded: the same data, seed and threads give the same weights.
+(the thin frames of distant gates are few pixels, and most of what a small network loses).
+Adam with cosine decay. A checkpoint after every epoch (`last.pt`, and `best.pt` for the best
+validation IoU) holds the model, the optimiser, the epoch and the generators' states, so
+`--resume` continues exactly and `--init` fine-tunes from another checkpoint's weights (or
+grows a smaller network's, racer.training.gatenet.grow_from). Seeded: the same data, seed and
+threads give the same weights.
 """
 
 from __future__ import annotations
