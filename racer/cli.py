@@ -34,59 +34,41 @@ def main() -> None:
 
 
 @main.command()
-@click.option("--track", default="demo", show_default=True, help="Shipped track name (see `racer tracks`) or a track YAML path.")
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of sensor noise, gusts and the podium placement.")
+@click.option("--track", default="demo", show_default=True, help="Shipped track name (see `racer tracks`) or a track YAML path: the true track the simulator builds.")
+@click.option("--map", "map_track", default=None, help="The track the drone believes (a name or YAML path; default: the true track).")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of sensor noise, gusts and the podium placement.")
 @click.option("--tuning", default="s5", show_default=True, help="Controller tuning: s1 … s5 (the paper's S.1–S.5) or a YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
 @click.option("--state", "state_source", type=click.Choice(["vision", "truth"]), default="vision", show_default=True, help="State the controller flies on: the onboard estimator with the camera pipeline, or ground truth.")
 @click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters: shipped name or YAML path (see `racer fit-drag`).")
+@click.option("--calibration", default="racer_ai", show_default=True, help="True camera calibration (calib/ name or YAML path).")
+@click.option("--believed-calibration", default=None, help="The calibration the drone believes (default: the true one).")
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite.onnx).")
-@click.option("--vision-latency", default="0.020", show_default=True, help="Seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
+@click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
+@click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
+@click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: " + ", ".join(sorted(__import__("racer.flight.faults", fromlist=["KINDS"]).KINDS)) + ".")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MCAP log to write (default: racer-logs/<track>-seed<N>-<time>.mcap). Never overwritten.")
 @click.option("--no-log", is_flag=True, help="Fly without writing a log.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")
 @_fails_cleanly
-def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, environment_name: str | None, model: str | None,
-        vision_latency: str, log_path: Path | None, no_log: bool, as_json: bool) -> None:
+def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, calibration: str,
+        believed_calibration: str | None, environment_name: str | None, model: str | None, vision_latency: str, realtime: bool,
+        fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, as_json: bool) -> None:
     """Fly a track in the embedded simulator and print the result."""
-    from racer.control.tuning import load_tuning
-    from racer.flight.lockstep import fly_lockstep
-    from racer.flight.log import McapFlightLog
-    from racer.sim.vehicle import load_vehicle
-    from racer.track import load_track
+    from racer.flightcmd import FlyOptions, fly_command
 
-    trk, veh, tun = load_track(track), load_vehicle(vehicle), load_tuning(tuning)
-    onboard = _onboard(trk, seed, estimator, environment_name, model, vision_latency) if state_source == "vision" else None
-    recorder = None
-    if not no_log:
-        if log_path is None:
-            stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-            log_path = Path("racer-logs") / f"{trk.name}-seed{seed}-{stamp}.mcap"
-            k = 1
-            while log_path.exists():
-                log_path = log_path.with_name(f"{trk.name}-seed{seed}-{stamp}-{k}.mcap")
-                k += 1
-        recorder = McapFlightLog(log_path)
-
-    def progress(t_s: float, gates: int) -> None:
-        click.echo(f"\r  t = {t_s:5.1f} s   gates {gates}/{len(trk.gates)}", nl=False, err=True)
-
-    click.echo(f"flying {trk.name} ({len(trk.gates)} gates, {trk.length_m:.0f} m) with {tun.name}, seed {seed}, state from {state_source}", err=True)
-    try:
-        result = fly_lockstep(trk, veh, tun, seed, recorder=recorder, progress=progress, onboard=onboard)
-    except BaseException:
-        if recorder is not None:
-            recorder.close(None)  # keep what was recorded up to the failure
-        raise
-    click.echo("", err=True)
-    result.log = str(log_path) if recorder is not None else None
-    summary = result.summary()
-    if recorder is not None:
-        recorder.close(summary)
+    opts = FlyOptions(track=track, map_track=map_track, seed=seed, tuning=tuning, vehicle=vehicle, state=state_source, estimator=estimator,
+                      calibration=calibration, believed_calibration=believed_calibration, environment=environment_name, model=model,
+                      vision_latency=vision_latency, realtime=realtime, faults=fault_specs, log_path=log_path, no_log=no_log)
+    summary = fly_command(opts, lambda line: click.echo(line, err=True), sys.argv)
     if as_json:
-        click.echo(json.dumps(summary))
+        click.echo(json.dumps(summary, allow_nan=False))
         return
+    _print_flight(summary)
+
+
+def _print_flight(summary: dict) -> None:
     lap = f"{summary['lap_time_s']:.2f} s" if summary["lap_time_s"] is not None else "-"
     click.echo(f"end:          {summary['end']} ({summary['end_detail']})")
     click.echo(f"gates:        {summary['gates_passed']}/{summary['gates_total']}")
@@ -101,38 +83,21 @@ def fly(track: str, seed: int, tuning: str, vehicle: str, state_source: str, est
         click.echo(f"vision:       {v['frames_taken']} frames processed, {v['measurements']} gave a fix, {v['fixes_buffered']} into the MHE; pipeline {v['compute_median_ms']:.1f} ms median")
         if v.get("stage_median_ms"):
             click.echo("              stage medians: " + ", ".join(f"{k} {ms:.3f} ms" for k, ms in v["stage_median_ms"].items()))
-    click.echo(f"simulated:    {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall")
+    for f in summary["failsafes"]:
+        cleared = f"cleared at {f['t_cleared_s']:.2f} s" if f["t_cleared_s"] is not None else "not cleared"
+        click.echo(f"failsafe:     {f['kind']} from {f['t_fault_s']:.2f} s, detected at {f['t_detected_s']:.2f} s -> {f['action']} ({f['reason']}; {cleared})")
+    for name, t in summary.get("threads", {}).items():
+        if name == "end_to_end":
+            if t["exposure_to_command_ms_p50"] is not None:
+                click.echo(f"latency:      exposure to command {t['exposure_to_command_ms_p50']:.1f} ms median, p99 {t['exposure_to_command_ms_p99']:.1f} ms ({t['fixes']} fixes)")
+            continue
+        if name == "errors":
+            continue
+        f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
+        click.echo(f"thread:       {name:10s} {t['rate_hz']:6.1f} Hz, period p50 {f(t['period_ms_p50'])} p99 {f(t['period_ms_p99'])} ms, "
+                   f"processing p50 {f(t['processing_ms_p50'])} p99 {f(t['processing_ms_p99'])} ms, dropped {t['dropped']}")
+    click.echo(f"simulated:    {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall ({summary['mode']})")
     click.echo(f"log:          {summary['log'] or '(none)'}")
-
-
-def _onboard(trk, seed: int, estimator: str, environment_name: str | None, model: str | None, vision_latency: str):  # noqa: ANN001, ANN202
-    """The factory of the drone's own estimation for fly_lockstep."""
-    from racer.camera import load_camera_set
-    from racer.errors import ConfigError
-    from racer.estimation.params import EstimatorParams
-    from racer.flight.onboard import OnboardEstimation
-    from racer.sim.scenery import ENVIRONMENTS, environment
-    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
-
-    if vision_latency == "measured":
-        latency = None
-    else:
-        try:
-            latency = float(vision_latency)
-        except ValueError:
-            latency = -1.0
-        if not 0.0 <= latency <= 1.0:
-            raise ConfigError("--vision-latency", "", f"expected seconds in [0, 1] or 'measured', got {vision_latency!r}")
-    names = [e.name for e in ENVIRONMENTS]
-    if environment_name is None:
-        environment_name = next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
-    if environment_name not in names:
-        raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {environment_name!r}")
-    params = EstimatorParams.load(estimator)
-    cams = load_camera_set()
-    runtime = GateNetRuntime(model or DEFAULT_MODEL, threads=2)
-    env = environment(environment_name)
-    return lambda drone, controller: OnboardEstimation(trk, cams, controller.active_camera, env, seed, params, runtime, latency)
 
 
 @main.command("fit-drag")
@@ -232,15 +197,35 @@ def log() -> None:
 @_fails_cleanly
 def log_info_cmd(path: Path, as_json: bool) -> None:
     """Topics, message counts and duration of a flight log."""
-    from racer.flight.log import log_info
+    from racer.flight.logread import log_info
 
     info = log_info(path)
     if as_json:
         click.echo(json.dumps(info.to_dict()))
         return
-    click.echo(f"{info.path}: {info.messages} messages over {info.duration_s:.2f} s")
+    cut = " (truncated: the flight was cut off; `racer log recover` writes a complete copy)" if info.truncated else ""
+    click.echo(f"{info.path}: {info.messages} messages over {info.duration_s:.2f} s{cut}")
     for topic, n in info.topics.items():
         click.echo(f"  {topic:24s} {n:7d}")
+    if info.attachments:
+        click.echo(f"  attachments: {', '.join(info.attachments)}")
+
+
+@log.command("recover")
+@click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None, help="The complete copy to write (default: PATH with -recovered before .mcap). Never overwritten.")
+@click.option("--json", "as_json", is_flag=True, help="Print what was recovered as one JSON object.")
+@_fails_cleanly
+def log_recover_cmd(path: Path, out: Path | None, as_json: bool) -> None:
+    """Write a complete, indexed copy of what a cut-off flight log still holds."""
+    from racer.flight.logread import recover
+
+    out = out or path.with_name(path.stem + "-recovered.mcap")
+    info = recover(path, out)
+    if as_json:
+        click.echo(json.dumps(info.to_dict()))
+        return
+    click.echo(f"{out}: {info.messages} messages over {info.duration_s:.2f} s recovered from {path}")
 
 
 @main.group()

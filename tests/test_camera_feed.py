@@ -27,6 +27,7 @@ def test_frames_arrive_at_60_hz_after_the_delay_and_show_the_first_gate(vehicle,
     assert (delays >= timing.fixed_delay_s).all() and (delays <= timing.fixed_delay_s + timing.variable_delay_s).all()
     assert all(f.t_arrival_s <= 0.5 + 1e-9 for f in got)
     # on the podium the drone faces the first gate: it is in the mask
-    assert got[-1].frame.image.shape == (720, 1200, 3)
-    assert 0 in got[-1].frame.gates_in_view()
-    assert got[-1].frame.mask.any()
+    assert got[-1].image.shape == (720, 1200, 3)
+    frame = feed.render_at(state)
+    assert 0 in frame.gates_in_view()
+    assert frame.mask.any()

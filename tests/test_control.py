@@ -130,7 +130,7 @@ def test_shipped_tunings_switch_additions():
 
 def test_yaw_yields_to_thrust_while_it_saturates():
     from racer.control.controller import RaceController
-    from racer.flight.messages import StateSample
+    from racer.messages import StateSample
 
     track = load_track("austin")
     # past the take-off, turned away from gate 1 and sinking below the altitude target: the

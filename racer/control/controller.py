@@ -25,7 +25,7 @@ from racer.control.loops import (
 from racer.control.planner import GateSequence, choose_camera_sign, plan
 from racer.control.speed import SpeedPolicy, predicted_pass_offset_m
 from racer.control.tuning import Tuning
-from racer.flight.messages import RateCommand, StateSample
+from racer.messages import RateCommand, StateSample
 from racer.geometry import rot_z, wrap_angle
 from racer.track import Track
 

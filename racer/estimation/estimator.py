@@ -19,10 +19,11 @@ from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.mhe import MovingHorizon
 from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
 from racer.estimation.params import EstimatorParams
-from racer.flight.messages import StateSample
+from racer.messages import StateSample
 from racer.vision.pnp import GateMeasurement
 
 HISTORY_MARGIN_S = 0.5
+MAX_IMU_GAP_S = 0.05  # ours: a longer gap between IMU samples is not integrated over (the failsafe coasts it)
 
 
 class StateEstimator:
@@ -91,6 +92,9 @@ class StateEstimator:
         if not (dt > 0) or not all(math.isfinite(v) for v in row):
             return
         self.t_s = t
+        if dt > MAX_IMU_GAP_S:
+            self._remember(t)
+            return
         self.attitude.step(dt, accel, gyro)
         self._r = self.attitude.matrix()
         self.odometry.step(dt, self._r, accel)
@@ -100,6 +104,27 @@ class StateEstimator:
         az = r[2][0] * accel[0] + r[2][1] * accel[1] + r[2][2] * accel[2] + G_MPS2
         self.altitude.predict(dt, -az)
         self._remember(t)
+
+    def coast(self, t_s: float, rates_body_radps: tuple[float, float, float]) -> None:
+        """Through an IMU outage, up to t_s: the attitude turns at the commanded body rates
+        (the rate controller tracks them closely) and the horizontal velocity follows the
+        drag model alone (the flat-body model: the accelerometer predicted from it); the
+        height keeps its range-finder updates. Ours: the paper has no IMU failsafe."""
+        if self.attitude is None or self.t_s is None or not t_s > self.t_s:
+            return
+        dt = t_s - self.t_s
+        r = self._r
+        o = self.odometry
+        vbx = r[0][0] * o.vx + r[1][0] * o.vy
+        vby = r[0][1] * o.vx + r[1][1] * o.vy
+        accel = (-o.drag_x_per_s * vbx, -o.drag_y_per_s * vby, -G_MPS2 / max(r[2][2], 0.5))
+        b = self.attitude.gyro_bias_radps
+        self.attitude.step(dt, (0.0, 0.0, 0.0), [rates_body_radps[k] + b[k] for k in range(3)])  # a zero accelerometer skips the tilt correction
+        self._r = self.attitude.matrix()
+        o.step(dt, self._r, accel)
+        self.altitude.predict(dt, 0.0)
+        self.t_s = t_s
+        self._remember(t_s)
 
     def _range(self, row: list[float]) -> None:
         self.counts["range"] += 1

@@ -1,137 +1,377 @@
-"""The flight log: an MCAP file with one channel per topic, each message JSON (with a JSON
-schema, so viewers such as Foxglove read it) and stamped with its sample time.
+"""The flight log: one MCAP file per flight, JSON messages with JSON schemas (Foxglove's
+well-known ones where one fits, racer's own describing every field otherwise), stamped with
+their sample time in ns on the flight clock (t = 0 at the start).
 
-JSON grows without breaking readers: later topics (camera frames, masks) add channels with
-their own schemas. Sample times are nanoseconds on the flight clock (t = 0 at the start).
+Crash-safe: the writer closes a chunk and flushes the file at least every `flush_s` (0.5 s
+of wall time), so after `kill -9` everything but about the last second reads back
+(racer/flight/logread.py reads a truncated file and recovers it). In real time the writer is a
+thread of its own behind a bounded queue (never an unbounded one; what does not fit is
+counted as dropped); in lockstep it writes inline, which is cheaper than handing over. Camera
+frames are JPEG-encoded in the vision-logging thread in both modes (cv2 releases the GIL).
+The run's track, tuning, calibration, vehicle, estimator parameters and model go in as
+attachments, the command and seed as metadata, so a flight can be re-flown from its log alone.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
+import cv2
 import numpy as np
-from mcap.reader import make_reader
-from mcap.writer import Writer
+import orjson
 
 from racer.errors import LogError
-from racer.flight.lockstep import FlightRecorder
-from racer.sim.drone import MOTORS, ON_GROUND, POS, QUAT, RATE, SPECIFIC_FORCE, T, VEL
-from racer.sim.referee import GatePassage
+from racer.flight import foxglove as fg
+from racer.flight.mcap_writer import McapWriter
+from racer.flight.onboard import OnboardRecorder
+from racer.messages import (
+    MOTORS,
+    ON_GROUND,
+    POS,
+    QUAT,
+    RATE,
+    SPECIFIC_FORCE,
+    VEL,
+    CameraFrame,
+    FailsafeEvent,
+    RateCommand,
+    SensorPacket,
+    StateSample,
+    TruthSamples,
+)
+from racer.vision.pipeline import PerceptionResult
 
 _NUM = {"type": "number"}
-_VEC3 = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
-_VEC4 = {"type": "array", "items": _NUM, "minItems": 4, "maxItems": 4}
+_NUMN = {"type": ["number", "null"]}
+_INT = {"type": "integer"}
+_BOOL = {"type": "boolean"}
+_STR = {"type": "string"}
+_OBJ = {"type": "object"}
 
-TOPICS: dict[str, tuple[str, dict]] = {
-    "/truth/state": ("racer.TruthState", {"t_s": _NUM, "position_ned_m": _VEC3, "velocity_ned_mps": _VEC3, "attitude_world_from_body": _VEC4, "rate_body_radps": _VEC3, "motor_thrust_n": _VEC4, "specific_force_body_mps2": _VEC3, "on_ground": {"type": "boolean"}}),
-    "/sensors/imu": ("racer.ImuSample", {"t_s": _NUM, "accel_body_mps2": _VEC3, "gyro_body_radps": _VEC3}),
-    "/sensors/range": ("racer.RangeSample", {"t_s": _NUM, "range_m": {"type": ["number", "null"]}, "valid": {"type": "boolean"}}),
-    "/control/state_used": ("racer.StateSample", {"t_s": _NUM, "position_ned_m": _VEC3, "velocity_ned_mps": _VEC3, "attitude_world_from_body": _VEC4, "rate_body_radps": _VEC3}),
-    "/control/command": ("racer.RateCommand", {"t_s": _NUM, "roll_rate_radps": _NUM, "pitch_rate_radps": _NUM, "yaw_rate_radps": _NUM, "throttle_frac": _NUM}),
-    "/control/internals": ("racer.ControlInternals", {"t_s": _NUM, "phase": {"type": "string"}, "gate_index": {"type": "integer"}}),
-    "/estimation/internals": ("racer.EstimatorInternals", {"t_s": {"type": ["number", "null"]}, "mhe_active": {"type": "boolean"}, "mhe_buffer": {"type": "integer"}, "correction": {"type": "object"}, "counts": {"type": "object"}}),
-    "/race/gate_passage": ("racer.GatePassage", {"t_s": _NUM, "gate_index": {"type": "integer"}, "gate_name": {"type": "string"}}),
-    "/race/summary": ("racer.FlightSummary", {"finished": {"type": "boolean"}, "end": {"type": "string"}}),
+
+def _vec(n: int, desc: str = "") -> dict:
+    return {"type": "array", "items": _NUMN, "minItems": n, "maxItems": n, "description": desc}
+
+
+_STATE = {"t_s": _NUM, "position_ned_m": _vec(3, "NED world, m"), "velocity_ned_mps": _vec(3, "NED world, m/s"),
+          "attitude_world_from_body": _vec(4, "quaternion w, x, y, z, FRD body to NED world"), "rate_body_radps": _vec(3, "FRD body, rad/s")}
+
+# topic: (schema name, properties or the Foxglove schema's name)
+RACER_TOPICS: dict[str, tuple[str, dict]] = {
+    "/truth/state": ("racer.TruthState", {**_STATE, "motor_thrust_n": _vec(4, "N"), "specific_force_body_mps2": _vec(3, "FRD body, m/s^2"), "on_ground": _BOOL}),
+    "/sensors/imu": ("racer.ImuSample", {"t_s": _NUM, "accel_body_mps2": _vec(3, "specific force, FRD body, m/s^2"), "gyro_body_radps": _vec(3, "FRD body, rad/s")}),
+    "/sensors/range": ("racer.RangeSample", {"t_s": _NUM, "range_m": _NUMN, "valid": _BOOL}),
+    "/control/state_used": ("racer.StateSample", _STATE),
+    "/control/command": ("racer.RateCommand", {"t_s": _NUM, "roll_rate_radps": _NUM, "pitch_rate_radps": _NUM, "yaw_rate_radps": _NUM, "throttle_frac": _NUM, "armed": _BOOL}),
+    "/control/internals": ("racer.ControlInternals", {"t_s": _NUM, "phase": _STR, "gate_index": _INT, "target_ned_m": _vec(3), "speed_mode": _STR, "speed_cmd_mps": _NUM,
+                                                     "lateral_cmd_mps": _NUM, "predicted_offset_m": _NUM, "tilt_cmd_rad": _vec(2, "flight-frame pitch, roll"),
+                                                     "attitude_cmd_rad": _vec(3, "roll, pitch, yaw"), "bank_reduction_rad": _NUM, "throttle_saturated": _BOOL}),
+    "/estimation/internals": ("racer.EstimatorInternals", {"t_s": _NUMN, "mhe_active": _BOOL, "mhe_buffer": _INT, "correction": {**_OBJ, "description": "per axis px, py, yaw: the MHE fit's offset, velocity, inliers, used"},
+                                                          "gyro_bias_radps": _vec(3), "altitude": _OBJ, "counts": _OBJ, "last_yaw_correction_rad": _NUM}),
+    "/vision/result": ("racer.PerceptionResult", {"t_s": _NUM, "camera": _STR, "frame_index": _INT, "reason": _STR, "timings_ms": {**_OBJ, "description": "per pipeline stage, ms"},
+                                                 "corners_px": {"type": "array", "description": "8 corners after the gate-prior, full-frame pixels: outer TL TR BR BL, inner TL TR BR BL"},
+                                                 "usable": {"type": "array", "items": _BOOL}, "pixels_read": _INT, "gatenet_finite": _BOOL}),
+    "/vision/fix": ("racer.GateMeasurement", {"t_frame_s": _NUM, "t_arrival_s": _NUM, "gate_index": _INT, "position_ned_m": _vec(3), "yaw_rad": _NUM, "relative_yaw_rad": _NUM,
+                                             "corners_used": _INT, "residual_px": _NUM, "plain_position_ned_m": {"type": ["array", "null"]}, "distance_m": _NUMN, "buffered": _BOOL}),
+    "/failsafe/event": ("racer.FailsafeEvent", {"t_s": _NUM, "kind": _STR, "action": _STR, "reason": _STR, "t_fault_s": _NUMN, "cleared": _BOOL}),
+    "/flight/threads": ("racer.ThreadTimings", {"thread": _STR, "t_wake_s": {"type": "array", "items": _NUM, "description": "flight-clock time of each wake-up"},
+                                               "processing_ms": {"type": "array", "items": _NUM, "description": "time spent on each input"}, "dropped": _INT}),
+    "/race/gate_passage": ("racer.GatePassage", {"t_s": _NUM, "gate_index": _INT, "gate_name": _STR, "offset_gate_m": _vec(2, "y right, z down in the gate frame"), "speed_mps": _NUM}),
+    "/race/summary": ("racer.FlightSummary", {"finished": _BOOL, "end": _STR}),
 }
+FOXGLOVE_TOPICS: dict[str, str] = {
+    "/tf": "FrameTransform",
+    "/truth/pose": "PoseInFrame",
+    "/estimate/pose": "PoseInFrame",
+    "/track/believed": "SceneUpdate",
+    "/track/true": "SceneUpdate",
+    "/camera/image": "CompressedImage",
+    "/camera/mask": "CompressedImage",
+    "/camera/annotations": "ImageAnnotations",
+    "/log": "Log",
+}
+POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
+JPEG_QUALITY = 80
 
 
-def _ns(t_s: float) -> int:
-    return max(0, int(round(t_s * 1e9)))
+
+def clean(x):  # noqa: ANN001, ANN201
+    """A record with NaN and inf as null (valid JSON), numpy values as Python ones."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return clean(x.tolist())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return clean(x.item())
+    return x
 
 
-class McapFlightLog(FlightRecorder):
-    """Writes every topic of a flight. Refuses to overwrite an existing file."""
+_ORJSON = orjson.OPT_SERIALIZE_NUMPY
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        if path.exists():
-            raise LogError(f"{path}: a file is already there; choose another --log path (racer never overwrites a log)")
+
+def dumps(record: dict) -> bytes:
+    """Compact JSON; NaN and inf become null (orjson's rule), numpy arrays lists. orjson
+    formats a float in a tenth of the time of json or %r: 200 Hz truth, 430 Hz IMU and the
+    50 Hz topics cost the lockstep loop ~2 ms a simulated second instead of ~10."""
+    return orjson.dumps(record, option=_ORJSON)
+
+
+class McapFlightLog(OnboardRecorder):
+    """Writes every topic of a flight. Refuses to overwrite an existing file.
+
+    `threaded`: the writer runs in its own thread behind a bounded queue (real time); else the
+    callers write inline (lockstep). Images always go through the vision-logging thread;
+    `block_images` makes their queue wait rather than drop (lockstep: the log keeps every
+    frame)."""
+
+    def __init__(self, path: Path, threaded: bool = False, block_images: bool = True, flush_s: float = 0.5,
+                 queue_size: int = 20000, image_queue_size: int = 8) -> None:
+        self.path = Path(path)
+        if self.path.exists() or self.path.is_symlink():
+            raise LogError(f"{self.path}: a file is already there; choose another --log path (racer never overwrites a log)")
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "xb")  # noqa: SIM115 - closed in close()
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "xb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
-            raise LogError(f"{path}: cannot create the log ({exc.strerror})") from None
-        self._writer = Writer(self._file)
-        self._writer.start(profile="", library="racer")
+            raise LogError(f"{self.path}: cannot create the log ({exc.strerror})") from None
+        self._writer = McapWriter(self._file, chunk_bytes=4 << 20)
+        self._lock = threading.Lock()
         self._channels: dict[str, int] = {}
-        for topic, (name, props) in TOPICS.items():
-            schema = {"type": "object", "properties": props}
-            sid = self._writer.register_schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+        for topic, (name, props) in RACER_TOPICS.items():
+            sch = {"type": "object", "title": name, "properties": props}
+            sid = self._writer.register_schema(name=name, encoding="jsonschema", data=json.dumps(sch).encode())
             self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        fox_ids: dict[str, int] = {}
+        for topic, name in FOXGLOVE_TOPICS.items():
+            if name not in fox_ids:
+                fox_ids[name] = self._writer.register_schema(name=f"foxglove.{name}", encoding="jsonschema", data=fg.schema(name))
+            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=fox_ids[name])
+        self.flush_s = flush_s
+        self._last_flush = time.monotonic()
+        self._n_since_check = 0
         self._last_t = 0.0
+        self._next_pose_t = 0.0
+        self.dropped = 0
+        self.images_dropped = 0
+        self.messages = 0
+        self._closed = False
+        self._queue: queue.Queue | None = None
+        self._writer_thread: threading.Thread | None = None
+        if threaded:
+            self._queue = queue.Queue(maxsize=queue_size)
+            self._writer_thread = threading.Thread(target=self._write_loop, name="log-writer", daemon=True)
+            self._writer_thread.start()
+        self.block_images = block_images
+        self._images: queue.Queue = queue.Queue(maxsize=image_queue_size)
+        self._image_thread = threading.Thread(target=self._image_loop, name="vision-log", daemon=True)
+        self._image_thread.start()
+        self.thread_timing: Callable[[str, float, float], None] | None = None  # set by the real-time runner
+        self.write("/tf", 0.0, fg.map_transform(0.0))
+
+    # ---- the writing core ---------------------------------------------------------------
+    def _add(self, topic: str, t_s: float, data: bytes) -> None:
+        ns = max(0, int(round(t_s * 1e9))) if math.isfinite(t_s) else 0
+        with self._lock:
+            if self._closed:
+                return
+            self._writer.add_message(self._channels[topic], ns, data)
+            self.messages += 1
+            if t_s > self._last_t:
+                self._last_t = t_s
+            self._n_since_check += 1
+            if self._n_since_check >= 64:
+                self._n_since_check = 0
+                if time.monotonic() - self._last_flush >= self.flush_s:
+                    self._flush_locked()
+
+    def _add_batch(self, topic: str, times_s: list[float], datas: list[bytes]) -> None:
+        """Many messages of one topic under one lock (times finite)."""
+        cid = self._channels[topic]
+        with self._lock:
+            if self._closed:
+                return
+            add = self._writer.add_message
+            for t, d in zip(times_s, datas):
+                add(cid, int(t * 1e9 + 0.5) if t > 0 else 0, d)
+            self.messages += len(datas)
+            if times_s and times_s[-1] > self._last_t:
+                self._last_t = times_s[-1]
+            self._n_since_check += len(datas)
+            if self._n_since_check >= 64:
+                self._n_since_check = 0
+                if time.monotonic() - self._last_flush >= self.flush_s:
+                    self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        self._writer.flush()  # closes the chunk in progress and flushes the file
+        self._last_flush = time.monotonic()
+
+    def _submit(self, fn: Callable[..., None], *args) -> None:  # noqa: ANN002
+        if self._queue is None:
+            fn(*args)
+            return
+        try:
+            self._queue.put_nowait((fn, args))
+        except queue.Full:
+            self.dropped += 1
+
+    def _write_loop(self) -> None:
+        q = self._queue
+        assert q is not None
+        while True:
+            try:
+                item = q.get(timeout=self.flush_s / 2)
+            except queue.Empty:
+                with self._lock:
+                    if not self._closed and time.monotonic() - self._last_flush >= self.flush_s:
+                        self._flush_locked()
+                continue
+            if item is None:
+                return
+            fn, args = item
+            w0 = time.perf_counter()
+            try:
+                fn(*args)
+            except Exception:  # noqa: BLE001 - a record that cannot be written is dropped, never the flight
+                self.dropped += 1
+            if self.thread_timing is not None:
+                self.thread_timing("log", w0, time.perf_counter() - w0)
 
     def write(self, topic: str, t_s: float, record: dict) -> None:
-        ns = _ns(t_s)
-        self._last_t = max(self._last_t, t_s)
-        self._writer.add_message(self._channels[topic], log_time=ns, publish_time=ns, data=json.dumps(record, separators=(",", ":")).encode())
+        self._submit(lambda: self._add(topic, t_s, dumps(record)))
 
-    def sensors(self, imu: np.ndarray, rng: np.ndarray, truth: np.ndarray) -> None:
-        for row in imu.tolist():
-            self.write("/sensors/imu", row[0], {"t_s": row[0], "accel_body_mps2": row[1:4], "gyro_body_radps": row[4:7]})
-        for row in rng.tolist():
-            valid = bool(row[2])
-            rm = row[1] if np.isfinite(row[1]) else None
-            self.write("/sensors/range", row[0], {"t_s": row[0], "range_m": rm, "valid": valid})
-        for row in truth:
-            self.write(
-                "/truth/state",
-                float(row[T]),
-                {
-                    "t_s": float(row[T]),
-                    "position_ned_m": row[POS].tolist(),
-                    "velocity_ned_mps": row[VEL].tolist(),
-                    "attitude_world_from_body": row[QUAT].tolist(),
-                    "rate_body_radps": row[RATE].tolist(),
-                    "motor_thrust_n": row[MOTORS].tolist(),
-                    "specific_force_body_mps2": row[SPECIFIC_FORCE].tolist(),
-                    "on_ground": bool(row[ON_GROUND]),
-                },
-            )
+    record = write
 
-    def control(self, state, command, internals) -> None:  # noqa: ANN001
-        self.write("/control/state_used", state.t_s, state.to_record())
-        self.write("/control/command", command.t_s, command.to_record())
+    # ---- topics -------------------------------------------------------------------------
+    def sensors(self, packet: SensorPacket) -> None:
+        self._submit(self._write_sensors, packet.imu.rows, packet.range.rows)
+
+    def _write_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
+        rows = imu.tolist()
+        self._add_batch("/sensors/imu", [r[0] for r in rows], [dumps({"t_s": r[0], "accel_body_mps2": r[1:4], "gyro_body_radps": r[4:7]}) for r in rows])
+        rows = rng.tolist()
+        self._add_batch("/sensors/range", [r[0] for r in rows], [dumps({"t_s": r[0], "range_m": r[1], "valid": bool(r[2])}) for r in rows])
+
+    def truth(self, samples: TruthSamples) -> None:
+        self._submit(self._write_truth, samples.rows)
+
+    def _write_truth(self, rows: np.ndarray) -> None:
+        lst = rows.tolist()
+        self._add_batch("/truth/state", [r[0] for r in lst],
+                        [dumps({"t_s": r[0], "position_ned_m": r[1:4], "velocity_ned_mps": r[4:7], "attitude_world_from_body": r[7:11], "rate_body_radps": r[11:14],
+                                "motor_thrust_n": r[14:18], "specific_force_body_mps2": r[18:21], "on_ground": bool(r[21])}) for r in lst])
+        if lst and all(math.isfinite(x) for x in lst[-1][:11]):
+            last = rows[-1]
+            t = float(last[0])
+            if t >= self._next_pose_t:
+                self._next_pose_t = t + POSE_EVERY_S - 1e-9
+                self._add("/truth/pose", t, dumps(fg.pose_in_frame(t, last[POS], last[QUAT])))
+                self._add("/tf", t, dumps(fg.frame_transform(t, "world_ned", "truth_body", last[POS], last[QUAT])))
+
+    def control(self, state: StateSample, command: RateCommand, internals) -> None:  # noqa: ANN001
+        self._submit(self._write_control, state, command, internals)
+
+    def _write_control(self, state: StateSample, command: RateCommand, internals) -> None:  # noqa: ANN001
+        t = state.t_s
+        self._add("/control/state_used", t, dumps(state.to_record()))
+        self._add("/control/command", command.t_s, dumps(command.to_record()))
         if internals is not None:
-            self.write("/control/internals", internals.t_s, internals.to_record())
+            self._add("/control/internals", internals.t_s, dumps(internals.to_record()))
+        if state.is_finite():
+            self._add("/estimate/pose", t, dumps(fg.pose_in_frame(t, state.position_ned_m, state.attitude_world_from_body)))
+            self._add("/tf", t, dumps(fg.frame_transform(t, "world_ned", "estimate_body", state.position_ned_m, state.attitude_world_from_body)))
 
-    def passage(self, passage: GatePassage) -> None:
-        rec = {"t_s": passage.t_s, "gate_index": passage.gate_index, "gate_name": passage.gate_name, "offset_gate_m": list(passage.offset_gate_m), "speed_mps": passage.speed_mps}
-        self.write("/race/gate_passage", passage.t_s, rec)
+    def estimate(self, t_s: float, internals: Callable[[], dict]) -> None:
+        rec = internals()
+        self._submit(lambda: self._add("/estimation/internals", t_s, dumps(rec)))
 
-    def estimate(self, t_s: float, internals) -> None:  # noqa: ANN001 - Callable[[], dict]
-        self.write("/estimation/internals", t_s, internals())
+    def fix(self, t_s: float, result: PerceptionResult, buffered: bool) -> None:
+        m = result.measurement
+        if m is not None:
+            self.write("/vision/fix", m.t_frame_s, m.to_record() | {"t_arrival_s": t_s, "buffered": bool(buffered)})
+
+    def failsafe(self, event: FailsafeEvent) -> None:
+        self.write("/failsafe/event", event.t_s, event.to_record())
+        level = fg.LOG_INFO if event.cleared else fg.LOG_WARNING if event.action.value in ("continue", "level-and-slow") else fg.LOG_ERROR
+        text = f"failsafe {event.kind.value}: {event.reason}" + ("" if event.cleared else f" -> {event.action.value}")
+        self.write("/log", event.t_s, fg.log_line(event.t_s, level, text))
+
+    def vision(self, frame: CameraFrame, result: PerceptionResult, prior_px: np.ndarray | None) -> None:
+        rec = {"t_s": frame.t_exposure_s, "camera": frame.camera, "frame_index": frame.index, "reason": result.reason, "timings_ms": result.timings_ms,
+               "corners_px": result.corners_px, "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite}
+        self.write("/vision/result", frame.t_exposure_s, rec)
+        item = (frame, result)
+        if self.block_images:
+            self._images.put(item)
+            return
+        try:
+            self._images.put_nowait(item)
+        except queue.Full:
+            self.images_dropped += 1
+
+    def _image_loop(self) -> None:
+        while True:
+            item = self._images.get()
+            if item is None:
+                return
+            frame, result = item
+            w0 = time.perf_counter()
+            try:
+                t = frame.t_exposure_s
+                ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+                if ok:
+                    self._add("/camera/image", t, dumps(fg.compressed_image(t, frame.camera, jpg.tobytes(), "jpeg")))
+                if result.mask is not None and result.mask.size:
+                    ok, png = cv2.imencode(".png", result.mask)
+                    if ok:
+                        self._add("/camera/mask", t, dumps(fg.compressed_image(t, frame.camera + "_mask", png.tobytes(), "png")))
+                self._add("/camera/annotations", t, dumps(fg.corner_annotations(t, result.corners_px, result.usable, result.measurement is not None)))
+            except Exception:  # noqa: BLE001 - an image that cannot be logged is dropped, never the flight
+                self.images_dropped += 1
+            if self.thread_timing is not None:
+                self.thread_timing("vision_log", w0, time.perf_counter() - w0)
+
+    def threads(self, name: str, t_wake_s: list[float], processing_ms: list[float], dropped: int) -> None:
+        self.write("/flight/threads", t_wake_s[-1] if t_wake_s else self._last_t, {"thread": name, "t_wake_s": t_wake_s, "processing_ms": processing_ms, "dropped": dropped})
+
+    # ---- the run ------------------------------------------------------------------------
+    def scene(self, believed_gates, true_gates) -> None:  # noqa: ANN001
+        self.write("/track/believed", 0.0, fg.gates_scene(0.0, believed_gates, "believed", (0.1, 0.4, 1.0, 0.8)))
+        if true_gates is not None:
+            self.write("/track/true", 0.0, fg.gates_scene(0.0, true_gates, "true", (1.0, 0.5, 0.0, 0.5)))
+
+    def attach(self, name: str, media_type: str, data: bytes) -> None:
+        with self._lock:
+            self._writer.add_attachment(name, media_type, data, log_time=0, create_time=time.time_ns())
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        with self._lock:
+            self._writer.add_metadata(name, {k: str(v) for k, v in values.items()})
 
     def close(self, summary: dict | None = None) -> None:
+        """Drains the threads, writes the summary and the index; the file is complete."""
+        if self._closed:
+            return
+        self._images.put(None)
+        self._image_thread.join(timeout=10)
+        if self._queue is not None:
+            self._queue.put(None)
+            if self._writer_thread is not None:
+                self._writer_thread.join(timeout=10)
+            self._queue = None
         if summary is not None:
-            self.write("/race/summary", self._last_t, summary)
-        self._writer.finish()
-        self._file.close()
-
-
-@dataclass(frozen=True)
-class LogInfo:
-    path: str
-    topics: dict[str, int]
-    duration_s: float
-    messages: int
-
-    def to_dict(self) -> dict:
-        return {"path": self.path, "topics": self.topics, "messages": self.messages, "duration_s": self.duration_s}
-
-
-def log_info(path: Path) -> LogInfo:
-    try:
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such log") from None
-    except Exception as exc:  # noqa: BLE001 - mcap raises many kinds on a damaged file
-        raise LogError(f"{path}: not a readable MCAP log ({exc.__class__.__name__})") from None
-    if summary is None or summary.statistics is None:
-        raise LogError(f"{path}: MCAP log without a summary (was the flight interrupted?)")
-    stats = summary.statistics
-    topics = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
-    duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats.message_count else 0.0
-    return LogInfo(str(path), dict(sorted(topics.items())), duration, stats.message_count)
+            self._add("/race/summary", self._last_t, dumps(summary | {"log_dropped": self.dropped, "log_images_dropped": self.images_dropped}))
+        with self._lock:
+            self._closed = True
+            self._writer.finish()
+            self._file.close()

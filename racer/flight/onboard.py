@@ -1,140 +1,293 @@
-"""The drone's own state estimation in the lockstep loop: the simulated camera's frames go
-through the perception pipeline into the estimator together with the IMU and the range finder,
-and the controller flies on the estimate.
+"""The onboard program: the drone's own software, as the units of work its threads do.
 
-The vision thread is modelled, not run: when it is free it takes the newest frame that has
-arrived (older ones are skipped, as a thread reading the latest frame does), and its result
-reaches the estimator `latency_s` later: a configured constant by default, so that the same
-seed gives the same flight, or the measured compute time of the pipeline (`latency_s=None`).
+`OnboardProgram` holds the algorithm objects (estimator, perception pipeline, race controller,
+failsafe monitor and controller) built from the **believed** track, calibration, tuning and
+estimator parameters, and offers one method per thread:
+
+- `on_sensors(packet)`: the estimator thread, for every IMU / range packet;
+- `process_frame(frame)`: the vision thread, for a camera frame (GateNet, snake-gate,
+  gate-prior, PnP), returning its result;
+- `deliver(result, t_s)`: the estimator thread again, when a vision result reaches it;
+- `control_step(t_s, link_status)`: the control thread at 50 Hz, returning the command.
+
+The lockstep scheduler (racer/flight/lockstep.py) and the real-time threads
+(racer/flight/realtime.py) call exactly these; only the runner differs. One lock guards the
+state the threads share (the estimator, the monitor, the counters); the long native calls in
+`process_frame` (onnxruntime, snake-gate, PnP) run outside it.
 """
 
 from __future__ import annotations
 
-import time
+import math
+import threading
+import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from racer.camera import CameraSet
+from racer.camera import FisheyeCamera
+from racer.control.controller import RaceController
+from racer.control.safe import SafeController
+from racer.control.tuning import Tuning
 from racer.estimation.estimator import StateEstimator
 from racer.estimation.params import EstimatorParams
-from racer.flight.messages import StateSample
-from racer.sim.camera_feed import SimulatedCamera, TimedFrame
-from racer.sim.drone import SensorBatch, state_from_row
-from racer.sim.scenery import Environment
+from racer.flight.failsafe import FailsafeMonitor, FailsafeParams, track_bounds
+from racer.messages import CameraFrame, FailsafeAction, FailsafeEvent, LinkStatus, RateCommand, SensorPacket, StateSample
 from racer.track import Track
 from racer.vision.pipeline import PerceptionPipeline, PerceptionResult
-from racer.vision.runtime import GateNetRuntime
 
-DEFAULT_VISION_LATENCY_S = 0.020  # ours: the lite pipeline's ~5 ms on 2 CPU cores, rounded up towards the paper's 17 ms on the Xavier
+PREFLIGHT_S = 1.0  # ours: seconds on the podium before take-off when the drone estimates its own state (the gyroscope is calibrated then)
 
 
 @dataclass
 class VisionStats:
     frames_taken: int = 0
     frames_skipped: int = 0
+    frames_rejected: int = 0  # frozen or non-finite: not used
     measurements: int = 0
     fixes_buffered: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
     compute_ms: list[float] = field(default_factory=list)
     stage_ms: dict[str, list[float]] = field(default_factory=dict)  # per pipeline stage, the frames that ran it
 
+    def count(self, reason: str) -> None:
+        key = reason.split(":")[0]
+        self.reasons[key] = self.reasons.get(key, 0) + 1
+
     def to_dict(self) -> dict:
         c = np.asarray(self.compute_ms) if self.compute_ms else np.zeros(1)
-        return {"frames_taken": self.frames_taken, "frames_skipped": self.frames_skipped, "measurements": self.measurements,
-                "fixes_buffered": self.fixes_buffered, "reasons": dict(sorted(self.reasons.items(), key=lambda kv: -kv[1])),
+        return {"frames_taken": self.frames_taken, "frames_skipped": self.frames_skipped, "frames_rejected": self.frames_rejected,
+                "measurements": self.measurements, "fixes_buffered": self.fixes_buffered,
+                "reasons": dict(sorted(self.reasons.items(), key=lambda kv: -kv[1])),
                 "compute_median_ms": float(np.median(c)), "compute_p99_ms": float(np.percentile(c, 99)),
                 "stage_median_ms": {k: float(np.median(v)) for k, v in self.stage_ms.items()}}
 
 
-class OnboardEstimation:
-    def __init__(self, track: Track, cameras: CameraSet, side: str, environment: Environment, seed: int, params: EstimatorParams,
-                 runtime: GateNetRuntime, latency_s: float | None = DEFAULT_VISION_LATENCY_S) -> None:
+def frame_digest(image: np.ndarray) -> bytes:
+    """A cheap fingerprint of a frame (CRC-32 and Adler-32 of every 8th pixel of every 8th
+    row, ~0.05 ms): two frames of a live sensor never share it, a frozen camera's repeats do."""
+    sample = np.ascontiguousarray(image[::8, ::8]).data
+    return zlib.crc32(sample).to_bytes(4, "little") + zlib.adler32(sample).to_bytes(4, "little")
+
+
+class OnboardRecorder:
+    """What the onboard program hands to the log; the default keeps nothing."""
+
+    def sensors(self, packet: SensorPacket) -> None: ...
+    def control(self, state: StateSample, command: RateCommand, internals) -> None: ...  # noqa: ANN001
+    def estimate(self, t_s: float, internals: Callable[[], dict]) -> None:
+        """`internals()` builds the estimator's record; a recorder that keeps none never calls it."""
+    def vision(self, frame: CameraFrame, result: PerceptionResult, prior_px: np.ndarray | None) -> None: ...
+    def fix(self, t_s: float, result: PerceptionResult, buffered: bool) -> None: ...
+    def failsafe(self, event: FailsafeEvent) -> None: ...
+
+
+class OnboardProgram:
+    def __init__(self, track: Track, tuning: Tuning, params: EstimatorParams, camera: FisheyeCamera | None, pipeline: PerceptionPipeline | None,
+                 seed: int, failsafe: FailsafeParams | None = None, preflight_s: float | None = None,
+                 truth_state: Callable[[], StateSample] | None = None, recorder: OnboardRecorder | None = None) -> None:
+        """`pipeline` None: no camera (flying on `truth_state`, the simulator's ground truth,
+        which only tests and the controller studies use)."""
         self.track = track
+        self.tuning = tuning
+        self.camera = camera
+        self.pipeline = pipeline
+        self.truth_state = truth_state
+        self.recorder = recorder or OnboardRecorder()
+        self.controller = RaceController(track, tuning)
+        self.dt_s = self.controller.dt_s
         self.estimator = StateEstimator(params, track.podium_ned_m, track.podium_yaw_rad, seed=seed)
-        self.camera = SimulatedCamera(cameras, side, track, environment, seed)
-        self.pipeline = PerceptionPipeline(runtime, self.camera.camera)
-        self.latency_s = latency_s
+        lo, hi = track_bounds(np.array([track.podium_ned_m] + [g.center_ned_m for g in track.gates]), (failsafe or FailsafeParams()).bounds_margin_m)
+        self.monitor = FailsafeMonitor(failsafe or FailsafeParams(), lo, hi, watch_camera=pipeline is not None, watch_imu=truth_state is None)
+        self.safe = SafeController(tuning, self.controller.thrust.hover_throttle_frac)
+        if preflight_s is None:
+            preflight_s = 0.0 if truth_state is not None else PREFLIGHT_S
+        self.takeoff_tick = int(round(preflight_s / self.dt_s))
+        self.takeoff_t_s = self.takeoff_tick * self.dt_s
+        self.lock = threading.RLock()
         self.stats = VisionStats()
-        self._busy_until = -1.0
-        self._in_flight: tuple[float, PerceptionResult] | None = None
-        self._truth_t = np.zeros(0)
-        self._truth = np.zeros((0, 22))
-        self._at_rest: list[np.ndarray] | None = None
         self.calibration: dict = {"calibrated": False}
+        self._at_rest: list[np.ndarray] | None = [] if self.takeoff_tick > 0 and truth_state is None else None
+        self._took_off = False
+        self._gate = (0, 0.0)  # (next gate index, time it became next): the vision resets its prior on a change
+        self._prior_gate = 0
+        self._last_command = RateCommand(0.0, 0.0, 0.0, 0.0, 0.0, armed=False)
+        self._mode = FailsafeAction.CONTINUE
 
-    def begin_rest(self) -> None:
-        """The drone stands still on its podium from now until `take_off`."""
-        self._at_rest = []
+    @property
+    def camera_name(self) -> str:
+        """The camera the controller aligns with the gates: the one to open."""
+        return f"{self.controller.active_camera}_centre"
 
-    def take_off(self) -> None:
-        if self._at_rest:
-            self.calibration = self.estimator.calibrate_at_rest(np.vstack(self._at_rest))
-        self._at_rest = None
+    @property
+    def gate_index(self) -> int:
+        return self._gate[0]
 
-    def _state_at(self, t_s: float) -> StateSample:
-        k = int(np.clip(np.searchsorted(self._truth_t, t_s), 0, len(self._truth_t) - 1))
-        return state_from_row(self._truth[k])
+    @property
+    def racing(self) -> bool:
+        return self._gate[0] < len(self.track.gates)
 
-    def feed(self, batch: SensorBatch, t_s: float, gate_index: int) -> None:
-        """Everything that happened up to t_s: sensors, frames exposed, vision results due."""
-        if self._at_rest is not None:
-            self._at_rest.append(batch.imu)
-        self.estimator.on_sensors(batch.imu, batch.range)
-        if len(batch.truth):
-            # the renderer needs the true pose at each exposure (simulator side only)
-            self._truth = np.vstack([self._truth[-200:], batch.truth])
-            self._truth_t = self._truth[:, 0]
-            self.camera.expose(t_s, self._state_at)
-        self._deliver(t_s)
-        arrived = self.camera.due(t_s)
-        if arrived and self._busy_until <= t_s and gate_index < len(self.track.gates):
-            self.stats.frames_skipped += len(arrived) - 1
-            self._start(arrived[-1], max(t_s, arrived[-1].t_arrival_s), gate_index)
-            self._deliver(t_s)
-        else:
-            self.stats.frames_skipped += len(arrived)
+    # ---- estimator thread -----------------------------------------------------------------
+    def on_sensors(self, packet: SensorPacket) -> None:
+        if self.truth_state is not None:  # flying on ground truth: the samples are only logged
+            self.recorder.sensors(packet)
+            return
+        rows = packet.imu.rows
+        with self.lock:
+            ok = self.monitor.observe_imu(rows) if len(rows) else np.zeros(0, bool)
+            imu = rows if ok.all() else rows[ok]
+            if self._at_rest is not None and len(imu):
+                self._at_rest.append(imu)
+            self.estimator.on_sensors(imu, packet.range.rows)
+        self.recorder.sensors(packet)
 
-    def _start(self, frame: TimedFrame, t_start_s: float, gate_index: int) -> None:
-        est = self.estimator.estimate_at(frame.t_exposure_s)
-        if est is None:
-            s = self.estimator.state()
-            est = (s.position_ned_m, s.euler_rad)
+    def deliver(self, result: PerceptionResult, t_s: float) -> None:
+        """A vision result reaches the estimator at t_s (a fix of a gate already passed is of
+        no use now)."""
+        m = result.measurement
+        if m is None:
+            return
+        with self.lock:
+            if m.gate_index != self._gate[0]:
+                return
+            self.stats.measurements += 1
+            buffered = self.estimator.on_gate_measurement(m, t_s)
+            self.stats.fixes_buffered += buffered
+        self.recorder.fix(t_s, result, buffered)
+
+    # ---- vision thread --------------------------------------------------------------------
+    def process_frame(self, frame: CameraFrame) -> PerceptionResult | None:
+        """One frame through the pipeline; None when it is not used (no pipeline, the race
+        is over, or the frame is frozen)."""
+        if self.pipeline is None or not self.racing:
+            return None
+        image = frame.image
+        digest = frame_digest(image)
+        with self.lock:
+            gate_index, t_gate = self._gate
+            if not self.monitor.observe_frame(frame.t_exposure_s, digest):
+                self.stats.frames_rejected += 1
+                self.stats.count("frozen frame")
+                return None
+            est = self.estimator.estimate_at(frame.t_exposure_s)
+            if est is None:
+                s = self.estimator.state()
+                est = (s.position_ned_m, s.euler_rad)
+        if gate_index != self._prior_gate:
+            self.pipeline.prior.reset(t_gate)
+            self._prior_gate = gate_index
         position, attitude = est
         gate = self.track.gates[gate_index]
-        image = frame.frame.image
-        w0 = time.perf_counter()
+        runtime = self.pipeline.runtime
+        if hasattr(runtime, "t_s"):
+            runtime.t_s = frame.t_exposure_s  # a FaultyRuntime's clock
         try:
             result = self.pipeline.process(image, frame.t_exposure_s, gate, attitude, position)
         except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
-            key = f"pipeline error ({exc.__class__.__name__})"
-            self.stats.reasons[key] = self.stats.reasons.get(key, 0) + 1
+            with self.lock:
+                self.stats.frames_taken += 1
+                self.stats.count(f"pipeline error ({exc.__class__.__name__})")
+            return None
+        with self.lock:
+            self.monitor.observe_gatenet(frame.t_exposure_s, result.gatenet_finite)
             self.stats.frames_taken += 1
-            self._busy_until = t_start_s + (self.latency_s or 0.0)
-            return
-        compute_s = time.perf_counter() - w0
-        self.stats.frames_taken += 1
-        self.stats.compute_ms.append(compute_s * 1e3)
-        for stage, ms in result.timings_ms.items():
-            self.stats.stage_ms.setdefault(stage, []).append(ms)
-        key = result.reason.split(":")[0]
-        self.stats.reasons[key] = self.stats.reasons.get(key, 0) + 1
-        latency = compute_s if self.latency_s is None else self.latency_s
-        self._busy_until = t_start_s + latency
-        self._in_flight = (self._busy_until, result)
+            if not result.gatenet_finite:
+                self.stats.frames_rejected += 1
+            self.stats.compute_ms.append(result.timings_ms["total"])
+            for stage, ms in result.timings_ms.items():
+                self.stats.stage_ms.setdefault(stage, []).append(ms)
+            self.stats.count(result.reason)
+        self.recorder.vision(frame, result, None)
+        return result
 
-    def _deliver(self, t_s: float) -> None:
-        if self._in_flight is not None and self._in_flight[0] <= t_s:
-            t_done, result = self._in_flight
-            self._in_flight = None
-            if result.measurement is not None:
-                self.stats.measurements += 1
-                self.stats.fixes_buffered += self.estimator.on_gate_measurement(result.measurement, t_done)
+    # ---- control thread -------------------------------------------------------------------
+    def control_step(self, t_s: float, link: LinkStatus | None = None) -> RateCommand:
+        with self.lock:
+            if not self._took_off:
+                if t_s < self.takeoff_t_s - 1e-9:
+                    self._last_command = RateCommand(t_s, 0.0, 0.0, 0.0, 0.0, armed=False)
+                    self.recorder.control(self.state(), self._last_command, None)
+                    return self._last_command
+                self._take_off()
+            state = self.state()
+            mon = self.monitor
+            if self.truth_state is None:
+                mon.observe_state(state)
+            if link is not None:
+                mon.observe_link(link)
+            events = mon.update(t_s)
+            action = mon.action
+            for ev in events:
+                self.recorder.failsafe(ev)
+            if action is FailsafeAction.CONTINUE and not self.safe.landed:
+                if self._mode is not FailsafeAction.CONTINUE:
+                    self.safe.reset()
+                gate_before = self.controller.gates.index
+                command = self.controller.step(state)
+                if self.controller.gates.index != gate_before:
+                    self._gate_passed(state.t_s)
+                internals = self.controller.internals
+            else:
+                if mon.imu_faulted and self.truth_state is None:
+                    last = self._last_command
+                    self.estimator.coast(t_s, (last.roll_rate_radps, last.pitch_rate_radps, last.yaw_rate_radps))
+                    state = self.state()
+                command = self.safe.step(state if state.t_s == t_s else _restamped(state, t_s), action, attitude_known=not mon.imu_faulted or self.truth_state is not None)
+                internals = None
+            self._mode = action
+            self._last_command = command
+            self.recorder.control(state, command, internals)
+            if self.truth_state is None:
+                self.recorder.estimate(t_s, self.estimator.internals)
+            return command
 
-    def gate_passed(self, t_s: float) -> None:
-        self.estimator.on_gate_passed(t_s)
-        self.pipeline.prior.reset(t_s)
-        self._in_flight = None  # a fix of the gate just passed is of no use now
+    def _take_off(self) -> None:
+        if self._at_rest:
+            self.calibration = self.estimator.calibrate_at_rest(np.vstack(self._at_rest))
+        self._at_rest = None
+        self._took_off = True
+
+    def _gate_passed(self, t_s: float) -> None:
+        if self.truth_state is None:
+            self.estimator.on_gate_passed(t_s)
+        self._gate = (self.controller.gates.index, t_s)
 
     def state(self) -> StateSample:
-        return self.estimator.state()
+        """The state the controller flies on."""
+        if self.truth_state is not None:
+            return self.truth_state()
+        with self.lock:
+            return self.estimator.state()
+
+    @property
+    def failsafes(self) -> list[FailsafeEvent]:
+        return list(self.monitor.history)
+
+    def failsafe_summary(self) -> list[dict]:
+        """One line per fault detected: kind, when the evidence starts, when it was detected,
+        the strongest action taken, and when it cleared (None if never)."""
+        out: list[dict] = []
+        open_: dict[str, dict] = {}
+        for ev in self.monitor.history:
+            k = ev.kind.value
+            if ev.cleared:
+                if k in open_:
+                    open_.pop(k)["t_cleared_s"] = ev.t_s
+                continue
+            if k in open_:
+                if ev.action.severity > FailsafeAction(open_[k]["action"]).severity:
+                    open_[k]["action"] = ev.action.value
+                continue
+            rec = {"kind": k, "t_fault_s": ev.t_fault_s, "t_detected_s": ev.t_s, "action": ev.action.value, "reason": ev.reason, "t_cleared_s": None}
+            open_[k] = rec
+            out.append(rec)
+        return out
+
+
+def _restamped(state: StateSample, t_s: float) -> StateSample:
+    return StateSample(t_s, state.position_ned_m, state.velocity_ned_mps, state.attitude_world_from_body, state.rate_body_radps)
+
+
+def nan_safe(x: float) -> float | None:
+    return x if math.isfinite(x) else None

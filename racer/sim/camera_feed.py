@@ -1,56 +1,50 @@
 """The simulated camera of the flying drone: frames of the active camera, rendered from the
 true pose at each exposure, delivered after the calibration's delay (or dropped).
 
-The vision thread receives `TimedFrame`s through `due(t_s)`: every frame whose arrival time has
-come, in order. In lockstep mode the flight loop calls it after advancing the simulator.
+`due(t_s)` gives every `CameraFrame` whose arrival time has come, in order; the simulated world
+(racer/sim/world.py) serves them through its camera port. The image is rendered when first
+read, so frames a busy vision thread skips cost nothing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from concurrent.futures import Executor, Future
 
 import numpy as np
 
 from racer.camera import CameraSet, FrameClock
-from racer.flight.messages import StateSample
+from racer.messages import CameraFrame, StateSample
 from racer.geometry import matrix_from_quat
 from racer.sim.render import CameraPose, Effects, Frame, Renderer
 from racer.sim.scenery import Environment, build_scene
 from racer.track import Track
 
 
-@dataclass
-class TimedFrame:
-    """A frame of the simulated camera. The image is rendered when `frame` is first read, so
-    frames a busy vision thread skips cost nothing."""
-
-    index: int
-    t_exposure_s: float  # middle of the exposure, on the simulated clock
-    t_arrival_s: float  # when the vision thread gets it
-    camera: str
-    _render: Callable[[], Frame] = field(repr=False)
-    _frame: Frame | None = field(default=None, repr=False)
-
-    @property
-    def frame(self) -> Frame:
-        if self._frame is None:
-            self._frame = self._render()
-        return self._frame
-
-
 class SimulatedCamera:
-    """Renders the `side` ('left' or 'right') centre camera of `cameras` in `environment`."""
+    """Renders the `side` ('left' or 'right') centre camera of `cameras` in `environment`.
 
-    def __init__(self, cameras: CameraSet, side: str, track: Track, environment: Environment, seed: int, exposure: float = 1.0) -> None:
+    A frame renders when its image is first read, or earlier on `render_pool` (one worker):
+    every frame as soon as it is exposed (`render_all`, real time), or the one frame the
+    vision will take next (`prefetch`, lockstep: it renders while GateNet runs on the frame
+    before, and the renders happen in the same order as without it, so a seed gives the same
+    pixels)."""
+
+    def __init__(self, cameras: CameraSet, side: str, track: Track, environment: Environment, seed: int, exposure: float = 1.0,
+                 render_pool: Executor | None = None, render_all: bool = False) -> None:
         self.camera = cameras.active(side)
         self.timing = cameras.timing
         self.renderer = Renderer(self.camera, build_scene(track, environment, seed=seed), seed=seed + 1)
         self.clock = FrameClock(cameras.timing, seed=seed + 2)
         self.effects = Effects(exposure=exposure, exposure_s=cameras.timing.exposure_s)
         self._next = self.clock.next_frame()
-        self._pending: list[TimedFrame] = []
+        self._pending: list[CameraFrame] = []
         self.dropped = 0
+        self.render_pool = render_pool
+        self.render_all = render_all and render_pool is not None
+        self.render_dropped = 0
+        self.renders: dict[int, Future] = {}  # frame index -> its render on the pool
+        self._states: dict[int, StateSample] = {}  # frame index -> true state at its exposure, until rendered
 
     def render_at(self, state: StateSample) -> Frame:
         rot_b = matrix_from_quat(state.attitude_world_from_body)
@@ -66,11 +60,50 @@ class SimulatedCamera:
             if t_arr is None:
                 self.dropped += 1
             else:
-                state = state_at(t_exp)
-                self._pending.append(TimedFrame(index, t_exp, t_arr, self.camera.name, lambda s=state: self.render_at(s)))
+                self._states[index] = state_at(t_exp)
+                if self.render_all:
+                    # a render worker behind the camera drops the older frames it has not begun
+                    # (counted as dropped), as a camera whose pipeline is full does
+                    for k, fut in list(self.renders.items()):
+                        if k < index and fut.cancel():
+                            self.renders.pop(k)
+                            self.render_dropped += 1
+                    self.submit(index)
+                self._pending.append(CameraFrame(index, self.camera.name, t_exp, t_arr, self.timing.exposure_s, _render=lambda i=index: self._image(i)))
             self._next = self.clock.next_frame()
 
-    def due(self, t_s: float) -> list[TimedFrame]:
+    def submit(self, index: int) -> None:
+        """Start rendering frame `index` on the pool (once)."""
+        if self.render_pool is not None and index not in self.renders and index in self._states:
+            self.renders[index] = self.render_pool.submit(self.render_at, self._states.pop(index))
+
+    def rendered(self, index: int) -> bool | None:
+        """True when frame `index` is rendered, False while it is being rendered, None when it
+        never will be (dropped by the render worker)."""
+        fut = self.renders.get(index)
+        if fut is None:
+            return None if self.render_all and index not in self._states else True
+        return fut.done() or False
+
+    def _image(self, index: int) -> np.ndarray:
+        # Through the pool when there is one, so that every render runs on its one worker in
+        # the order asked for (the renderer is not thread-safe, and its noise is sequential).
+        self.submit(index)
+        fut = self.renders.pop(index, None)
+        if fut is not None:
+            return fut.result().image
+        return self.render_at(self._states.pop(index)).image
+
+    def forget(self, index: int, cancel: bool) -> None:
+        """Frame `index` will never be read: drop its state, and with `cancel` its render if
+        not begun (real time; lockstep lets a begun-or-not render run, so that the renderer's
+        noise does not depend on timing)."""
+        self._states.pop(index, None)
+        fut = self.renders.pop(index, None)
+        if fut is not None and cancel:
+            fut.cancel()
+
+    def due(self, t_s: float) -> list[CameraFrame]:
         """Frames that have arrived by t_s, oldest first."""
         ready = [f for f in self._pending if f.t_arrival_s <= t_s]
         self._pending = [f for f in self._pending if f.t_arrival_s > t_s]

@@ -14,13 +14,12 @@ from typing import Protocol
 import numpy as np
 
 from racer._native import QuadSimulator
-from racer.flight.messages import RateCommand, StateSample
 from racer.atmosphere import isa_air_density_kgpm3
+from racer.messages import MOTORS, ON_GROUND, POS, QUAT, RATE, SPECIFIC_FORCE, T, VEL, RateCommand, StateSample, state_from_truth_row
 from racer.sim.vehicle import Vehicle, native_params
 from racer.track import Track
 
-# Columns of a truth row (see src/sim.rs TRUTH_COLUMNS).
-T, POS, VEL, QUAT, RATE, MOTORS, SPECIFIC_FORCE, ON_GROUND = 0, slice(1, 4), slice(4, 7), slice(7, 11), slice(11, 14), slice(14, 18), slice(18, 21), 21
+__all__ = ["MOTORS", "ON_GROUND", "POS", "QUAT", "RATE", "SPECIFIC_FORCE", "T", "VEL", "Dynamics", "SensorBatch", "SimulatedRacer", "state_from_row"]
 
 
 class Dynamics(Protocol):
@@ -46,14 +45,7 @@ class SensorBatch:
     truth: np.ndarray  # (N, 22): truth rows
 
 
-def state_from_row(row: np.ndarray) -> StateSample:
-    return StateSample(
-        t_s=float(row[T]),
-        position_ned_m=row[POS].copy(),
-        velocity_ned_mps=row[VEL].copy(),
-        attitude_world_from_body=row[QUAT].copy(),
-        rate_body_radps=row[RATE].copy(),
-    )
+state_from_row = state_from_truth_row
 
 
 class SimulatedRacer:

@@ -70,6 +70,8 @@ class PerceptionResult:
     usable: np.ndarray  # (8,)
     pixels_read: int
     mask_pixels: int
+    mask: np.ndarray | None = None  # GateNet's MASK_PX x MASK_PX uint8 mask, for the log
+    gatenet_finite: bool = True  # False: the network's output had NaN or inf, and nothing after it ran
 
 
 @dataclass
@@ -89,11 +91,14 @@ class PerceptionPipeline:
         uint8 rather than float32: the probability is only ever compared with a threshold, and
         a quarter of the bytes keeps the whole mask in the cache for the corner finder, which
         reads it scattered (snake-gate after GateNet: 0.024 -> 0.019 ms). The 160 px output is
-        quantised before it is resized, so the resize works on bytes too."""
+        quantised before it is resized, so the resize works on bytes too. A non-finite output
+        gives an empty mask: the frame must not be used."""
         t0 = time.perf_counter()
         x = to_network(frame_rgb, self.runtime.input_size_px)
         t1 = time.perf_counter()
         prob = self.runtime.infer(x)
+        if not np.isfinite(prob).all():
+            return np.zeros((0, 0), np.uint8), (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
         mask = cv2.resize(cv2.convertScaleAbs(prob, alpha=255.0), (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
         t2 = time.perf_counter()
         return mask, (t1 - t0) * 1e3, (t2 - t1) * 1e3
@@ -104,6 +109,9 @@ class PerceptionPipeline:
         predicted_ned_m place the prior."""
         t_start = time.perf_counter()
         mask, t_pre, t_net = self.gate_mask(frame_rgb)
+        if mask.size == 0:
+            timings = {"preprocess": t_pre, "gatenet": t_net, "total": (time.perf_counter() - t_start) * 1e3}
+            return PerceptionResult(t_frame_s, None, "GateNet output not finite", timings, np.full((8, 2), np.nan), np.zeros(8, bool), 0, 0, None, False)
         return self.process_mask(mask, t_frame_s, gate, attitude_rad, predicted_ned_m, {"preprocess": t_pre, "gatenet": t_net}, t_start)
 
     def process_mask(self, mask: np.ndarray, t_frame_s: float, gate: Gate, attitude_rad: tuple[float, float, float], predicted_ned_m: np.ndarray,
@@ -122,7 +130,7 @@ class PerceptionPipeline:
         timings["snake_gate"] = (t1 - t0) * 1e3
         if not det.found:
             timings["total"] = (time.perf_counter() - t_start) * 1e3  # the later stages did not run
-            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det.pixels_read, mask.size)
+            return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det.pixels_read, mask.size, mask)
         if self.use_prior:
             pr: PriorResult = self.prior.step_in_image(t_frame_s, det, gate, self.camera, wfc, cam_pos, self.crop.as_tuple)
             corners, usable = pr.corners_px, pr.usable
@@ -143,4 +151,4 @@ class PerceptionPipeline:
             t3 = time.perf_counter()
             timings["pnp"] = (t3 - t2) * 1e3
         timings["total"] = (t3 - t_start) * 1e3
-        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det.pixels_read, mask.size)
+        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det.pixels_read, mask.size, mask)

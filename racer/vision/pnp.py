@@ -21,6 +21,7 @@ import numpy as np
 from racer._native import gate_fix, pnp_inputs
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
+from racer.messages import GateMeasurement
 from racer.geometry import wrap_angle
 from racer.track import Gate
 
@@ -32,34 +33,6 @@ from racer.track import Gate
 # estimate's own yaw is off by up to the podium's 5 deg before the first gate).
 YAW_PRIOR_WEIGHT = 0.02
 SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
-
-
-@dataclass(frozen=True)
-class GateMeasurement:
-    """A position fix from one gate in one frame."""
-
-    t_frame_s: float  # exposure time of the frame
-    gate_index: int
-    position_ned_m: np.ndarray  # drone (body origin) in the world, through the gate's map pose
-    yaw_rad: float  # body yaw from the attitude-aided solution
-    relative_yaw_rad: float  # body yaw less the gate's yaw
-    corners_used: int
-    residual_px: float  # RMS reprojection error of the attitude-aided solution
-    plain_position_ned_m: np.ndarray | None  # OpenCV's six-DoF solution, for comparison
-    distance_m: float = math.nan  # from the drone to the gate's centre, by this solution
-
-    def to_record(self) -> dict:
-        return {
-            "t_frame_s": self.t_frame_s,
-            "gate_index": self.gate_index,
-            "position_ned_m": self.position_ned_m.tolist(),
-            "yaw_rad": self.yaw_rad,
-            "relative_yaw_rad": self.relative_yaw_rad,
-            "corners_used": self.corners_used,
-            "residual_px": self.residual_px,
-            "plain_position_ned_m": None if self.plain_position_ned_m is None else self.plain_position_ned_m.tolist(),
-            "distance_m": self.distance_m,
-        }
 
 
 def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:

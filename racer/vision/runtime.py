@@ -82,6 +82,9 @@ class _OrtBackend:
         so.log_severity_level = 3
         # Denormal activations make a CPU many times slower and change nothing a mask needs.
         so.add_session_config_entry("session.set_denormal_as_zero", "1")
+        # Idle intra-op threads sleep instead of spinning: the core is then free for the
+        # simulator's render worker and the other flight threads.
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.session = ort.InferenceSession(data, so, providers=providers)
         if self.session.get_providers()[0] != providers[0]:
             raise BackendUnavailable(f"onnxruntime did not start {providers[0]}")

@@ -1,0 +1,162 @@
+"""`racer fly`: options resolved in a fixed order (flag, file, default) into one flight, the log
+opened with the run's files attached, Ctrl-C and SIGTERM turned into a clean stop.
+
+A stopped or failing flight still closes its log: the summary says how it ended.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from racer.config import resolve
+from racer.errors import ConfigError, RacerError
+
+
+class FlightStopped(BaseException):
+    """SIGTERM (or Ctrl-C) during a flight: unwinds to the clean shutdown."""
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    track: str = "demo"
+    map_track: str | None = None
+    seed: int = 0
+    tuning: str = "s5"
+    vehicle: str = "racer_ai"
+    state: str = "vision"
+    estimator: str = "racer_ai"
+    calibration: str = "racer_ai"
+    believed_calibration: str | None = None
+    environment: str | None = None
+    model: str | None = None
+    vision_latency: str = "0.020"
+    realtime: bool = False
+    faults: tuple[str, ...] = ()
+    log_path: Path | None = None
+    no_log: bool = False
+
+
+def _latency(text: str) -> float | None:
+    if text == "measured":
+        return None
+    try:
+        latency = float(text)
+    except ValueError:
+        latency = -1.0
+    if not 0.0 <= latency <= 1.0:
+        raise ConfigError("--vision-latency", "", f"expected seconds in [0, 1] or 'measured', got {text!r}")
+    return latency
+
+
+def default_log_path(track_name: str, seed: int) -> Path:
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in track_name)[:64] or "track"
+    path = Path("racer-logs") / f"{safe}-seed{seed}-{stamp}.mcap"
+    k = 1
+    while path.exists():
+        path = path.with_name(f"{safe}-seed{seed}-{stamp}-{k}.mcap")
+        k += 1
+    return path
+
+
+def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] = ()) -> dict:
+    from racer.camera import load_camera_set
+    from racer.control.tuning import load_tuning
+    from racer.estimation.params import EstimatorParams
+    from racer.flight.faults import FaultPlan, parse_fault
+    from racer.flight.log import McapFlightLog
+    from racer.sim.scenery import ENVIRONMENTS, environment
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import load_track
+
+    trk = load_track(o.track)
+    believed = load_track(o.map_track) if o.map_track else trk
+    veh, tun = load_vehicle(o.vehicle), load_tuning(o.tuning)
+    cams = load_camera_set(o.calibration)
+    believed_cams = load_camera_set(o.believed_calibration) if o.believed_calibration else cams
+    params = EstimatorParams.load(o.estimator)
+    plan = FaultPlan(tuple(parse_fault(s) for s in o.faults))
+    latency = _latency(o.vision_latency)
+    env = runtime = None
+    if o.state == "vision":
+        from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+        names = [e.name for e in ENVIRONMENTS]
+        env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
+        if env_name not in names:
+            raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {env_name!r}")
+        env = environment(env_name)
+        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=int(__import__("os").environ.get("RT_THREADS", "2")))
+    log = None
+    if not o.no_log:
+        log_path = o.log_path or default_log_path(trk.name, o.seed)
+        log = McapFlightLog(log_path, threaded=o.realtime, block_images=not o.realtime)
+        _describe_run(log, o, argv, trk, believed, cams, believed_cams, veh, runtime)
+
+    stopped = threading.Event()
+    previous = {}
+
+    def on_signal(signum: int, _frame) -> None:  # noqa: ANN001
+        stopped.set()
+        if not o.realtime:
+            raise FlightStopped(signal.Signals(signum).name)
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, on_signal)
+
+    def progress(t_s: float, gates: int) -> None:
+        sys.stderr.write(f"\r  t = {t_s:5.1f} s   gates {gates}/{len(trk.gates)}")
+
+    mode = "in real time" if o.realtime else "in lockstep"
+    say(f"flying {trk.name} ({len(trk.gates)} gates, {trk.length_m:.0f} m) with {tun.name}, seed {o.seed}, state from {o.state}, {mode}"
+        + (f", map {believed.source}" if believed is not trk else ""))
+    summary: dict | None = None
+    try:
+        result = fly_sim(trk, veh, tun, o.seed, state=o.state, believed_track=believed, cameras=cams, believed_cameras=believed_cams,
+                         params=params, environment=env, runtime=runtime, vision_latency_s=latency, faults=plan, log=log,
+                         realtime=o.realtime, progress=None if o.realtime else progress, stop=stopped.is_set)
+        result.log = str(log.path) if log is not None else None
+        summary = result.summary()
+        if stopped.is_set():
+            summary["end"], summary["end_detail"] = "stopped", "stopped by a signal before the end of the race"
+    except FlightStopped as exc:
+        summary = {"finished": False, "end": "stopped", "end_detail": f"stopped by {exc}"}
+        raise RacerError(f"flight stopped by {exc}; the log {log.path if log else '(none)'} is closed and complete") from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if log is not None:
+            log.close(summary if summary is not None else {"finished": False, "end": "error"})
+    say("")
+    return summary
+
+
+def _describe_run(log, o: FlyOptions, argv: Sequence[str], trk, believed, cams, believed_cams, veh, runtime) -> None:  # noqa: ANN001
+    """The run's files as attachments and its settings as metadata: enough to fly it again."""
+    files = {"track.yaml": trk.source, "vehicle.yaml": veh.source, "calibration.yaml": cams.source,
+             "tuning.yaml": str(resolve(o.tuning, "tuning")), "estimator.yaml": str(resolve(o.estimator, "estimators"))}
+    if believed is not trk:
+        files["map.yaml"] = believed.source
+    if believed_cams is not cams:
+        files["believed-calibration.yaml"] = believed_cams.source
+    for name, path in files.items():
+        try:
+            log.attach(name, "application/yaml", Path(path).read_bytes())
+        except OSError:
+            pass
+    meta = {"command": " ".join(argv), "seed": str(o.seed), "state": o.state, "mode": "realtime" if o.realtime else "lockstep",
+            "faults": json.dumps(list(o.faults)), "vision_latency": o.vision_latency}
+    if runtime is not None:
+        meta |= {"model": str(runtime.path), "model_sha256": hashlib.sha256(Path(runtime.path).read_bytes()).hexdigest(), "backend": runtime.backend}
+    log.metadata("racer.run", meta)
+    log.scene(believed.gates, trk.gates if believed is not trk else None)
