@@ -18,9 +18,11 @@ from pathlib import Path
 
 from racer._native import QuadSimulator
 from racer.control.tuning import load_tuning
-from racer.flight.lockstep import fly_lockstep
+from racer.simflight import fly_sim
 from racer.flight.log import McapFlightLog
+from racer.sim.scenery import environment
 from racer.sim.vehicle import load_vehicle, native_params
+from racer.vision.runtime import GateNetRuntime
 from racer.track import load_track
 
 
@@ -38,22 +40,28 @@ def bench_simulator(vehicle, sim_seconds: float = 20.0) -> tuple[float, int]:
     return sim_seconds / wall, sim.physics_steps
 
 
-def bench_flight(vehicle, track, tuning, log: bool) -> float:
+def bench_flight(vehicle, track, tuning, log: bool, vision: dict | None = None) -> float:
+    """Simulated over wall seconds of one lockstep flight; the log's close (index, summary)
+    counts, as it is part of the flight."""
     recorder = None
     with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
         if log:
             recorder = McapFlightLog(Path(d) / "bench.mcap")
-        t0 = time.perf_counter()
-        r = fly_lockstep(track, vehicle, tuning, seed=0, recorder=recorder)
-        wall = time.perf_counter() - t0
+        if vision is None:
+            r = fly_sim(track, vehicle, tuning, seed=0, log=recorder)
+        else:
+            r = fly_sim(track, vehicle, tuning, seed=0, state="vision", log=recorder, **vision)
         if recorder is not None:
             recorder.close(r.summary())
+        wall = time.perf_counter() - t0
     return r.sim_time_s / wall
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-vision", action="store_true", help="Skip the flights on vision (seconds each).")
     args = ap.parse_args()
     vehicle, track, tuning = load_vehicle(), load_track("austin"), load_tuning("s5")
     rows = []
@@ -61,7 +69,11 @@ def main() -> None:
     rows.append(("simulator alone (physics 2 kHz, sensors, rate loop)", [s for s, _ in sim]))
     rows.append(("austin flight, controller + referee, no log", [bench_flight(vehicle, track, tuning, False) for _ in range(args.repeats)]))
     rows.append(("austin flight, controller + referee, MCAP log", [bench_flight(vehicle, track, tuning, True) for _ in range(args.repeats)]))
-    print(f"lockstep simulator speed, {args.repeats} runs each (target: 50x real time on one core)")
+    if not args.no_vision:
+        vision = {"environment": environment("austin_center"), "runtime": GateNetRuntime(threads=2)}
+        rows.append(("austin on vision (render, GateNet, estimator), no log", [bench_flight(vehicle, track, tuning, False, vision) for _ in range(args.repeats)]))
+        rows.append(("austin on vision, full MCAP log (frames as JPEG)", [bench_flight(vehicle, track, tuning, True, vision) for _ in range(args.repeats)]))
+    print(f"lockstep simulator speed, {args.repeats} runs each (targets with the log: 50x on truth, 2x on vision)")
     print(f"{'what':55s} {'median':>9s} {'min':>9s} {'max':>9s}")
     for name, xs in rows:
         print(f"{name:55s} {statistics.median(xs):8.1f}x {min(xs):8.1f}x {max(xs):8.1f}x")

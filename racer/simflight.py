@@ -24,6 +24,7 @@ from racer.flight.onboard import OnboardProgram, OnboardRecorder
 from racer.sim.referee import GatePassage, RunEnd
 from racer.sim.scenery import Environment
 from racer.sim.vehicle import Vehicle
+from racer.sim.process import SimProcess, WorldSpec
 from racer.sim.world import SimWorld
 from racer.track import Track
 from racer.vision.pipeline import PerceptionPipeline
@@ -114,7 +115,11 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
     # the program first: it decides which camera to open and when it takes off
     program = OnboardProgram(believed_track, tuning, params, None, None, seed, failsafe, preflight_s,
                              truth_state=None if on_vision else (lambda: world.truth()), recorder=recorder)
-    world = SimWorld(track, vehicle, cameras, environment if on_vision else None, seed, takeoff_t_s=program.takeoff_t_s, realtime=realtime)
+    env = environment if on_vision else None
+    if realtime:
+        world = SimProcess(WorldSpec(track, vehicle, cameras, env, seed, program.takeoff_t_s, (program.camera_name,) if on_vision else ()))
+    else:
+        world = SimWorld(track, vehicle, cameras, env, seed, takeoff_t_s=program.takeoff_t_s)
     camera_port = None
     if on_vision:
         believed_camera = believed_cameras.camera(program.camera_name)
@@ -128,32 +133,48 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
     passage_errors: list[float] = []
     seen = [0]
 
-    def passage(p: GatePassage) -> None:
+    def passage(p: GatePassage | dict) -> None:
         if log is not None:
-            log.record("/race/gate_passage", p.t_s, passage_record(p))
+            rec = p if isinstance(p, dict) else passage_record(p)
+            log.record("/race/gate_passage", rec["t_s"], rec)
 
     world.passage_sink = passage
     if log is not None:
         world.truth_sink = log.truth
 
+    def passed() -> int:
+        return len(world.passages) if realtime else len(world.referee.passages)
+
     def after_tick(t_s: float) -> None:
-        n = len(world.referee.passages)
+        n = passed()
         if on_vision and n > seen[0]:
             est, tru = program.state(), world.truth()
             passage_errors.append(float(np.linalg.norm(est.position_ned_m - tru.position_ned_m)))
         seen[0] = n
         if progress is not None and round(t_s / program.dt_s) % 25 == 0:
-            progress(t_s, world.referee.next_gate)
+            progress(t_s, n)
 
     try:
         sim_t, threads = _run(world, program, sensors, camera, link, log, after_tick, stop, faults, realtime, vision_latency_s)
     finally:
         world.close()
-    end, detail = world.end()
-    if end is None:  # stopped from outside (real time only)
+    if realtime:
+        end_value, detail, info = world.end_info or ("stopped", "stopped before the end of the race", {})
+        end = RunEnd(end_value) if end_value in RunEnd._value2member_map_ else RunEnd.TIMEOUT
+        if end_value not in RunEnd._value2member_map_:
+            detail = f"{end_value}: {detail}"
+        passages = [GatePassage(p["gate_index"], p["gate_name"], p["t_s"], tuple(p["offset_gate_m"]), p["speed_mps"]) for p in info.get("passages", [])]
+        metrics = (info.get("mean_speed_mps", 0.0), info.get("top_speed_mps", 0.0), info.get("path_length_m", 0.0))
+        autopilot_failsafe_s = info.get("autopilot_failsafe_s", 0.0)
+    else:
+        end, detail = world.end()
+        passages = list(world.referee.passages)
+        metrics = (world.mean_speed_mps, world.top_speed_mps, world.path_length_m)
+        autopilot_failsafe_s = world.autopilot.failsafe_s
+    if end is None:
         end, detail = RunEnd.TIMEOUT, "stopped before the end of the race"
     extra: dict = {"faults": [f.to_dict() for f in faults.faults]} if faults else {}
-    extra["autopilot_failsafe_s"] = world.autopilot.failsafe_s
+    extra["autopilot_failsafe_s"] = autopilot_failsafe_s
     if realtime:
         extra["threads"] = threads
     if on_vision:
@@ -165,15 +186,15 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
             "calibration": program.calibration,
         }
     return FlightResult(
-        track=track.name, seed=seed, tuning=tuning.name, end=end, end_detail=detail, passages=list(world.referee.passages),
+        track=track.name, seed=seed, tuning=tuning.name, end=end, end_detail=detail, passages=passages,
         gates_total=len(track.gates), sim_time_s=sim_t, wall_time_s=time.perf_counter() - wall0,
-        mean_speed_mps=world.mean_speed_mps, top_speed_mps=world.top_speed_mps, path_length_m=world.path_length_m,
+        mean_speed_mps=metrics[0], top_speed_mps=metrics[1], path_length_m=metrics[2],
         state_source=state, takeoff_t_s=program.takeoff_t_s, active_camera=program.controller.active_camera,
         mode="realtime" if realtime else "lockstep", failsafes=program.failsafe_summary(), extra=extra,
     )
 
 
-def _run(world: SimWorld, program: OnboardProgram, sensors, camera, link, log, after_tick, stop, faults: FaultPlan, realtime: bool,  # noqa: ANN001
+def _run(world, program: OnboardProgram, sensors, camera, link, log, after_tick, stop, faults: FaultPlan, realtime: bool,  # noqa: ANN001
          vision_latency_s: float | None) -> tuple[float, dict]:
     if realtime:
         from racer.flight.realtime import run_realtime

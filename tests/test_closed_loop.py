@@ -5,14 +5,14 @@ import statistics
 import pytest
 
 from racer.control.tuning import load_tuning
-from racer.flight.lockstep import fly_lockstep
+from racer.simflight import fly_sim
 from racer.track import load_track
 
 
 @pytest.mark.slow
 def test_austin_on_truth_finishes_10_of_10_seeds(vehicle):
     track, tuning = load_track("austin"), load_tuning("s5")
-    results = [fly_lockstep(track, vehicle, tuning, seed) for seed in range(10)]
+    results = [fly_sim(track, vehicle, tuning, seed) for seed in range(10)]
     ends = [r.end.value for r in results]
     assert ends == ["finished"] * 10
     assert all(len(r.passages) == 7 for r in results)
@@ -25,12 +25,12 @@ def test_austin_on_truth_finishes_10_of_10_seeds(vehicle):
 @pytest.mark.parametrize("name", ["demo", "washington", "baltimore", "littleton"])
 def test_other_tracks_finish_on_truth(vehicle, name):
     track, tuning = load_track(name), load_tuning("s5")
-    results = [fly_lockstep(track, vehicle, tuning, seed) for seed in range(3)]
+    results = [fly_sim(track, vehicle, tuning, seed) for seed in range(3)]
     assert [r.end.value for r in results] == ["finished"] * 3
 
 
 def test_passages_are_in_order_and_lap_time_is_the_last(vehicle, demo_track):
-    r = fly_lockstep(demo_track, vehicle, load_tuning("s5"), seed=0)
+    r = fly_sim(demo_track, vehicle, load_tuning("s5"), seed=0)
     assert r.finished
     times = [p.t_s for p in r.passages]
     assert times == sorted(times) and r.lap_time_s == times[-1]
@@ -40,6 +40,6 @@ def test_passages_are_in_order_and_lap_time_is_the_last(vehicle, demo_track):
 
 
 def test_same_seed_same_flight(vehicle, demo_track):
-    a = fly_lockstep(demo_track, vehicle, load_tuning("s5"), seed=3)
-    b = fly_lockstep(demo_track, vehicle, load_tuning("s5"), seed=3)
+    a = fly_sim(demo_track, vehicle, load_tuning("s5"), seed=3)
+    b = fly_sim(demo_track, vehicle, load_tuning("s5"), seed=3)
     assert a.summary() | {"wall_time_s": 0} == b.summary() | {"wall_time_s": 0}

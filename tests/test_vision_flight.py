@@ -11,8 +11,7 @@ import pytest
 from racer.camera import load_camera_set
 from racer.control.tuning import load_tuning
 from racer.estimation.params import EstimatorParams
-from racer.flight.lockstep import fly_lockstep
-from racer.flight.onboard import OnboardEstimation
+from racer.simflight import fly_sim
 from racer.sim.scenery import environment
 from racer.sim.vehicle import load_vehicle
 from racer.track import load_track
@@ -42,8 +41,7 @@ def test_demo_on_vision_for_several_seeds():
     cams, params, runtime = load_camera_set(), EstimatorParams.load(), GateNetRuntime(threads=2)
     results = []
     for seed in range(6):
-        r = fly_lockstep(trk, load_vehicle(), load_tuning("s5"), seed,
-                         onboard=lambda d, c, s=seed: OnboardEstimation(trk, cams, c.active_camera, environment("warehouse"), s, params, runtime))
+        r = fly_sim(trk, load_vehicle(), load_tuning("s5"), seed, state="vision", cameras=cams, params=params, environment=environment("warehouse"), runtime=runtime)
         results.append(r.summary())
     for s in results:
         assert s["state_source"] == "vision"
@@ -116,8 +114,7 @@ def test_a_failing_pipeline_does_not_end_the_flight(monkeypatch):
 
     monkeypatch.setattr(PerceptionPipeline, "process", broken)
     trk = load_track("demo")
-    r = fly_lockstep(trk, load_vehicle(), load_tuning("s5"), 1,
-                     onboard=lambda d, c: OnboardEstimation(trk, load_camera_set(), c.active_camera, environment("warehouse"), 1, EstimatorParams.load(), GateNetRuntime(threads=2)))
+    r = fly_sim(trk, load_vehicle(), load_tuning("s5"), 1, state="vision", environment=environment("warehouse"), runtime=GateNetRuntime(threads=2))
     s = r.summary()
     assert s["vision"]["reasons"].get("pipeline error (RuntimeError)", 0) > 50 and s["vision"]["measurements"] == 0
     assert s["end"] in ("finished", "crashed-gate", "missed-gate", "crashed-floor", "out-of-bounds", "timeout")

@@ -23,7 +23,7 @@ K = FailsafeKind
 
 @dataclass(frozen=True)
 class FailsafeParams:
-    imu_silent_s: float = 0.05  # ours: 21 samples of the 430 Hz IMU missing
+    imu_silent_s: float = 0.08  # ours: 34 samples of the 430 Hz IMU missing (50 ms was seen from a starved simulator on 2 loaded cores)
     imu_stuck_samples: int = 25  # ours: this many consecutive bit-identical samples (58 ms); noise makes even a drone at rest differ
     imu_recover_s: float = 0.1  # ours: good samples for this long clear an IMU fault
     imu_descend_after_s: float = 1.0  # ours: an IMU fault longer than this lands the drone

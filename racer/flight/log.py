@@ -30,6 +30,7 @@ from racer.errors import LogError
 from racer.flight import foxglove as fg
 from racer.flight.mcap_writer import McapWriter
 from racer.flight.onboard import OnboardRecorder
+from racer.flight.priority import set_thread_priority
 from racer.messages import (
     MOTORS,
     ON_GROUND,
@@ -226,6 +227,7 @@ class McapFlightLog(OnboardRecorder):
             self.dropped += 1
 
     def _write_loop(self) -> None:
+        set_thread_priority("background")
         q = self._queue
         assert q is not None
         while True:
@@ -320,6 +322,7 @@ class McapFlightLog(OnboardRecorder):
             self.images_dropped += 1
 
     def _image_loop(self) -> None:
+        set_thread_priority("background")
         while True:
             item = self._images.get()
             if item is None:

@@ -50,7 +50,7 @@ def _stream(path: Path):  # noqa: ANN202
     with _open(path) as f:
         head = f.read(8)
         if head != b"\x89MCAP0\r\n":
-            raise LogError(f"{path}: not an MCAP log (its first bytes are not the MCAP magic)")
+            raise LogError(f"{path}: not a readable MCAP log (its first bytes are not the MCAP magic)")
         f.seek(0)
         reader = StreamReader(f, skip_magic=False, emit_chunks=False, validate_crcs=True)
         try:

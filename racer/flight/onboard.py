@@ -208,6 +208,8 @@ class OnboardProgram:
                 if t_s < self.takeoff_t_s - 1e-9:
                     self._last_command = RateCommand(t_s, 0.0, 0.0, 0.0, 0.0, armed=False)
                     self.recorder.control(self.state(), self._last_command, None)
+                    if self.truth_state is None:
+                        self.recorder.estimate(t_s, self.estimator.internals)
                     return self._last_command
                 self._take_off()
             state = self.state()

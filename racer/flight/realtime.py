@@ -11,9 +11,8 @@ queues (what does not fit is dropped and counted, never queued without bound):
 The main thread watches the control thread (a control thread that stops answering is a
 failsafe the autopilot's own RX-loss failsafe answers) and the end of the race.
 
-The world (racer/sim/world.py) runs two threads of its own: physics and sensors advanced to
-the wall clock every 2.5 ms, and its render worker, which draws each frame between its
-exposure and its arrival, as a real camera delivers a finished image.
+The simulated world runs in a process of its own (racer/sim/process.py), as a real drone's
+sensors and camera are outside its flight computer.
 """
 
 from __future__ import annotations
@@ -25,15 +24,16 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from racer.flight.faults import FaultPlan
 from racer.flight.onboard import OnboardProgram
+from racer.flight.priority import set_thread_priority
 from racer.messages import FailsafeAction, FailsafeEvent, FailsafeKind, disarmed
 from racer.ports import AutopilotLink, CameraSource, SensorSource
 
-WORLD_STEP_S = 0.0025  # the simulated world catches up with the wall clock this often
 SWITCH_INTERVAL_S = 0.0005  # ours: the GIL changes hands at least this often (Python's default 5 ms would be the control jitter)
 CONTROL_STALL_S = 0.15
 TIMING_BATCH_S = 1.0  # per-sample thread timings go to the log once a second
@@ -95,12 +95,23 @@ class _Stop(Exception):
     pass
 
 
-def run_realtime(world, program: OnboardProgram, sensors: SensorSource, camera: CameraSource | None, link: AutopilotLink,  # noqa: ANN001, C901 - world: SimWorld
+class World(Protocol):
+    """A world on the wall clock (racer/sim/process.py's SimProcess): started with the flight
+    clock's origin, it says when the run has ended."""
+
+    @property
+    def ended(self) -> bool: ...
+
+    def start(self, t0: float) -> None: ...
+
+
+def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSource, camera: CameraSource | None, link: AutopilotLink,  # noqa: C901
                  log=None, after_tick: Callable[[float], None] | None = None, stop: Callable[[], bool] | None = None,  # noqa: ANN001 - a McapFlightLog
                  faults: FaultPlan | None = None, max_s: float | None = None) -> tuple[float, dict]:
     """Flies until the world ends the race, `stop()` says so or `max_s` passes; returns the
     flight-clock time and each thread's figures. The last command sent is a disarm; every
-    thread is joined before it returns, also on an exception (Ctrl-C, SIGTERM)."""
+    thread is joined before it returns, also on an exception (Ctrl-C, SIGTERM). `world` None:
+    the ports are fed from elsewhere (a real drone, the test fakes)."""
     faults = faults or FaultPlan()
     clock = FlightClock()
     done = threading.Event()
@@ -120,8 +131,12 @@ def run_realtime(world, program: OnboardProgram, sensors: SensorSource, camera: 
     pending_fix: list[float] = []  # exposure times of fixes delivered, awaiting the next command
     errors: list[str] = []
 
+    priorities: dict[str, str] = {}
+    wanted: dict[str, str] = {}  # SCHED_FIFO for control was tried: a FIFO thread waiting on the GIL starves its holder (vision 50 -> 25 Hz)
+
     def guarded(name: str, body: Callable[[], None]) -> Callable[[], None]:
         def run() -> None:
+            priorities[name] = set_thread_priority(wanted.get(name, "normal"))
             try:
                 while not done.is_set():
                     body()
@@ -131,15 +146,6 @@ def run_realtime(world, program: OnboardProgram, sensors: SensorSource, camera: 
                 errors.append(f"{name}: {exc.__class__.__name__}: {exc}")
                 done.set()
         return run
-
-    # ---- the world's threads ----------------------------------------------------------
-    def world_body() -> None:
-        t = clock.now()
-        world.advance_to(t)
-        if world.ended:
-            done.set()
-            raise _Stop
-        clock.sleep_until(t + WORLD_STEP_S)
 
 
     # ---- onboard threads --------------------------------------------------------------
@@ -217,18 +223,22 @@ def run_realtime(world, program: OnboardProgram, sensors: SensorSource, camera: 
             tick[0] += missed
 
     old_switch = sys.getswitchinterval()
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    sys.setswitchinterval(float(__import__("os").environ.get("RT_SWITCH", SWITCH_INTERVAL_S)))
     threads = [threading.Thread(target=guarded(n, b), name=n, daemon=True) for n, b in
-               [("world", world_body), ("sensors", sensors_body), ("estimator", estimator_body),
+               [("sensors", sensors_body), ("estimator", estimator_body),
                 ("vision", vision_body), ("control", control_body)]]
     next_batch = TIMING_BATCH_S
     control_stalled = False
     try:
+        if world is not None:
+            world.start(clock.t0)
         for t in threads:
             t.start()
         while not done.is_set():
             time.sleep(0.02)
             now = clock.now()
+            if world is not None and world.ended:
+                break
             if after_tick is not None:
                 after_tick(now)
             if stop is not None and stop():
@@ -263,7 +273,7 @@ def run_realtime(world, program: OnboardProgram, sensors: SensorSource, camera: 
                 if wakes:
                     log.threads(s.name, wakes, proc, s.dropped)
             log.thread_timing = None
-    out = {name: s.summary() for name, s in sorted(stats.items()) if name not in ("world", "render")}
+    out = {name: s.summary() | ({"priority": priorities[name]} if name in priorities else {}) for name, s in sorted(stats.items())}
     lat = np.asarray(latencies_ms)
     out["end_to_end"] = {"exposure_to_command_ms_p50": _pct(lat, 50), "exposure_to_command_ms_p99": _pct(lat, 99), "fixes": int(len(lat))}
     if errors:

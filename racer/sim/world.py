@@ -86,7 +86,9 @@ class SimWorld:
         self._truth_recent = np.zeros((0, 22))
         self._cameras: dict[str, SimCameraPort] = {}
         self.realtime = realtime
-        self._render_pool = ThreadPoolExecutor(1, thread_name_prefix="sim-render") if environment is not None else None
+        # real time: the render worker yields the CPU to the world's clock and the flight's threads (nice 10)
+        init = _background if realtime else None
+        self._render_pool = ThreadPoolExecutor(1, thread_name_prefix="sim-render", initializer=init) if environment is not None else None
         self.sensors = SimSensorPort(self)
         self.autopilot = SimAutopilot(self)
         # lap statistics, from the truth
@@ -178,6 +180,12 @@ class SimWorld:
 
     def end(self) -> tuple[RunEnd | None, str]:
         return self.referee.end, self.referee.end_detail
+
+
+def _background() -> None:
+    from racer.flight.priority import set_thread_priority
+
+    set_thread_priority("background")
 
 
 class SimSensorPort:

@@ -1,0 +1,325 @@
+"""The simulated world in a process of its own, on the wall clock: what the real-time flight
+flies against.
+
+A real drone's flight computer gets its sensor samples and camera frames from outside; so does
+the onboard program here. In one process the simulator's Python (physics bookkeeping, the
+referee, the renderer's projection) would share the onboard program's interpreter lock, and
+the vision thread would wait for it. The child process runs a `SimWorld` advanced to the wall
+clock every 2.5 ms, renders each frame on its worker between exposure and arrival, and sends:
+sensor packets, ground truth (for the log and the referee's verdict only), gate passages, the
+autopilot's acknowledgements and the end of the run through a pipe; frames through a ring of
+shared-memory slots. Commands come back through a second pipe. Both sides read the same
+CLOCK_MONOTONIC, so the flight clock is one.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import threading
+import time
+from dataclasses import dataclass
+from multiprocessing import shared_memory
+
+import numpy as np
+
+from racer.messages import (
+    EMPTY_IMU,
+    EMPTY_RANGE,
+    CameraFrame,
+    ImuSamples,
+    LinkStatus,
+    RangeSamples,
+    RateCommand,
+    SensorPacket,
+    StateSample,
+    TruthSamples,
+    state_from_truth_row,
+)
+
+WORLD_STEP_S = 0.0025
+SLOTS = 8  # frames in flight between the processes; a slot is reused after 8 frames (133 ms), and the reader copies it at once
+START_TIMEOUT_S = 60.0
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """What the child builds its SimWorld from (all picklable)."""
+
+    track: object
+    vehicle: object
+    cameras: object
+    environment: object
+    seed: int
+    takeoff_t_s: float
+    camera_names: tuple[str, ...]
+
+
+def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tuple[int, int, int] | None) -> None:  # noqa: ANN001, C901
+    from racer.sim.world import SimWorld
+
+    world = SimWorld(spec.track, spec.vehicle, spec.cameras, spec.environment, spec.seed, takeoff_t_s=spec.takeoff_t_s, realtime=True)
+    ports = [world.camera(n) for n in spec.camera_names] if spec.environment is not None else []
+    shm = shared_memory.SharedMemory(name=shm_name) if shm_name else None
+    slots = np.ndarray((SLOTS, *shape), dtype=np.uint8, buffer=shm.buf) if shm is not None else None
+    truth: list[np.ndarray] = []
+    passages: list[dict] = []
+    world.truth_sink = lambda s: truth.append(s.rows)
+    world.passage_sink = lambda p: passages.append({"t_s": p.t_s, "gate_index": p.gate_index, "gate_name": p.gate_name,
+                                                    "offset_gate_m": list(p.offset_gate_m), "speed_mps": p.speed_mps})
+    out_conn.send(("ready",))
+    msg = cmd_conn.recv()
+    if msg[0] != "start":
+        return
+    t0 = msg[1]
+    slot = 0
+    stopping = False
+    out_conn.send(("truth", world.drone.dynamics.state_row()))
+    try:
+        while not stopping:
+            t = time.monotonic() - t0
+            got_command = False
+            while cmd_conn.poll():
+                m = cmd_conn.recv()
+                if m[0] == "cmd":
+                    world.autopilot.send(RateCommand(*m[1]))
+                    got_command = True
+                elif m[0] == "stop":
+                    stopping = True
+            world.advance_to(t)
+            packet = world.sensors.read(0.0)
+            out: list[tuple] = []
+            if len(packet.imu) or len(packet.range):
+                out.append(("sensors", packet.imu.rows, packet.range.rows))
+            if truth:
+                out.append(("truth", np.vstack(truth)))
+                truth.clear()
+            for p in passages:
+                out.append(("passage", p))
+            passages.clear()
+            if got_command:
+                st = world.autopilot.status(t)
+                out.append(("ack", st.t_last_ack_s, st.commands_sent, st.autopilot_failsafe))
+            for port in ports:
+                frame = port.read(0.0)
+                if frame is not None and slots is not None:
+                    slots[slot] = frame.image
+                    out.append(("frame", port.name, slot, frame.index, frame.t_exposure_s, frame.t_arrival_s, frame.exposure_duration_s))
+                    slot = (slot + 1) % SLOTS
+            if world.ended:
+                end, detail = world.end()
+                out.append(("end", end.value, detail, {"mean_speed_mps": world.mean_speed_mps, "top_speed_mps": world.top_speed_mps,
+                                                       "path_length_m": world.path_length_m, "autopilot_failsafe_s": world.autopilot.failsafe_s,
+                                                       "passages": [_passage(p) for p in world.referee.passages], "t_s": world.t_s,
+                                                       "render_dropped": sum(pt.camera.render_dropped for pt in ports)}))
+            for item in out:
+                out_conn.send(item)
+            if world.ended:
+                while not stopping:  # wait for the parent to say stop
+                    m = cmd_conn.recv()
+                    stopping = m[0] == "stop"
+                break
+            d = t + WORLD_STEP_S - (time.monotonic() - t0)
+            if d > 0:
+                time.sleep(d)
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):
+        pass
+    finally:
+        world.close()
+        if shm is not None:
+            del slots
+            shm.close()
+
+
+def _passage(p) -> dict:  # noqa: ANN001
+    return {"t_s": p.t_s, "gate_index": p.gate_index, "gate_name": p.gate_name, "offset_gate_m": list(p.offset_gate_m), "speed_mps": p.speed_mps}
+
+
+class SimProcess:
+    """The parent's side: the ports (`sensors`, `camera(name)`, `autopilot`), the run's end and
+    the truth as it streams in. A receiver thread ('sim-link') moves the child's messages into
+    the ports' buffers."""
+
+    def __init__(self, spec: WorldSpec) -> None:
+        self.spec = spec
+        ctx = mp.get_context("spawn")
+        self._cmd_parent, cmd_child = ctx.Pipe()
+        out_child_recv, self._out_child_send = ctx.Pipe(duplex=False)
+        self._out = out_child_recv
+        shape = None
+        self._shm = None
+        if spec.environment is not None and spec.camera_names:
+            cam = spec.cameras.camera(spec.camera_names[0])
+            shape = (cam.height_px, cam.width_px, 3)
+            self._shm = shared_memory.SharedMemory(create=True, size=SLOTS * int(np.prod(shape)))
+            self._slots = np.ndarray((SLOTS, *shape), dtype=np.uint8, buffer=self._shm.buf)
+        self._proc = ctx.Process(target=_child, args=(spec, cmd_child, self._out_child_send, self._shm.name if self._shm else None, shape),
+                                 name="racer-sim", daemon=True)
+        self._proc.start()
+        cmd_child.close()
+        self.cond = threading.Condition()
+        self._imu: list[np.ndarray] = []
+        self._range: list[np.ndarray] = []
+        self._frames: dict[str, list[tuple]] = {n: [] for n in spec.camera_names}
+        self._truth_last: np.ndarray | None = None
+        self.truth_sink = None
+        self.passage_sink = None
+        self.passages: list[dict] = []
+        self.end_info: tuple[str, str, dict] | None = None
+        self._ack = (math.nan, 0, False)
+        self._sent = 0
+        self._send_lock = threading.Lock()
+        self._rx: threading.Thread | None = None
+        self.t0: float | None = None
+        self.sensors = _SensorPort(self)
+        self.autopilot = _AutopilotPort(self)
+        self._cameras = {n: _CameraPort(self, n) for n in spec.camera_names}
+        if not self._out.poll(START_TIMEOUT_S):
+            self.close()
+            raise RuntimeError("the simulator process did not start")
+        self._out.recv()  # ready
+
+    def camera(self, name: str) -> _CameraPort:
+        return self._cameras[name]
+
+    def start(self, t0: float) -> None:
+        self.t0 = t0
+        self._cmd_parent.send(("start", t0))
+        self._rx = threading.Thread(target=self._receive, name="sim-link", daemon=True)
+        self._rx.start()
+
+    @property
+    def ended(self) -> bool:
+        return self.end_info is not None
+
+    def truth(self) -> StateSample:
+        """The latest true state (waits for the first one)."""
+        with self.cond:
+            if self._truth_last is None:
+                self.cond.wait_for(lambda: self._truth_last is not None, 5.0)
+            row = self._truth_last
+        if row is None:
+            raise RuntimeError("the simulator process sent no state")
+        return state_from_truth_row(row)
+
+    def _receive(self) -> None:
+        try:
+            while True:
+                m = self._out.recv()
+                kind = m[0]
+                with self.cond:
+                    if kind == "sensors":
+                        if len(m[1]):
+                            self._imu.append(m[1])
+                        if len(m[2]):
+                            self._range.append(m[2])
+                    elif kind == "truth":
+                        self._truth_last = m[1][-1]
+                        if self.t0 is None:  # the state before the start: not for the log
+                            self.cond.notify_all()
+                            continue
+                    elif kind == "frame":
+                        name, slot, index, t_exp, t_arr, exp_s = m[1:]
+                        image = self._slots[slot].copy()
+                        self._frames[name].append(CameraFrame(index, name, t_exp, t_arr, exp_s, _image=image))
+                    elif kind == "ack":
+                        self._ack = (m[1], m[2], m[3])
+                    elif kind == "passage":
+                        self.passages.append(m[1])
+                    elif kind == "end":
+                        self.end_info = (m[1], m[2], m[3])
+                    self.cond.notify_all()
+                if kind == "truth" and self.truth_sink is not None:
+                    self.truth_sink(TruthSamples(m[1]))
+                elif kind == "passage" and self.passage_sink is not None:
+                    self.passage_sink(m[1])
+                elif kind == "end":
+                    return
+        except (EOFError, OSError):
+            with self.cond:
+                if self.end_info is None:
+                    self.end_info = ("error", "the simulator process ended unexpectedly", {})
+                self.cond.notify_all()
+
+    def send(self, command: RateCommand) -> None:
+        c = command
+        with self._send_lock:
+            try:
+                self._cmd_parent.send(("cmd", (c.t_s, c.roll_rate_radps, c.pitch_rate_radps, c.yaw_rate_radps, c.throttle_frac, c.armed)))
+                self._sent += 1
+            except (BrokenPipeError, OSError):
+                pass
+
+    def close(self) -> None:
+        with self._send_lock:
+            try:
+                self._cmd_parent.send(("stop",))
+            except (BrokenPipeError, OSError):
+                pass
+        self._proc.join(timeout=5.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(timeout=2.0)
+        if self._rx is not None:
+            self._rx.join(timeout=1.0)
+        if self._shm is not None:
+            del self._slots
+            self._shm.close()
+            self._shm.unlink()
+            self._shm = None
+
+
+class _SensorPort:
+    def __init__(self, sim: SimProcess) -> None:
+        self.sim = sim
+
+    def read(self, timeout_s: float) -> SensorPacket:
+        s = self.sim
+        with s.cond:
+            if not s._imu and not s._range and timeout_s > 0:
+                s.cond.wait(timeout_s)
+            imu = ImuSamples(np.vstack(s._imu)) if s._imu else EMPTY_IMU
+            rng = RangeSamples(np.vstack(s._range)) if s._range else EMPTY_RANGE
+            s._imu, s._range = [], []
+        return SensorPacket(imu, rng)
+
+    def close(self) -> None:
+        pass
+
+
+class _CameraPort:
+    def __init__(self, sim: SimProcess, name: str) -> None:
+        self.sim = sim
+        self.name = name
+        self.skipped = 0
+
+    def read(self, timeout_s: float) -> CameraFrame | None:
+        s = self.sim
+        with s.cond:
+            q = s._frames[self.name]
+            if not q and timeout_s > 0:
+                s.cond.wait_for(lambda: bool(q) or s.end_info is not None, timeout_s)
+            if not q:
+                return None
+            newest = q[-1]
+            self.skipped += len(q) - 1
+            q.clear()
+            return newest
+
+    def close(self) -> None:
+        pass
+
+
+class _AutopilotPort:
+    def __init__(self, sim: SimProcess) -> None:
+        self.sim = sim
+
+    def send(self, command: RateCommand) -> None:
+        self.sim.send(command)
+
+    def status(self, t_s: float) -> LinkStatus:
+        t_ack, received, failsafe = self.sim._ack
+        return LinkStatus(t_s, not self.sim.ended or True, t_ack, self.sim._sent, 0, failsafe)
+
+    def close(self) -> None:
+        pass
