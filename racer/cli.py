@@ -56,16 +56,27 @@ def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str,
         believed_calibration: str | None, environment_name: str | None, model: str | None, vision_latency: str, realtime: bool,
         fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, as_json: bool) -> None:
     """Fly a track in the embedded simulator and print the result."""
-    from racer.flightcmd import FlyOptions, fly_command
+    from racer.flightcmd import FlyOptions, fly_command, stop_signal
 
     opts = FlyOptions(track=track, map_track=map_track, seed=seed, tuning=tuning, vehicle=vehicle, state=state_source, estimator=estimator,
                       calibration=calibration, believed_calibration=believed_calibration, environment=environment_name, model=model,
                       vision_latency=vision_latency, realtime=realtime, faults=fault_specs, log_path=log_path, no_log=no_log)
     summary = fly_command(opts, lambda line: click.echo(line, err=True), sys.argv)
+    if summary.get("end") == "stopped":
+        click.echo(f"racer: {summary['end_detail']}; log {summary.get('log') or '(none)'} closed", err=True)
+        if as_json:
+            click.echo(json.dumps(clean(summary), allow_nan=False))
+        sys.exit(128 + (stop_signal[0] or 15))
     if as_json:
-        click.echo(json.dumps(summary, allow_nan=False))
+        click.echo(json.dumps(clean(summary), allow_nan=False))
         return
     _print_flight(summary)
+
+
+def clean(x):  # noqa: ANN001, ANN201
+    from racer.flight.log import clean as _clean
+
+    return _clean(x)
 
 
 def _print_flight(summary: dict) -> None:

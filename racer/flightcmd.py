@@ -67,6 +67,9 @@ def default_log_path(track_name: str, seed: int) -> Path:
     return path
 
 
+stop_signal = [0]  # the signal that stopped the last flight (0: none); the CLI exits 128 + it
+
+
 def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] = ()) -> dict:
     from racer.camera import load_camera_set
     from racer.control.tuning import load_tuning
@@ -78,6 +81,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     from racer.simflight import fly_sim
     from racer.track import load_track
 
+    stop_signal[0] = 0
     trk = load_track(o.track)
     believed = load_track(o.map_track) if o.map_track else trk
     veh, tun = load_vehicle(o.vehicle), load_tuning(o.tuning)
@@ -107,6 +111,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
 
     def on_signal(signum: int, _frame) -> None:  # noqa: ANN001
         stopped.set()
+        stop_signal[0] = signum
         if not o.realtime:
             raise FlightStopped(signal.Signals(signum).name)
 
@@ -128,10 +133,9 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         result.log = str(log.path) if log is not None else None
         summary = result.summary()
         if stopped.is_set():
-            summary["end"], summary["end_detail"] = "stopped", "stopped by a signal before the end of the race"
+            summary["end"], summary["end_detail"] = "stopped", f"stopped by {signal.Signals(stop_signal[0]).name} before the end of the race"
     except FlightStopped as exc:
-        summary = {"finished": False, "end": "stopped", "end_detail": f"stopped by {exc}"}
-        raise RacerError(f"flight stopped by {exc}; the log {log.path if log else '(none)'} is closed and complete") from None
+        summary = {"finished": False, "end": "stopped", "end_detail": f"stopped by {exc} before the end of the race", "log": str(log.path) if log else None}
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -7,6 +7,7 @@ import sys
 
 import cv2
 import numpy as np
+from pathlib import Path
 import pytest
 
 from racer.training.augment import AugmentParams, augment, motion_blur_kernel
@@ -283,6 +284,109 @@ def test_runtime_falls_back_to_the_cpu_and_logs_why(tiny_onnx, caplog, tmp_path)
     assert prob.shape == (64, 64) and np.isfinite(prob).all()
 
 
+class FakeCudart:
+    """cuda-python's runtime API as far as the TensorRT backend uses it: "device" memory is
+    host memory here, so the data path can be checked without a GPU."""
+
+    memory: dict = {}
+
+    class cudaMemcpyKind:  # noqa: N801 - CUDA's name
+        cudaMemcpyHostToDevice = 1
+        cudaMemcpyDeviceToHost = 2
+
+    @classmethod
+    def cudaGetDeviceCount(cls):  # noqa: N802
+        return (0, 1)
+
+    @classmethod
+    def cudaMalloc(cls, n):  # noqa: N802
+        buf = np.zeros(n, np.uint8)
+        cls.memory[buf.ctypes.data] = buf
+        return (0, buf.ctypes.data)
+
+    @classmethod
+    def cudaFree(cls, ptr):  # noqa: N802
+        cls.memory.pop(ptr, None)
+        return (0,)
+
+    @classmethod
+    def cudaStreamCreate(cls):  # noqa: N802
+        return (0, 7)
+
+    @classmethod
+    def cudaMemcpyAsync(cls, dst, src, n, kind, stream):  # noqa: N802
+        import ctypes
+
+        ctypes.memmove(dst, src, n)
+        return (0,)
+
+    @classmethod
+    def cudaStreamSynchronize(cls, stream):  # noqa: N802
+        return (0,)
+
+
+def test_tensorrt_backend_runs_an_engine_through_cuda_python_buffers(tiny_onnx, tmp_path, monkeypatch):
+    """No GPU here: a stand-in engine (the output is the input's first channel) and cuda-python
+    stand-in show the TensorRT path copies the frame in, runs, and copies the mask out, with
+    no torch."""
+    import ctypes
+
+    from racer.vision import runtime
+
+    class Engine:
+        num_io_tensors = 2
+
+        def get_tensor_name(self, k):
+            return ["input", "mask"][k]
+
+        def get_tensor_mode(self, name):
+            return FakeTrt.TensorIOMode.INPUT if name == "input" else FakeTrt.TensorIOMode.OUTPUT
+
+        def create_execution_context(self):
+            addresses = {}
+
+            class Ctx:
+                def set_tensor_address(self, name, ptr):
+                    addresses[name] = ptr
+
+                def execute_async_v3(self, stream):
+                    s = int(np.sqrt(FakeCudart.memory[addresses["mask"]].size // 4))
+                    ctypes.memmove(addresses["mask"], addresses["input"], s * s * 4)
+                    return True
+
+            return Ctx()
+
+    class FakeTrt:
+        __version__ = "10.0-fake"
+
+        class TensorIOMode:
+            INPUT, OUTPUT = 0, 1
+
+        class Logger:
+            WARNING = 2
+
+            def __init__(self, level):
+                pass
+
+        class Runtime:
+            def __init__(self, logger):
+                pass
+
+            def deserialize_cuda_engine(self, data):
+                return Engine()
+
+    monkeypatch.setitem(sys.modules, "tensorrt", FakeTrt)
+    monkeypatch.setattr(runtime, "_cudart", lambda: FakeCudart)
+    data = Path(tiny_onnx).read_bytes()
+    cache = runtime.engine_cache_path(tmp_path, data, FakeTrt.__version__)
+    cache.write_bytes(b"cached")
+    rt = runtime.GateNetRuntime(tiny_onnx, cache_dir=tmp_path)
+    assert rt.backend == "tensorrt", rt.fallbacks
+    x = np.random.default_rng(0).random((1, 3, rt.input_size_px, rt.input_size_px), dtype=np.float32)
+    assert np.array_equal(rt.infer(x), x[0, 0])
+    assert "torch" not in sys.modules or not any("torch" in f for f in rt.fallbacks)
+
+
 def test_tensorrt_engine_is_built_and_cached_when_the_package_is_present(tiny_onnx, tmp_path, monkeypatch):
     """No GPU here: a stand-in tensorrt module drives the engine-building code to its end; the
     engine is cached under the ONNX file's hash and the next start reads it from the cache."""
@@ -337,6 +441,7 @@ def test_tensorrt_engine_is_built_and_cached_when_the_package_is_present(tiny_on
                 raise RuntimeError("no CUDA device")
 
     monkeypatch.setitem(sys.modules, "tensorrt", FakeTrt)
+    monkeypatch.setattr(runtime, "_cudart", lambda: FakeCudart)
     monkeypatch.setattr(runtime, "_cuda_device_count", lambda: 1)
     rt = runtime.GateNetRuntime(tiny_onnx, cache_dir=tmp_path)
     assert rt.backend == "onnxruntime-cpu"

@@ -24,6 +24,7 @@ MAX_TILT_RAD = math.radians(20.0)  # ours: braking gently keeps the attitude dea
 DESCENT_MPS = 0.5  # ours: sink rate of a landing
 LANDED_HEIGHT_M = 0.25  # ours: body centre this close to the floor counts as landed
 TILT_RATE_RADPS = math.radians(90.0)
+SINK_THRUST_OF_HOVER = 0.93  # ours: open-loop descent without an IMU, about 0.5 m/s
 
 
 @dataclass
@@ -76,10 +77,12 @@ class SafeController:
             if math.isfinite(height) and height < LANDED_HEIGHT_M:
                 self.landed = True
                 return RateCommand(state.t_s, 0.0, 0.0, 0.0, 0.0, armed=False)
-        if math.isfinite(height) and math.isfinite(climb):
+        if attitude_known and math.isfinite(height) and math.isfinite(climb):
             throttle = self.thrust.step(self._hold_height_m, height, climb, max(cos_bank, 0.5), self.dt_s)
         else:
-            throttle = self.hover_throttle_frac * (0.95 if action is FailsafeAction.DESCEND else 1.0) / max(cos_bank, 0.5)
+            # no accelerometer: the height estimate coasts (and the range finder is blind
+            # below 1 m), so hold the weight open loop: hover thrust, a little less to sink
+            throttle = self.hover_throttle_frac * (SINK_THRUST_OF_HOVER if action is FailsafeAction.DESCEND else 1.0) / max(cos_bank, 0.5)
         if not attitude_known:
             self._dead_reckoned_q = _integrate(q, rates, self.dt_s)
         return RateCommand(state.t_s, rates[0], rates[1], rates[2], float(np.clip(throttle, 0.0, 1.0)))

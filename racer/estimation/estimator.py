@@ -23,6 +23,7 @@ from racer.messages import StateSample
 from racer.vision.pnp import GateMeasurement
 
 HISTORY_MARGIN_S = 0.5
+COAST_CLIMB_DECAY_S = 0.5  # ours: time constant of the vertical speed while coasting without an IMU
 MAX_IMU_GAP_S = 0.05  # ours: a longer gap between IMU samples is not integrated over (the failsafe coasts it)
 
 
@@ -122,7 +123,7 @@ class StateEstimator:
         self.attitude.step(dt, (0.0, 0.0, 0.0), [rates_body_radps[k] + b[k] for k in range(3)])  # a zero accelerometer skips the tilt correction
         self._r = self.attitude.matrix()
         o.step(dt, self._r, accel)
-        self.altitude.predict(dt, 0.0)
+        self.altitude.predict(dt, -self.altitude.v / COAST_CLIMB_DECAY_S)  # the failsafe holds the weight: climb or sink dies out
         self.t_s = t_s
         self._remember(t_s)
 

@@ -67,6 +67,7 @@ class FailsafeMonitor:
         self._imu_bad_until_s = -math.inf
         self._last_imu_row: np.ndarray | None = None
         self._same_rows = 0
+        self._t_stuck_from_s = math.nan
         self._imu_problem: tuple[FailsafeKind, float, str] | None = None
         self._t_frame_s = math.nan
         self._frame_digest: bytes | None = None
@@ -103,14 +104,17 @@ class FailsafeMonitor:
             t = float(row[0]) if math.isfinite(row[0]) else self._t_imu_seen_s
             self._t_imu_seen_s = t
             if not finite[k]:
-                self._imu_problem = (K.IMU_NONFINITE, t, "non-finite IMU sample")
+                if self._imu_problem is None or self._imu_problem[0] is not K.IMU_NONFINITE or self._imu_problem[1] <= self._t_imu_good_s:
+                    self._imu_problem = (K.IMU_NONFINITE, t, "non-finite IMU sample")
                 self._imu_bad_until_s = t + self.params.imu_recover_s
                 continue
             if self._last_imu_row is not None and np.array_equal(row[1:], self._last_imu_row):
+                if self._same_rows == 0:
+                    self._t_stuck_from_s = t
                 self._same_rows += 1
                 if self._same_rows >= self.params.imu_stuck_samples - 1:
                     if self._same_rows == self.params.imu_stuck_samples - 1:
-                        self._imu_problem = (K.IMU_STUCK, t, f"{self.params.imu_stuck_samples} identical IMU samples")
+                        self._imu_problem = (K.IMU_STUCK, self._t_stuck_from_s, f"{self.params.imu_stuck_samples} identical IMU samples")
                     self._imu_bad_until_s = t + self.params.imu_recover_s
                     ok[k] = False
                     continue
@@ -164,10 +168,11 @@ class FailsafeMonitor:
         # IMU
         t_good = self._t_imu_good_s if math.isfinite(self._t_imu_good_s) else self._t_start_s
         imu_fault = None
-        if self.watch_imu and t_s - t_good > p.imu_silent_s:
-            if self._imu_problem is not None and self._imu_problem[1] > t_good:
+        if self.watch_imu:
+            # bad samples since the last good one are a fault at once; silence after a while
+            if self._imu_problem is not None and self._t_imu_seen_s >= self._imu_problem[1] and self._imu_bad_until_s > t_good:
                 imu_fault = self._imu_problem
-            else:
+            elif t_s - t_good > p.imu_silent_s:
                 imu_fault = (K.IMU_SILENT, t_good, f"no IMU sample for {1e3 * (t_s - t_good):.0f} ms")
         for kind in (K.IMU_SILENT, K.IMU_STUCK, K.IMU_NONFINITE):
             if imu_fault is not None and imu_fault[0] is kind:
@@ -178,7 +183,8 @@ class FailsafeMonitor:
         # camera and GateNet: short outages fly on, on odometry
         if self.watch_camera:
             t_frame = self._t_frame_s if math.isfinite(self._t_frame_s) else self._t_start_s
-            lost = t_s - t_frame > p.camera_lost_s
+            # a vision thread busy with one frame reads no others: that is its stall, not the camera's
+            lost = t_s - t_frame > p.camera_lost_s and "vision" not in self._busy
             t_vis = self._t_vision_good_s if math.isfinite(self._t_vision_good_s) else self._t_start_s
             outage = t_s - min(t_vis, t_frame) if lost else t_s - t_vis
             escalated = A.DESCEND if outage > p.vision_outage_descend_s else A.LEVEL_AND_SLOW if outage > p.vision_outage_level_s else A.CONTINUE

@@ -147,3 +147,24 @@ def recover(path: Path, out: Path) -> LogInfo:
     finally:
         fo.close()
     return log_info(out)
+
+
+def read_topics(path: Path, topics: list[str]) -> dict[str, list[dict]]:
+    """The JSON messages of `topics`, in file order, from a complete or a truncated log."""
+    import orjson
+
+    out: dict[str, list[dict]] = {t: [] for t in topics}
+    channels: dict[int, str] = {}
+    for record, _ in _stream(Path(path)):
+        if record is None:
+            break
+        if isinstance(record, Channel):
+            channels[record.id] = record.topic
+        elif isinstance(record, Message):
+            topic = channels.get(record.channel_id)
+            if topic in out:
+                try:
+                    out[topic].append(orjson.loads(record.data))
+                except orjson.JSONDecodeError:
+                    raise LogError(f"{path}: {topic}: a message is not JSON") from None
+    return out

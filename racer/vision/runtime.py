@@ -2,7 +2,8 @@
 
 Order of preference:
 1. TensorRT: an engine built from the ONNX file and cached next to it (`<cache>/<sha>-trt<v>.engine`),
-   when the `tensorrt` package, torch with CUDA (for the device buffers) and a GPU are present;
+   when the `tensorrt` package, cuda-python (the device buffers and stream; no torch) and a GPU
+   are present;
 2. onnxruntime with the CUDA execution provider;
 3. onnxruntime on the CPU (`threads` intra-op threads).
 A backend that cannot start says why; the reasons are kept in `fallbacks` and logged with the
@@ -94,13 +95,33 @@ class _OrtBackend:
         return self.session.run(None, {self.input_name: x})[0]
 
 
-def _cuda_device_count() -> int:
+def _cudart():  # noqa: ANN202
+    """CUDA's runtime API from cuda-python (`cuda.bindings.runtime`, or `cuda.cudart` before
+    cuda-python 12.6); None when it is not installed. No torch: flying never imports it."""
     try:
-        import torch
+        from cuda.bindings import runtime as cudart
     except ImportError:
+        try:
+            from cuda import cudart  # type: ignore[no-redef]
+        except ImportError:
+            return None
+    return cudart
+
+
+def _check(result, what: str):  # noqa: ANN001, ANN202
+    """cuda-python calls return (error, values...); raise BackendUnavailable on an error."""
+    err, *values = result if isinstance(result, tuple) else (result,)
+    if int(err) != 0:
+        raise BackendUnavailable(f"CUDA {what} failed ({err})")
+    return values[0] if len(values) == 1 else values
+
+
+def _cuda_device_count() -> int:
+    cudart = _cudart()
+    if cudart is None:
         return 0
     try:
-        return int(torch.cuda.device_count()) if torch.cuda.is_available() else 0
+        return int(_check(cudart.cudaGetDeviceCount(), "cudaGetDeviceCount"))
     except Exception:  # noqa: BLE001 - a broken CUDA install is "no GPU" here
         return 0
 
@@ -127,15 +148,18 @@ def build_engine(trt, onnx_bytes: bytes, source: Path) -> bytes:  # noqa: ANN001
 
 
 class _TensorRTBackend:
+    """TensorRT's own Python API, device buffers and the stream from cuda-python."""
+
     def __init__(self, onnx_bytes: bytes, source: Path, cache_dir: Path, size: int) -> None:
         try:
             import tensorrt as trt
         except ImportError:
             raise BackendUnavailable("the tensorrt package is not installed") from None
+        cudart = _cudart()
+        if cudart is None:
+            raise BackendUnavailable("cuda-python is not installed (pip install cuda-python)")
         if _cuda_device_count() == 0:
-            raise BackendUnavailable("no CUDA GPU visible to torch")
-        import torch
-
+            raise BackendUnavailable("no CUDA GPU visible")
         cache = engine_cache_path(cache_dir, onnx_bytes, trt.__version__)
         if cache.exists():
             engine_bytes = cache.read_bytes()
@@ -156,18 +180,31 @@ class _TensorRTBackend:
         names = [self.engine.get_tensor_name(k) for k in range(self.engine.num_io_tensors)]
         self.input_name = next(n for n in names if self.engine.get_tensor_mode(n) == trt.TensorIOMode.INPUT)
         self.output_name = next(n for n in names if self.engine.get_tensor_mode(n) == trt.TensorIOMode.OUTPUT)
-        self._torch = torch
-        self.x = torch.empty((1, 3, size, size), dtype=torch.float32, device="cuda")
-        self.y = torch.empty((1, 1, size, size), dtype=torch.float32, device="cuda")
-        self.context.set_tensor_address(self.input_name, self.x.data_ptr())
-        self.context.set_tensor_address(self.output_name, self.y.data_ptr())
-        self.stream = torch.cuda.Stream()
+        self._cudart = cudart
+        self.y = np.empty((1, 1, size, size), dtype=np.float32)
+        nbytes = 3 * size * size * 4
+        self.d_x = _check(cudart.cudaMalloc(nbytes), "cudaMalloc")
+        self.d_y = _check(cudart.cudaMalloc(self.y.nbytes), "cudaMalloc")
+        self.stream = _check(cudart.cudaStreamCreate(), "cudaStreamCreate")
+        self.context.set_tensor_address(self.input_name, int(self.d_x))
+        self.context.set_tensor_address(self.output_name, int(self.d_y))
 
     def run(self, x: np.ndarray) -> np.ndarray:
-        self.x.copy_(self._torch.from_numpy(x))
-        self.context.execute_async_v3(self.stream.cuda_stream)
-        self.stream.synchronize()
-        return self.y.cpu().numpy()
+        c = self._cudart
+        kind = c.cudaMemcpyKind
+        _check(c.cudaMemcpyAsync(self.d_x, x.ctypes.data, x.nbytes, kind.cudaMemcpyHostToDevice, self.stream), "copy in")
+        if not self.context.execute_async_v3(int(self.stream)):
+            raise ModelError("TensorRT could not run the engine")
+        _check(c.cudaMemcpyAsync(self.y.ctypes.data, self.d_y, self.y.nbytes, kind.cudaMemcpyDeviceToHost, self.stream), "copy out")
+        _check(c.cudaStreamSynchronize(self.stream), "cudaStreamSynchronize")
+        return self.y.copy()
+
+    def __del__(self) -> None:
+        c = getattr(self, "_cudart", None)
+        if c is not None:
+            for ptr in (getattr(self, "d_x", None), getattr(self, "d_y", None)):
+                if ptr is not None:
+                    c.cudaFree(ptr)
 
 
 class GateNetRuntime:
