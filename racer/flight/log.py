@@ -295,7 +295,8 @@ class McapFlightLog(OnboardRecorder):
 
     def estimate(self, t_s: float, internals: Callable[[], dict]) -> None:
         rec = internals()
-        self._submit(lambda: self._add("/estimation/internals", t_s, dumps(rec)))
+        t = rec["t_s"] if rec.get("t_s") is not None else t_s  # stamped with the estimator's own sample time
+        self._submit(lambda: self._add("/estimation/internals", t, dumps(rec)))
 
     def fix(self, t_s: float, result: PerceptionResult, buffered: bool) -> None:
         m = result.measurement

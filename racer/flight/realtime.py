@@ -265,6 +265,16 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
         done.set()
         for t in threads:
             t.join(timeout=2.0)
+        # what arrived before the end still reaches the estimator (the log keeps all of it)
+        while True:
+            try:
+                kind, item, t_done = est_q.get_nowait()
+            except queue.Empty:
+                break
+            program.on_sensors(item) if kind == "sensors" else program.deliver(item, t_done)
+        last = sensors.read(0.0)
+        if len(last.imu) or len(last.range):
+            program.on_sensors(last)
         link.send(disarmed(clock.now()))
         sys.setswitchinterval(old_switch)
         if log is not None:

@@ -60,6 +60,9 @@ class AutopilotFailsafe:
     disarm_after_s: float = 10.0
 
 
+AUTOPILOT_LOOP_S = 0.01  # ours: the simulated autopilot's angle loop in its failsafe
+
+
 class SimWorld:
     """The simulated Racer AI in its hall. `takeoff_t_s`: when the flight program will take
     off (the referee's time limit and the lap count from then)."""
@@ -125,23 +128,32 @@ class SimWorld:
         with self.lock:
             if t_end_s <= self.t_s or self.ended:
                 return
-            self.autopilot.apply(t_end_s)
-            batch = self.drone.advance_to(t_end_s)
-            self.t_s = t_end_s
-            if len(batch.imu):
-                self._imu.append(batch.imu)
-            if len(batch.range):
-                self._range.append(batch.range)
-            tr = batch.truth
-            if len(tr):
-                self._truth_recent = np.vstack([self._truth_recent[-200:], tr])
-                if self.truth_sink is not None:
-                    self.truth_sink(TruthSamples(tr))
-                self._judge(tr)
-            for port in self._cameras.values():
-                port.camera.expose(t_end_s, self._truth_at)
-                port.arrive(t_end_s)
-            self.lock.notify_all()
+            # the autopilot's own failsafe levels the drone at 100 Hz: sub-step while it may fly
+            while self.autopilot.silent_after(t_end_s) and t_end_s - self.t_s > AUTOPILOT_LOOP_S + 1e-9:
+                self._advance(self.t_s + AUTOPILOT_LOOP_S)
+                if self.ended:
+                    return
+            self._advance(t_end_s)
+
+    def _advance(self, t_end_s: float) -> None:
+        """Under the lock: one step of the physics and what follows from it."""
+        self.autopilot.apply(t_end_s)
+        batch = self.drone.advance_to(t_end_s)
+        self.t_s = t_end_s
+        if len(batch.imu):
+            self._imu.append(batch.imu)
+        if len(batch.range):
+            self._range.append(batch.range)
+        tr = batch.truth
+        if len(tr):
+            self._truth_recent = np.vstack([self._truth_recent[-200:], tr])
+            if self.truth_sink is not None:
+                self.truth_sink(TruthSamples(tr))
+            self._judge(tr)
+        for port in self._cameras.values():
+            port.camera.expose(t_end_s, self._truth_at)
+            port.arrive(t_end_s)
+        self.lock.notify_all()
 
     def _judge(self, tr: np.ndarray) -> None:
         n_before = len(self.referee.passages)
@@ -306,6 +318,10 @@ class SimAutopilot:
 
     def close(self) -> None:
         pass
+
+    def silent_after(self, t_s: float) -> bool:
+        """Whether the link will have been silent past the hold time by t_s."""
+        return self._last is not None and not self.disarmed and t_s - self._t_last_rx_s > self.world.failsafe.hold_s
 
     def apply(self, t_end_s: float) -> None:
         """Under the world's lock, before the physics advance to t_end_s: the command the rate

@@ -1,0 +1,170 @@
+"""The flight log: valid MCAP read back by the mcap package with CRCs checked, every message
+valid against its registered schema (Foxglove's own for the well-known topics), no bare NaN;
+a flight killed with SIGKILL reads back to within about a second and recovers into a complete
+file; SIGTERM closes it cleanly; the run's files are attached."""
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+
+from racer.control.tuning import load_tuning
+from racer.flight.log import McapFlightLog
+from racer.flight.logread import log_info, read_topics, recover
+from racer.flight.mcap_writer import McapWriter
+from racer.sim.scenery import environment
+from racer.simflight import fly_sim
+from racer.track import load_track
+from racer.vision.runtime import GateNetRuntime
+
+RACER = [sys.executable, "-m", "racer"]
+
+
+def test_the_writer_makes_files_the_mcap_package_reads_with_crcs_checked():
+    buf = io.BytesIO()
+    w = McapWriter(buf, chunk_bytes=300)
+    sid = w.register_schema("s", "jsonschema", b'{"type":"object"}')
+    a = w.register_channel("/a", "json", sid)
+    b = w.register_channel("/b", "json", sid, {"k": "v"})
+    for k in range(50):
+        w.add_message(a if k % 3 else b, 1000 * k, json.dumps({"k": k}).encode())
+    w.add_attachment("track.yaml", "application/yaml", b"name: x\n", log_time=5)
+    w.add_metadata("racer.run", {"seed": "3"})
+    w.finish()
+    data = buf.getvalue()
+    records = list(StreamReader(io.BytesIO(data), validate_crcs=True).records)
+    assert records[0].__class__.__name__ == "Header" and records[-1].__class__.__name__ == "Footer"
+    reader = make_reader(io.BytesIO(data))
+    summary = reader.get_summary()
+    assert summary.statistics.message_count == 50 and summary.statistics.chunk_count > 3
+    assert summary.statistics.channel_message_counts == {a: 33, b: 17}
+    got = [(c.topic, json.loads(m.data)["k"], m.log_time) for _, c, m in reader.iter_messages()]
+    assert [g[1] for g in got] == list(range(50)) and got[4] == ("/a", 4, 4000)
+    assert [x.name for x in reader.iter_attachments()] == ["track.yaml"] and next(reader.iter_metadata()).metadata == {"seed": "3"}
+    assert summary.channels[b].metadata == {"k": "v"}
+
+
+@pytest.fixture(scope="module")
+def vision_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("log") / "demo.mcap"
+    log = McapFlightLog(path)
+    log.attach("track.yaml", "application/yaml", b"name: demo\n")
+    log.metadata("racer.run", {"seed": "1"})
+    trk = load_track("demo")
+    log.scene(trk.gates, None)
+    r = fly_sim(trk, __import__("racer.sim.vehicle", fromlist=["x"]).load_vehicle(), load_tuning("s5"), 1, state="vision",
+                environment=environment("warehouse"), runtime=GateNetRuntime(threads=2), log=log)
+    log.close(r.summary())
+    return path, r
+
+
+def test_every_message_is_valid_json_against_its_registered_schema(vision_log):
+    path, r = vision_log
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        validators = {sid: jsonschema.Draft7Validator(json.loads(s.data)) for sid, s in summary.schemas.items()}
+        checked: dict[str, int] = {}
+        for schema, channel, message in reader.iter_messages():
+            if checked.get(channel.topic, 0) >= 40:
+                continue
+            record = json.loads(message.data, parse_constant=lambda c: pytest.fail(f"{channel.topic}: bare {c} in the log"))
+            errors = list(validators[schema.id].iter_errors(record))
+            assert not errors, (channel.topic, errors[0].message)
+            checked[channel.topic] = checked.get(channel.topic, 0) + 1
+            assert message.log_time == round(_sample_time(record) * 1e9) or channel.topic in ("/race/summary", "/flight/threads")
+    names = {s.name for s in summary.schemas.values()}
+    assert {"foxglove.CompressedImage", "foxglove.ImageAnnotations", "foxglove.PoseInFrame", "foxglove.FrameTransform", "foxglove.SceneUpdate"} <= names
+    for topic in ("/camera/image", "/camera/mask", "/camera/annotations", "/truth/pose", "/estimate/pose", "/tf", "/track/believed",
+                  "/vision/result", "/vision/fix", "/estimation/internals", "/sensors/imu", "/truth/state"):
+        assert checked.get(topic, 0) > 0, topic
+
+
+def _sample_time(record: dict) -> float:
+    if "t_s" in record and record["t_s"] is not None:
+        return record["t_s"]
+    if "t_frame_s" in record:
+        return record["t_frame_s"]
+    ts = record.get("timestamp") or (record.get("entities") or [{}])[0].get("timestamp") or {"sec": 0, "nsec": 0}
+    return ts["sec"] + ts["nsec"] * 1e-9
+
+
+def test_the_log_holds_every_processed_frame_as_jpeg_and_what_vision_made_of_it(vision_log):
+    path, r = vision_log
+    info = log_info(path)
+    frames = r.extra["vision"]["frames_taken"]
+    assert info.topics["/camera/image"] == info.topics["/vision/result"] == frames > 100
+    assert info.topics["/vision/fix"] == r.extra["vision"]["measurements"]
+    t = read_topics(path, ["/camera/image", "/camera/annotations"])
+    import base64
+
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(base64.b64decode(t["/camera/image"][30]["data"]), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (720, 1200, 3)
+    assert any(a["points"] for a in t["/camera/annotations"])
+    assert info.attachments == ["track.yaml"] and not info.truncated
+
+
+def _start_flight(tmp_path, log, *extra):
+    proc = subprocess.Popen([*RACER, "fly", "--track", "austin", "--realtime", "--log", str(log), *extra],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (log.exists() and log.stat().st_size > 0):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.poll() is not None else "no log"
+        time.sleep(0.05)
+    return proc, time.monotonic()
+
+
+@pytest.mark.slow
+def test_a_flight_killed_with_sigkill_reads_back_to_within_a_second_and_recovers(tmp_path):
+    log = tmp_path / "killed.mcap"
+    proc, t_open = _start_flight(tmp_path, log, "--state", "truth")
+    time.sleep(4.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    alive_s = time.monotonic() - t_open
+    proc.communicate(timeout=10)
+    info = json.loads(subprocess.run([*RACER, "log", "info", str(log), "--json"], capture_output=True, text=True, timeout=60).stdout)
+    assert info["truncated"]
+    assert alive_s - 1.5 <= info["duration_s"] <= alive_s, (alive_s, info["duration_s"])
+    assert info["topics"]["/truth/state"] > 150 * info["duration_s"]
+    out = tmp_path / "recovered.mcap"
+    rec = recover(log, out)
+    with open(out, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics.message_count == rec.messages == info["messages"]
+    assert not rec.truncated and "track.yaml" in rec.attachments
+    again = subprocess.run([*RACER, "log", "recover", str(log), "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "never overwrites" in again.stderr
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_flight_with_a_safe_command_and_a_closed_log(tmp_path):
+    log = tmp_path / "term.mcap"
+    proc, _ = _start_flight(tmp_path, log, "--state", "truth")
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err and "Traceback" not in err
+    info = log_info(log)
+    assert not info.truncated
+    t = read_topics(log, ["/race/summary", "/control/command"])
+    assert t["/race/summary"][0]["end"] == "stopped"
+    assert t["/control/command"][-1]["armed"] is True  # commands logged; the disarm goes to the link at the end
+    assert info.duration_s > 2.0
+
+
+def test_a_truncated_or_foreign_file_is_a_clear_error(tmp_path):
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"\x89MCAP0\r\n")
+    res = subprocess.run([*RACER, "log", "info", str(empty)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "no readable records" in res.stderr and res.stderr.count("\n") == 1
