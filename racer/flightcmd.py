@@ -99,7 +99,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         if env_name not in names:
             raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {env_name!r}")
         env = environment(env_name)
-        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=int(__import__("os").environ.get("RT_THREADS", "2")))
+        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2)
     log = None
     if not o.no_log:
         log_path = o.log_path or default_log_path(trk.name, o.seed)

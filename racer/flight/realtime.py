@@ -223,7 +223,7 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
             tick[0] += missed
 
     old_switch = sys.getswitchinterval()
-    sys.setswitchinterval(float(__import__("os").environ.get("RT_SWITCH", SWITCH_INTERVAL_S)))
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     threads = [threading.Thread(target=guarded(n, b), name=n, daemon=True) for n, b in
                [("sensors", sensors_body), ("estimator", estimator_body),
                 ("vision", vision_body), ("control", control_body)]]
