@@ -3,7 +3,6 @@ as one line on stderr and exit code 2."""
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 import sys
 from functools import wraps
@@ -47,7 +46,7 @@ def main() -> None:
 @click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
-@click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: " + ", ".join(sorted(__import__("racer.flight.faults", fromlist=["KINDS"]).KINDS)) + ".")
+@click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MCAP log to write (default: racer-logs/<track>-seed<N>-<time>.mcap). Never overwritten.")
 @click.option("--no-log", is_flag=True, help="Fly without writing a log.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")

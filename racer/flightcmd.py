@@ -20,10 +20,6 @@ from racer.config import resolve
 from racer.errors import ConfigError, RacerError
 
 
-class FlightStopped(BaseException):
-    """SIGTERM (or Ctrl-C) during a flight: unwinds to the clean shutdown."""
-
-
 @dataclass(frozen=True)
 class FlyOptions:
     track: str = "demo"
@@ -110,10 +106,9 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     previous = {}
 
     def on_signal(signum: int, _frame) -> None:  # noqa: ANN001
+        # only a flag: both runners look at it once a tick, so no write is cut half-way
         stopped.set()
         stop_signal[0] = signum
-        if not o.realtime:
-            raise FlightStopped(signal.Signals(signum).name)
 
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):
@@ -134,8 +129,6 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         summary = result.summary()
         if stopped.is_set():
             summary["end"], summary["end_detail"] = "stopped", f"stopped by {signal.Signals(stop_signal[0]).name} before the end of the race"
-    except FlightStopped as exc:
-        summary = {"finished": False, "end": "stopped", "end_detail": f"stopped by {exc} before the end of the race", "log": str(log.path) if log else None}
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -7,7 +7,6 @@ This is the one place that knows both sides; `racer fly` and the tests call `fly
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -87,10 +86,6 @@ class FlightResult:
         }
 
 
-def passage_record(p: GatePassage) -> dict:
-    return {"t_s": p.t_s, "gate_index": p.gate_index, "gate_name": p.gate_name, "offset_gate_m": list(p.offset_gate_m), "speed_mps": p.speed_mps}
-
-
 def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state: str = "truth", believed_track: Track | None = None,
             cameras: CameraSet | None = None, believed_cameras: CameraSet | None = None, params: EstimatorParams | None = None,
             environment: Environment | None = None, runtime=None, vision_latency_s: float | None = DEFAULT_VISION_LATENCY_S,  # noqa: ANN001 - a GateNetRuntime
@@ -120,6 +115,17 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
         world = SimProcess(WorldSpec(track, vehicle, cameras, env, seed, program.takeoff_t_s, (program.camera_name,) if on_vision else ()))
     else:
         world = SimWorld(track, vehicle, cameras, env, seed, takeoff_t_s=program.takeoff_t_s)
+    try:
+        return _fly(world, program, track, tuning, seed, state, believed_cameras, runtime, faults, log, realtime, vision_latency_s,
+                    progress, stop, wall0)
+    finally:
+        world.truth_sink = world.passage_sink = None
+        world.close()
+
+
+def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int, state: str, believed_cameras: CameraSet, runtime,  # noqa: ANN001, C901
+         faults: FaultPlan, log, realtime: bool, vision_latency_s: float | None, progress, stop, wall0: float) -> FlightResult:
+    on_vision = state == "vision"
     camera_port = None
     if on_vision:
         believed_camera = believed_cameras.camera(program.camera_name)
@@ -135,7 +141,7 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
 
     def passage(p: GatePassage | dict) -> None:
         if log is not None:
-            rec = p if isinstance(p, dict) else passage_record(p)
+            rec = p if isinstance(p, dict) else p.to_record()
             log.record("/race/gate_passage", rec["t_s"], rec)
 
     world.passage_sink = passage
@@ -154,16 +160,13 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
         if progress is not None and round(t_s / program.dt_s) % 25 == 0:
             progress(t_s, n)
 
-    try:
-        sim_t, threads = _run(world, program, sensors, camera, link, log, after_tick, stop, faults, realtime, vision_latency_s)
-    finally:
-        world.close()
+    sim_t, threads = _run(world, program, sensors, camera, link, log, after_tick, stop, faults, realtime, vision_latency_s)
     if realtime:
         end_value, detail, info = world.end_info or ("stopped", "stopped before the end of the race", {})
         end = RunEnd(end_value) if end_value in RunEnd._value2member_map_ else RunEnd.TIMEOUT
         if end_value not in RunEnd._value2member_map_:
             detail = f"{end_value}: {detail}"
-        passages = [GatePassage(p["gate_index"], p["gate_name"], p["t_s"], tuple(p["offset_gate_m"]), p["speed_mps"]) for p in info.get("passages", [])]
+        passages = [GatePassage.from_record(p) for p in (info.get("passages") or world.passages)]
         metrics = (info.get("mean_speed_mps", 0.0), info.get("top_speed_mps", 0.0), info.get("path_length_m", 0.0))
         autopilot_failsafe_s = info.get("autopilot_failsafe_s", 0.0)
     else:
@@ -200,8 +203,6 @@ def _run(world, program: OnboardProgram, sensors, camera, link, log, after_tick,
         from racer.flight.realtime import run_realtime
 
         return run_realtime(world, program, sensors, camera, link, log=log, after_tick=after_tick, stop=stop, faults=faults)
-    return run_lockstep(world, program, sensors, camera, link, vision_latency_s, faults, after_tick), {}
+    return run_lockstep(world, program, sensors, camera, link, vision_latency_s, faults, after_tick, stop), {}
 
 
-def finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None

@@ -12,6 +12,7 @@ from racer.flight.failsafe import FailsafeMonitor, FailsafeParams
 from racer.flight.faults import FaultPlan, parse_fault
 from racer.messages import FailsafeAction, FailsafeKind, LinkStatus, StateSample
 from racer.sim.scenery import environment
+from racer.sim.vehicle import load_vehicle
 from racer.simflight import fly_sim
 from racer.track import load_track
 from racer.vision.runtime import GateNetRuntime
@@ -146,7 +147,7 @@ def test_each_injected_fault_is_detected_within_200_ms_and_answered(kind, runtim
     of simulated time with its action, and the drone still flying a second after it began."""
     t_fault = 3.0
     plan = FaultPlan((parse_fault(f"{kind}@{t_fault}+0.5"),))
-    r = fly_sim(load_track("demo"), __import__("racer.sim.vehicle", fromlist=["x"]).load_vehicle(), load_tuning("s5"), 1,
+    r = fly_sim(load_track("demo"), load_vehicle(), load_tuning("s5"), 1,
                 state="vision", environment=environment("warehouse"), runtime=runtime, faults=plan)
     want_kind, want_action = EXPECTED[kind]
     seen = [f for f in r.failsafes if f["kind"] == want_kind.value]
@@ -169,3 +170,11 @@ def test_a_dead_imu_lands_the_drone_and_stops_the_motors(vehicle, runtime):
     assert f["action"] == "descend" and f["t_detected_s"] < 1.4 and f["t_cleared_s"] is None
     # it came down on the floor slowly, not at race speed: the referee ends the run there
     assert r.end.value == "crashed-floor" and r.sim_time_s > 4.0
+
+
+def test_a_blind_descent_stops_the_motors_even_when_the_floor_is_never_seen():
+    sc = SafeController(load_tuning("s5"), 0.67)
+    st = StateSample(0.0, np.array([0.0, 0.0, -1.5]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))  # a frozen estimate
+    cmds = [sc.step(st, FailsafeAction.DESCEND, attitude_known=False) for _ in range(50 * 14)]
+    assert cmds[0].armed and cmds[0].throttle_frac < 0.67
+    assert not cmds[-1].armed and sum(c.armed for c in cmds) == pytest.approx(50 * 12, abs=2)

@@ -22,6 +22,7 @@ from racer.flight.log import McapFlightLog
 from racer.flight.logread import log_info, read_topics, recover
 from racer.flight.mcap_writer import McapWriter
 from racer.sim.scenery import environment
+from racer.sim.vehicle import load_vehicle
 from racer.simflight import fly_sim
 from racer.track import load_track
 from racer.vision.runtime import GateNetRuntime
@@ -61,7 +62,7 @@ def vision_log(tmp_path_factory):
     log.metadata("racer.run", {"seed": "1"})
     trk = load_track("demo")
     log.scene(trk.gates, None)
-    r = fly_sim(trk, __import__("racer.sim.vehicle", fromlist=["x"]).load_vehicle(), load_tuning("s5"), 1, state="vision",
+    r = fly_sim(trk, load_vehicle(), load_tuning("s5"), 1, state="vision",
                 environment=environment("warehouse"), runtime=GateNetRuntime(threads=2), log=log)
     log.close(r.summary())
     return path, r

@@ -15,16 +15,36 @@ FORBIDDEN = ("racer.sim", "torch", "racer.training", "tensorflow")
 
 
 def imports(path: Path) -> list[tuple[int, str]]:
+    """Every module a file imports: plain and from-imports (relative ones resolved against its
+    package), __import__ and importlib.import_module with a constant name."""
     tree = ast.parse(path.read_text(), filename=str(path))
+    package = ".".join(path.relative_to(RACER.parent).with_suffix("").parts[:-1])
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out += [(node.lineno, a.name) for a in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.append((node.lineno, node.module))
-        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "__import__" and node.args and isinstance(node.args[0], ast.Constant):
-            out.append((node.lineno, str(node.args[0].value)))
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                name = ".".join(base + ([node.module] if node.module else []))
+                out += [(node.lineno, name)] + [(node.lineno, f"{name}.{a.name}") for a in node.names]
+            elif node.module:
+                out.append((node.lineno, node.module))
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            f = node.func
+            if getattr(f, "id", None) == "__import__" or getattr(f, "attr", None) == "import_module":
+                out.append((node.lineno, str(node.args[0].value)))
     return out
+
+
+def test_the_rule_sees_relative_and_dynamic_imports(tmp_path):
+    probe = RACER / "flight" / "_probe_import_rule.py"
+    probe.write_text("from ..sim import world\nimport importlib\nimportlib.import_module('torch')\n")
+    try:
+        names = [n for _, n in imports(probe)]
+    finally:
+        probe.unlink()
+    assert "racer.sim" in names and "racer.sim.world" in names and "torch" in names
 
 
 @pytest.mark.parametrize("package", ONBOARD)

@@ -5,7 +5,8 @@ The paper has none; ours is the race controller's own loops with gentle limits. 
 the estimate while the estimate is sound; when the IMU is lost (no attitude from the
 estimator) it flies on an attitude dead-reckoned from its own rate commands, which the rate
 controller tracks closely, and holds no velocity or height it cannot see.
-Pure: stepped at the control rate.
+Pure: stepped at the control rate. Without an IMU the landing is not seen (the range finder
+is blind below 1 m): the motors stop once the descent has had time to reach the floor.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ DESCENT_MPS = 0.5  # ours: sink rate of a landing
 LANDED_HEIGHT_M = 0.25  # ours: body centre this close to the floor counts as landed
 TILT_RATE_RADPS = math.radians(90.0)
 SINK_THRUST_OF_HOVER = 0.93  # ours: open-loop descent without an IMU, about 0.5 m/s
+BLIND_DESCENT_S = 12.0  # ours: without an IMU, stop the motors after this long sinking (6 m at 0.5 m/s: any race height)
 
 
 @dataclass
@@ -39,6 +41,7 @@ class SafeController:
         self._tilt_prev: TiltCommand | None = None
         self._euler_cmd_prev: tuple[float, float, float] | None = None
         self._dead_reckoned_q: np.ndarray | None = None
+        self._descend_s = 0.0
         self.landed = False
 
     def reset(self) -> None:
@@ -49,11 +52,13 @@ class SafeController:
         attitude dead-reckoned from the commands since."""
         if action is FailsafeAction.DISARM or self.landed:
             return RateCommand(state.t_s, 0.0, 0.0, 0.0, 0.0, armed=False)
-        if attitude_known or self._dead_reckoned_q is None:
-            q = np.asarray(state.attitude_world_from_body, dtype=float)
-            self._dead_reckoned_q = q.copy()
+        q = np.asarray(state.attitude_world_from_body, dtype=float)
+        if np.isfinite(q).all():
+            self._dead_reckoned_q = q.copy()  # the estimator's (coasted on these commands when the IMU is lost)
+        elif self._dead_reckoned_q is not None:
+            q = self._dead_reckoned_q  # a broken estimate: our own reckoning from the last good attitude
         else:
-            q = self._dead_reckoned_q
+            q = np.array([1.0, 0.0, 0.0, 0.0])
         roll, pitch, yaw = euler_from_quat(q)
         if self._hold_height_m is None:
             self._hold_height_m = state.height_m if math.isfinite(state.height_m) else 1.5
@@ -74,7 +79,9 @@ class SafeController:
         climb = -float(state.velocity_ned_mps[2])
         if action is FailsafeAction.DESCEND:
             self._hold_height_m = max(self._hold_height_m - DESCENT_MPS * self.dt_s, -1.0)
-            if math.isfinite(height) and height < LANDED_HEIGHT_M:
+            self._descend_s += self.dt_s
+            blind_landed = not attitude_known and self._descend_s > BLIND_DESCENT_S
+            if (math.isfinite(height) and height < LANDED_HEIGHT_M) or blind_landed:
                 self.landed = True
                 return RateCommand(state.t_s, 0.0, 0.0, 0.0, 0.0, armed=False)
         if attitude_known and math.isfinite(height) and math.isfinite(climb):
@@ -83,7 +90,7 @@ class SafeController:
             # no accelerometer: the height estimate coasts (and the range finder is blind
             # below 1 m), so hold the weight open loop: hover thrust, a little less to sink
             throttle = self.hover_throttle_frac * (SINK_THRUST_OF_HOVER if action is FailsafeAction.DESCEND else 1.0) / max(cos_bank, 0.5)
-        if not attitude_known:
+        if not np.isfinite(state.attitude_world_from_body).all():
             self._dead_reckoned_q = _integrate(q, rates, self.dt_s)
         return RateCommand(state.t_s, rates[0], rates[1], rates[2], float(np.clip(throttle, 0.0, 1.0)))
 

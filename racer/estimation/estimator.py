@@ -24,7 +24,7 @@ from racer.vision.pnp import GateMeasurement
 
 HISTORY_MARGIN_S = 0.5
 COAST_CLIMB_DECAY_S = 0.5  # ours: time constant of the vertical speed while coasting without an IMU
-MAX_IMU_GAP_S = 0.05  # ours: a longer gap between IMU samples is not integrated over (the failsafe coasts it)
+MAX_IMU_GAP_S = 0.1  # ours: a longer gap between IMU samples is not integrated over (the failsafe, silent after 0.08 s, coasts it)
 
 
 class StateEstimator:

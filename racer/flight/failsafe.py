@@ -38,6 +38,9 @@ class FailsafeParams:
     max_height_m: float = 12.0
 
 
+MAX_HISTORY = 10_000
+
+
 @dataclass
 class _Active:
     since_s: float
@@ -75,6 +78,8 @@ class FailsafeMonitor:
         self._t_vision_good_s = math.nan  # last frame that was neither frozen nor non-finite
         self._vision_problem: tuple[FailsafeKind, float, str] | None = None
         self._busy: dict[str, float] = {}
+        self._external: dict[str, float] = {}
+        self._t_imu_arrived_s: float | None = None
         self._link: LinkStatus | None = None
         self._state: StateSample | None = None
         self._t_start_s: float | None = None
@@ -145,6 +150,17 @@ class FailsafeMonitor:
         else:
             self._vision_problem = (K.GATENET_NONFINITE, t_exposure_s, "GateNet output not finite")
 
+    def imu_arrived(self, t_s: float) -> None:
+        """Real time: the sensor reader got IMU samples at t_s (they may still be queued)."""
+        self._t_imu_arrived_s = t_s
+
+    def stalled_elsewhere(self, thread: str, since_s: float | None) -> None:
+        """A stall seen outside the monitor (the main thread watching the control thread)."""
+        if since_s is None:
+            self._external.pop(thread, None)
+        else:
+            self._external[thread] = since_s
+
     def busy(self, thread: str, since_s: float | None) -> None:
         """A thread began (since_s) or finished (None) its current input."""
         if since_s is None:
@@ -168,11 +184,13 @@ class FailsafeMonitor:
         # IMU
         t_good = self._t_imu_good_s if math.isfinite(self._t_imu_good_s) else self._t_start_s
         imu_fault = None
+        # samples the reader got that still wait for a busy estimator are not silence
+        waiting = self._t_imu_arrived_s is not None and t_s - self._t_imu_arrived_s <= p.imu_silent_s
         if self.watch_imu:
             # bad samples since the last good one are a fault at once; silence after a while
             if self._imu_problem is not None and self._t_imu_seen_s >= self._imu_problem[1] and self._imu_bad_until_s > t_good:
                 imu_fault = self._imu_problem
-            elif t_s - t_good > p.imu_silent_s:
+            elif t_s - t_good > p.imu_silent_s and not waiting:
                 imu_fault = (K.IMU_SILENT, t_good, f"no IMU sample for {1e3 * (t_s - t_good):.0f} ms")
         for kind in (K.IMU_SILENT, K.IMU_STUCK, K.IMU_NONFINITE):
             if imu_fault is not None and imu_fault[0] is kind:
@@ -180,13 +198,15 @@ class FailsafeMonitor:
                 self._set(kind, t_s, imu_fault[1], A.DESCEND if long else A.LEVEL_AND_SLOW, imu_fault[2])
             elif imu_fault is None or kind is not imu_fault[0]:
                 self._clear(kind, t_s)
-        # camera and GateNet: short outages fly on, on odometry
+        # camera and GateNet: short outages fly on, on odometry; long ones stop the race
+        busy = dict(self._busy)
+        escalated = A.CONTINUE
         if self.watch_camera:
             t_frame = self._t_frame_s if math.isfinite(self._t_frame_s) else self._t_start_s
             # a vision thread busy with one frame reads no others: that is its stall, not the camera's
-            lost = t_s - t_frame > p.camera_lost_s and "vision" not in self._busy
+            lost = t_s - t_frame > p.camera_lost_s and "vision" not in busy
             t_vis = self._t_vision_good_s if math.isfinite(self._t_vision_good_s) else self._t_start_s
-            outage = t_s - min(t_vis, t_frame) if lost else t_s - t_vis
+            outage = t_s - min(t_vis, t_frame)
             escalated = A.DESCEND if outage > p.vision_outage_descend_s else A.LEVEL_AND_SLOW if outage > p.vision_outage_level_s else A.CONTINUE
             if lost:
                 self._set(K.CAMERA_LOST, t_s, t_frame, escalated, f"no frame for {1e3 * (t_s - t_frame):.0f} ms")
@@ -194,15 +214,17 @@ class FailsafeMonitor:
                 self._clear(K.CAMERA_LOST, t_s)
             vp = self._vision_problem
             for kind in (K.CAMERA_FROZEN, K.GATENET_NONFINITE):
-                if vp is not None and vp[0] is kind and not lost:
+                if vp is not None and vp[0] is kind:
                     self._set(kind, t_s, vp[1], escalated, vp[2])
                 else:
                     self._clear(kind, t_s)
-        # threads
-        stalled = {n: s for n, s in self._busy.items() if t_s - s > p.thread_stall_s}
+        # threads (the estimator's stall is also why IMU samples stop reaching the estimate)
+        stalled = {n: s for n, s in busy.items() if t_s - s > p.thread_stall_s}
+        for name, since in self._external.items():
+            stalled.setdefault(name, since)
         if stalled:
             name, since = min(stalled.items(), key=lambda kv: kv[1])
-            action = A.CONTINUE if name == "vision" else A.LEVEL_AND_SLOW
+            action = escalated if name == "vision" else A.LEVEL_AND_SLOW
             self._set(K.THREAD_STALLED, t_s, since, action, f"{', '.join(sorted(stalled))} thread busy for {1e3 * (t_s - since):.0f} ms")
         else:
             self._clear(K.THREAD_STALLED, t_s)
@@ -247,11 +269,15 @@ class FailsafeMonitor:
         self.active[kind] = _Active(t_s if cur is None else cur.since_s, t_fault_s if cur is None else cur.t_fault_s, action, reason)
         ev = FailsafeEvent(t_s, kind, action, reason, t_fault_s if cur is None else cur.t_fault_s)
         self._new.append(ev)
-        self.history.append(ev)
+        self._remember(ev)
 
     def _clear(self, kind: FailsafeKind, t_s: float) -> None:
         cur = self.active.pop(kind, None)
         if cur is not None:
             ev = FailsafeEvent(t_s, kind, cur.action, f"cleared after {t_s - cur.since_s:.2f} s", cur.t_fault_s, cleared=True)
             self._new.append(ev)
+            self._remember(ev)
+
+    def _remember(self, ev: FailsafeEvent) -> None:
+        if len(self.history) < MAX_HISTORY:  # a flapping fault could otherwise grow it without bound (the log has every event)
             self.history.append(ev)

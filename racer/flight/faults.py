@@ -154,20 +154,20 @@ class FaultyLink:
 
 
 class FaultyRuntime:
-    """GateNet whose output turns NaN while `gatenet-nan` is active at the frame's time
-    (`at(t)` is set by the vision thread before each frame)."""
+    """GateNet whose output turns NaN while `gatenet-nan` is active at the frame's exposure
+    time (`frame_time_s`, which the onboard program sets on any runtime before a frame)."""
 
     def __init__(self, inner, plan: FaultPlan) -> None:  # noqa: ANN001 - a GateNetRuntime
         self.inner, self.plan = inner, plan
         self.input_size_px = inner.input_size_px
-        self.t_s = 0.0
+        self.frame_time_s = 0.0
 
     def __getattr__(self, name: str):  # noqa: ANN204 - the runtime's other attributes
         return getattr(self.inner, name)
 
     def infer(self, x: np.ndarray) -> np.ndarray:
         y = self.inner.infer(x)
-        return np.full_like(y, np.nan) if self.plan.active("gatenet-nan", self.t_s) else y
+        return np.full_like(y, np.nan) if self.plan.active("gatenet-nan", self.frame_time_s) else y
 
 
 def wrap_ports(sensors: SensorSource, camera: CameraSource | None, link: AutopilotLink, plan: FaultPlan):  # noqa: ANN201

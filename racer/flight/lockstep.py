@@ -52,9 +52,9 @@ class LockstepVision:
         frame = self.camera.read(0.0)
         if frame is None:
             return
-        self.program.monitor.busy("vision", t_s)
-        if self.faults.active("vision-stall", t_s):
-            self._busy_until = self.faults.end_of("vision-stall", t_s)  # the thread hangs on this frame
+        self.program.busy("vision", t_s)
+        if self.faults.active("vision-stall", frame.t_exposure_s):
+            self._busy_until = self.faults.end_of("vision-stall", frame.t_exposure_s)  # the thread hangs on this frame
             return
         prefetch = getattr(self.camera, "prefetch", None)
         if prefetch is not None and self.latency_s is not None:
@@ -64,7 +64,7 @@ class LockstepVision:
         latency = self.latency_s
         if result is None:
             self._busy_until = t_s + (latency or 0.0)
-            self.program.monitor.busy("vision", None)
+            self.program.busy("vision", None)
             return
         if latency is None:
             latency = result.timings_ms["total"] / 1e3
@@ -79,7 +79,7 @@ class LockstepVision:
 
     def _deliver(self, t_s: float) -> None:
         if self._busy_until <= t_s:
-            self.program.monitor.busy("vision", None)
+            self.program.busy("vision", None)
         if self._in_flight is not None and self._in_flight[0] <= t_s:
             t_done, result = self._in_flight
             self._in_flight = None
@@ -92,13 +92,14 @@ class LockstepVision:
 
 def run_lockstep(world: LockstepWorld, program: OnboardProgram, sensors: SensorSource, camera: CameraSource | None, link: AutopilotLink,
                  latency_s: float | None = DEFAULT_VISION_LATENCY_S, faults: FaultPlan | None = None,
-                 after_tick: Callable[[float], None] | None = None) -> float:
-    """Flies until the world ends the run; returns the simulated time. The last command sent
-    is a disarm."""
+                 after_tick: Callable[[float], None] | None = None, stop: Callable[[], bool] | None = None) -> float:
+    """Flies until the world ends the run or `stop()` says so (checked once a tick: a signal
+    never interrupts a tick half-way); returns the simulated time. The last command sent is a
+    disarm."""
     dt = program.dt_s
     vision = LockstepVision(program, camera, latency_s, faults) if camera is not None and program.pipeline is not None else None
     tick = 0
-    while not world.ended:
+    while not world.ended and not (stop is not None and stop()):
         t = tick * dt
         link.send(program.control_step(t, link.status(t)))
         tick += 1

@@ -127,6 +127,21 @@ def dumps(record: dict) -> bytes:
     return orjson.dumps(record, option=_ORJSON)
 
 
+def _ns(t_s: float) -> int:
+    """A sample time as log time in ns (0 for a time that is not finite or negative)."""
+    return int(round(t_s * 1e9)) if math.isfinite(t_s) and 0 < t_s < 1e9 else 0
+
+
+def _put_end(q: queue.Queue, thread: threading.Thread | None) -> None:
+    """Asks a log thread to finish what it has and stop; never waits for ever."""
+    try:
+        q.put(None, timeout=10.0)
+    except queue.Full:
+        pass
+    if thread is not None and thread.is_alive():
+        thread.join(timeout=10.0)
+
+
 class McapFlightLog(OnboardRecorder):
     """Writes every topic of a flight. Refuses to overwrite an existing file.
 
@@ -164,6 +179,7 @@ class McapFlightLog(OnboardRecorder):
         self._next_pose_t = 0.0
         self.dropped = 0
         self.images_dropped = 0
+        self._count_lock = threading.Lock()
         self.messages = 0
         self._closed = False
         self._queue: queue.Queue | None = None
@@ -181,7 +197,7 @@ class McapFlightLog(OnboardRecorder):
 
     # ---- the writing core ---------------------------------------------------------------
     def _add(self, topic: str, t_s: float, data: bytes) -> None:
-        ns = max(0, int(round(t_s * 1e9))) if math.isfinite(t_s) else 0
+        ns = _ns(t_s)
         with self._lock:
             if self._closed:
                 return
@@ -189,11 +205,7 @@ class McapFlightLog(OnboardRecorder):
             self.messages += 1
             if t_s > self._last_t:
                 self._last_t = t_s
-            self._n_since_check += 1
-            if self._n_since_check >= 64:
-                self._n_since_check = 0
-                if time.monotonic() - self._last_flush >= self.flush_s:
-                    self._flush_locked()
+            self._maybe_flush_locked(1)
 
     def _add_batch(self, topic: str, times_s: list[float], datas: list[bytes]) -> None:
         """Many messages of one topic under one lock (times finite)."""
@@ -203,28 +215,45 @@ class McapFlightLog(OnboardRecorder):
                 return
             add = self._writer.add_message
             for t, d in zip(times_s, datas):
-                add(cid, int(t * 1e9 + 0.5) if t > 0 else 0, d)
+                add(cid, int(t * 1e9 + 0.5) if 0 < t < 1e9 else _ns(t), d)
             self.messages += len(datas)
             if times_s and times_s[-1] > self._last_t:
                 self._last_t = times_s[-1]
-            self._n_since_check += len(datas)
-            if self._n_since_check >= 64:
-                self._n_since_check = 0
-                if time.monotonic() - self._last_flush >= self.flush_s:
-                    self._flush_locked()
+            self._maybe_flush_locked(len(datas))
+
+    def _maybe_flush_locked(self, n_added: int) -> None:
+        """Every 64 messages, look at the clock: a chunk closes and the file flushes every flush_s."""
+        self._n_since_check += n_added
+        if self._n_since_check >= 64:
+            self._n_since_check = 0
+            if time.monotonic() - self._last_flush >= self.flush_s:
+                self._flush_locked()
 
     def _flush_locked(self) -> None:
         self._writer.flush()  # closes the chunk in progress and flushes the file
         self._last_flush = time.monotonic()
 
     def _submit(self, fn: Callable[..., None], *args) -> None:  # noqa: ANN002
-        if self._queue is None:
-            fn(*args)
+        """Inline (lockstep) or to the writer thread; a record that cannot be written or does
+        not fit is counted as dropped, never raised into the flight."""
+        q = self._queue
+        if q is None:
+            try:
+                fn(*args)
+            except Exception:  # noqa: BLE001 - the log never stops the flight
+                self._drop()
             return
         try:
-            self._queue.put_nowait((fn, args))
+            q.put_nowait((fn, args))
         except queue.Full:
-            self.dropped += 1
+            self._drop()
+
+    def _drop(self, images: bool = False) -> None:
+        with self._count_lock:
+            if images:
+                self.images_dropped += 1
+            else:
+                self.dropped += 1
 
     def _write_loop(self) -> None:
         set_thread_priority("background")
@@ -244,10 +273,11 @@ class McapFlightLog(OnboardRecorder):
             w0 = time.perf_counter()
             try:
                 fn(*args)
+                timing = self.thread_timing
+                if timing is not None:
+                    timing("log", w0, time.perf_counter() - w0)
             except Exception:  # noqa: BLE001 - a record that cannot be written is dropped, never the flight
-                self.dropped += 1
-            if self.thread_timing is not None:
-                self.thread_timing("log", w0, time.perf_counter() - w0)
+                self._drop()
 
     def write(self, topic: str, t_s: float, record: dict) -> None:
         self._submit(lambda: self._add(topic, t_s, dumps(record)))
@@ -309,18 +339,20 @@ class McapFlightLog(OnboardRecorder):
         text = f"failsafe {event.kind.value}: {event.reason}" + ("" if event.cleared else f" -> {event.action.value}")
         self.write("/log", event.t_s, fg.log_line(event.t_s, level, text))
 
-    def vision(self, frame: CameraFrame, result: PerceptionResult, prior_px: np.ndarray | None) -> None:
+    def vision(self, frame: CameraFrame, result: PerceptionResult) -> None:
         rec = {"t_s": frame.t_exposure_s, "camera": frame.camera, "frame_index": frame.index, "reason": result.reason, "timings_ms": result.timings_ms,
-               "corners_px": result.corners_px, "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite}
+               "corners_px": np.asarray(result.corners_px).tolist(), "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite}
         self.write("/vision/result", frame.t_exposure_s, rec)
         item = (frame, result)
-        if self.block_images:
-            self._images.put(item)
+        if self._closed:
             return
         try:
-            self._images.put_nowait(item)
+            if self.block_images:
+                self._images.put(item, timeout=5.0)
+            else:
+                self._images.put_nowait(item)
         except queue.Full:
-            self.images_dropped += 1
+            self._drop(images=True)
 
     def _image_loop(self) -> None:
         set_thread_priority("background")
@@ -340,10 +372,11 @@ class McapFlightLog(OnboardRecorder):
                     if ok:
                         self._add("/camera/mask", t, dumps(fg.compressed_image(t, frame.camera + "_mask", png.tobytes(), "png")))
                 self._add("/camera/annotations", t, dumps(fg.corner_annotations(t, result.corners_px, result.usable, result.measurement is not None)))
+                timing = self.thread_timing
+                if timing is not None:
+                    timing("vision_log", w0, time.perf_counter() - w0)
             except Exception:  # noqa: BLE001 - an image that cannot be logged is dropped, never the flight
-                self.images_dropped += 1
-            if self.thread_timing is not None:
-                self.thread_timing("vision_log", w0, time.perf_counter() - w0)
+                self._drop(images=True)
 
     def threads(self, name: str, t_wake_s: list[float], processing_ms: list[float], dropped: int) -> None:
         self.write("/flight/threads", t_wake_s[-1] if t_wake_s else self._last_t, {"thread": name, "t_wake_s": t_wake_s, "processing_ms": processing_ms, "dropped": dropped})
@@ -366,13 +399,11 @@ class McapFlightLog(OnboardRecorder):
         """Drains the threads, writes the summary and the index; the file is complete."""
         if self._closed:
             return
-        self._images.put(None)
-        self._image_thread.join(timeout=10)
-        if self._queue is not None:
-            self._queue.put(None)
-            if self._writer_thread is not None:
-                self._writer_thread.join(timeout=10)
-            self._queue = None
+        _put_end(self._images, self._image_thread)
+        q = self._queue
+        if q is not None:
+            _put_end(q, self._writer_thread)
+            self._queue = None  # late records are now written inline, under the lock
         if summary is not None:
             self._add("/race/summary", self._last_t, dumps(summary | {"log_dropped": self.dropped, "log_images_dropped": self.images_dropped}))
         with self._lock:

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -56,10 +55,7 @@ def _stream(path: Path):  # noqa: ANN202
         try:
             for record in reader.records:
                 yield record, None
-        except (McapError, EOFError, ValueError, KeyError, IndexError, RuntimeError, OSError) as exc:
-            yield None, exc.__class__.__name__
-            return
-        except Exception as exc:  # noqa: BLE001 - lz4 and struct raise their own kinds on cut data
+        except Exception as exc:  # noqa: BLE001 - a cut or damaged record ends the readable part (mcap, lz4 and struct raise their own kinds)
             yield None, exc.__class__.__name__
             return
         yield None, None
@@ -108,6 +104,9 @@ def recover(path: Path, out: Path) -> LogInfo:
     """Writes to `out` a complete MCAP holding every schema, channel, message, attachment and
     metadata record that `path` still holds. Never overwrites `out`."""
     path, out = Path(path), Path(out)
+    with _open(path) as f:
+        if f.read(8) != b"\x89MCAP0\r\n":
+            raise LogError(f"{path}: not a readable MCAP log (its first bytes are not the MCAP magic)")
     if out.exists() or out.is_symlink():
         raise LogError(f"{out}: a file is already there; choose another output (racer never overwrites a log)")
     try:
@@ -142,10 +141,13 @@ def recover(path: Path, out: Path) -> LogInfo:
                 w.add_attachment(create_time=record.create_time, log_time=record.log_time, name=record.name, media_type=record.media_type, data=record.data)
             elif isinstance(record, Metadata):
                 w.add_metadata(record.name, dict(record.metadata))
-        w.add_metadata("racer.recovered", {"from": str(path), "messages": str(n)})
+        w.add_metadata("racer.recovered", {"from": str(path), "messages": str(n), "channels_without_schema": str(len(pending))})
         w.finish()
-    finally:
+    except BaseException:
         fo.close()
+        out.unlink(missing_ok=True)
+        raise
+    fo.close()
     return log_info(out)
 
 

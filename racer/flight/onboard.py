@@ -18,9 +18,9 @@ state the threads share (the estimator, the monitor, the counters); the long nat
 
 from __future__ import annotations
 
-import math
 import threading
 import zlib
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -37,6 +37,7 @@ from racer.messages import CameraFrame, FailsafeAction, FailsafeEvent, LinkStatu
 from racer.track import Track
 from racer.vision.pipeline import PerceptionPipeline, PerceptionResult
 
+KEEP_FRAMES = 100_000  # frames whose times the figures keep (30 min at 54 Hz; the log has them all)
 PREFLIGHT_S = 1.0  # ours: seconds on the podium before take-off when the drone estimates its own state (the gyroscope is calibrated then)
 
 
@@ -48,8 +49,8 @@ class VisionStats:
     measurements: int = 0
     fixes_buffered: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
-    compute_ms: list[float] = field(default_factory=list)
-    stage_ms: dict[str, list[float]] = field(default_factory=dict)  # per pipeline stage, the frames that ran it
+    compute_ms: deque = field(default_factory=lambda: deque(maxlen=KEEP_FRAMES))
+    stage_ms: dict[str, deque] = field(default_factory=dict)  # per pipeline stage, the frames that ran it (the last KEEP_FRAMES)
 
     def count(self, reason: str) -> None:
         key = reason.split(":")[0]
@@ -78,7 +79,7 @@ class OnboardRecorder:
     def control(self, state: StateSample, command: RateCommand, internals) -> None: ...  # noqa: ANN001
     def estimate(self, t_s: float, internals: Callable[[], dict]) -> None:
         """`internals()` builds the estimator's record; a recorder that keeps none never calls it."""
-    def vision(self, frame: CameraFrame, result: PerceptionResult, prior_px: np.ndarray | None) -> None: ...
+    def vision(self, frame: CameraFrame, result: PerceptionResult) -> None: ...
     def fix(self, t_s: float, result: PerceptionResult, buffered: bool) -> None: ...
     def failsafe(self, event: FailsafeEvent) -> None: ...
 
@@ -128,6 +129,11 @@ class OnboardProgram:
     def racing(self) -> bool:
         return self._gate[0] < len(self.track.gates)
 
+    def busy(self, thread: str, since_s: float | None) -> None:
+        """A thread began (since_s) or finished (None) its current input: the stall watch."""
+        with self.lock:
+            self.monitor.busy(thread, since_s)
+
     # ---- estimator thread -----------------------------------------------------------------
     def on_sensors(self, packet: SensorPacket) -> None:
         if self.truth_state is not None:  # flying on ground truth: the samples are only logged
@@ -162,8 +168,14 @@ class OnboardProgram:
         is over, or the frame is frozen)."""
         if self.pipeline is None or not self.racing:
             return None
-        image = frame.image
-        digest = frame_digest(image)
+        try:
+            image = frame.image  # a lazy render, a decode: may fail on a bad file
+            digest = frame_digest(image)
+        except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
+            with self.lock:
+                self.stats.frames_rejected += 1
+                self.stats.count(f"frame error ({exc.__class__.__name__})")
+            return None
         with self.lock:
             gate_index, t_gate = self._gate
             if not self.monitor.observe_frame(frame.t_exposure_s, digest):
@@ -179,9 +191,7 @@ class OnboardProgram:
             self._prior_gate = gate_index
         position, attitude = est
         gate = self.track.gates[gate_index]
-        runtime = self.pipeline.runtime
-        if hasattr(runtime, "t_s"):
-            runtime.t_s = frame.t_exposure_s  # a FaultyRuntime's clock
+        self.pipeline.runtime.frame_time_s = frame.t_exposure_s  # what the frame's inference belongs to (fault injection reads it)
         try:
             result = self.pipeline.process(image, frame.t_exposure_s, gate, attitude, position)
         except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
@@ -196,9 +206,9 @@ class OnboardProgram:
                 self.stats.frames_rejected += 1
             self.stats.compute_ms.append(result.timings_ms["total"])
             for stage, ms in result.timings_ms.items():
-                self.stats.stage_ms.setdefault(stage, []).append(ms)
+                self.stats.stage_ms.setdefault(stage, deque(maxlen=KEEP_FRAMES)).append(ms)
             self.stats.count(result.reason)
-        self.recorder.vision(frame, result, None)
+        self.recorder.vision(frame, result)
         return result
 
     # ---- control thread -------------------------------------------------------------------
@@ -254,6 +264,8 @@ class OnboardProgram:
         if self.truth_state is None:
             self.estimator.on_gate_passed(t_s)
         self._gate = (self.controller.gates.index, t_s)
+        if not self.racing:
+            self.monitor.watch_camera = False  # the vision stops looking after the last gate
 
     def state(self) -> StateSample:
         """The state the controller flies on."""
@@ -289,7 +301,3 @@ class OnboardProgram:
 
 def _restamped(state: StateSample, t_s: float) -> StateSample:
     return StateSample(t_s, state.position_ned_m, state.velocity_ned_mps, state.attitude_world_from_body, state.rate_body_radps)
-
-
-def nan_safe(x: float) -> float | None:
-    return x if math.isfinite(x) else None

@@ -17,12 +17,12 @@ sensors and camera are outside its flight computer.
 
 from __future__ import annotations
 
-import math
 import queue
 import sys
 import threading
 import time
 from collections.abc import Callable
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -30,12 +30,14 @@ import numpy as np
 
 from racer.flight.faults import FaultPlan
 from racer.flight.onboard import OnboardProgram
-from racer.flight.priority import set_thread_priority
-from racer.messages import FailsafeAction, FailsafeEvent, FailsafeKind, disarmed
+from racer.messages import disarmed
 from racer.ports import AutopilotLink, CameraSource, SensorSource
 
 SWITCH_INTERVAL_S = 0.0005  # ours: the GIL changes hands at least this often (Python's default 5 ms would be the control jitter)
 CONTROL_STALL_S = 0.15
+KEEP_SAMPLES = 200_000  # per thread, for the figures (the log has every one)
+BATCH_LIMIT = 20_000  # per thread between two log writes
+MAX_ERRORS = 20  # error texts kept for the summary (all are counted)
 TIMING_BATCH_S = 1.0  # per-sample thread timings go to the log once a second
 
 
@@ -56,43 +58,53 @@ class FlightClock:
 
 @dataclass
 class ThreadStats:
-    """Wake-up times and processing times of one thread (flight clock, seconds)."""
+    """Wake-up times and processing times of one thread (flight clock, seconds): the last
+    KEEP_SAMPLES for the figures, a batch for the log since its last write."""
 
     name: str
     nominal_period_s: float | None = None
-    wakes: list[float] = field(default_factory=list)
-    processing: list[float] = field(default_factory=list)
+    wakes: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))
+    processing: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))
+    samples: int = 0
     dropped: int = 0
-    _flushed: int = 0
+    fix_drops: int = 0
+    errors: int = 0
+    last_wake: float = 0.0
+    _batch: list = field(default_factory=list)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def record(self, t_wake_s: float, processing_s: float) -> None:
-        self.wakes.append(t_wake_s)
-        self.processing.append(processing_s)
+        with self._lock:
+            self.wakes.append(t_wake_s)
+            self.processing.append(processing_s)
+            self.samples += 1
+            self.last_wake = t_wake_s
+            if len(self._batch) < BATCH_LIMIT:
+                self._batch.append((t_wake_s, processing_s * 1e3))
 
     def summary(self) -> dict:
-        w = np.asarray(self.wakes)
-        p = np.asarray(self.processing) * 1e3
+        with self._lock:
+            w = np.asarray(self.wakes)
+            p = np.asarray(self.processing) * 1e3
         period = np.diff(w) * 1e3 if len(w) > 1 else np.zeros(0)
-        out = {"samples": int(len(w)),
+        out = {"samples": int(self.samples),
                "rate_hz": float((len(w) - 1) / (w[-1] - w[0])) if len(w) > 1 and w[-1] > w[0] else 0.0,
                "period_ms_p50": _pct(period, 50), "period_ms_p99": _pct(period, 99),
                "processing_ms_p50": _pct(p, 50), "processing_ms_p99": _pct(p, 99), "dropped": int(self.dropped)}
         if self.nominal_period_s is not None and len(period):
             out["jitter_ms_p99"] = float(np.percentile(np.abs(period - self.nominal_period_s * 1e3), 99))
+        if self.errors:
+            out["errors"] = int(self.errors)
         return out
 
     def take_batch(self) -> tuple[list[float], list[float]]:
-        k = self._flushed
-        self._flushed = len(self.wakes)
-        return self.wakes[k:], [x * 1e3 for x in self.processing[k:]]
+        with self._lock:
+            batch, self._batch = self._batch, []
+        return [b[0] for b in batch], [b[1] for b in batch]
 
 
 def _pct(x: np.ndarray, q: float) -> float | None:
     return float(np.percentile(x, q)) if len(x) else None
-
-
-class _Stop(Exception):
-    pass
 
 
 class World(Protocol):
@@ -127,24 +139,20 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
     if log is not None:
         log.thread_timing = lambda name, w0, proc: st(name).record(clock.now() - proc, proc)
     est_q: queue.Queue = queue.Queue(maxsize=512)
-    latencies_ms: list[float] = []
+    latencies_ms: deque = deque(maxlen=KEEP_SAMPLES)
     pending_fix: list[float] = []  # exposure times of fixes delivered, awaiting the next command
     errors: list[str] = []
 
-    priorities: dict[str, str] = {}
-    wanted: dict[str, str] = {}  # SCHED_FIFO for control was tried: a FIFO thread waiting on the GIL starves its holder (vision 50 -> 25 Hz)
-
     def guarded(name: str, body: Callable[[], None]) -> Callable[[], None]:
         def run() -> None:
-            priorities[name] = set_thread_priority(wanted.get(name, "normal"))
-            try:
-                while not done.is_set():
+            while not done.is_set():
+                try:
                     body()
-            except _Stop:
-                pass
-            except Exception as exc:  # noqa: BLE001 - a dead thread is reported, the others stop cleanly
-                errors.append(f"{name}: {exc.__class__.__name__}: {exc}")
-                done.set()
+                except Exception as exc:  # noqa: BLE001 - one bad input is counted and logged; the thread goes on
+                    if len(errors) < MAX_ERRORS:
+                        errors.append(f"{name}: {exc.__class__.__name__}: {exc}")
+                    st(name).errors += 1
+                    time.sleep(0.001)
         return run
 
 
@@ -153,6 +161,9 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
         packet = sensors.read(0.05)
         if len(packet.imu) or len(packet.range):
             w0 = time.perf_counter()
+            if len(packet.imu):
+                with program.lock:
+                    program.monitor.imu_arrived(clock.now())
             try:
                 est_q.put_nowait(("sensors", packet, 0.0))
             except queue.Full:
@@ -166,15 +177,18 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
             return
         t_wake = clock.now()
         w0 = time.perf_counter()
-        program.monitor.busy("estimator", t_wake)
-        if kind == "sensors":
-            program.on_sensors(item)
-        else:
-            program.deliver(item, clock.now())
-            if item.measurement is not None:
-                with lock:
-                    pending_fix.append(item.t_frame_s)
-        program.monitor.busy("estimator", None)
+        program.busy("estimator", t_wake)
+        try:
+            if kind == "sensors":
+                program.on_sensors(item)
+            else:
+                before = program.stats.measurements
+                program.deliver(item, t_done)
+                if program.stats.measurements > before:  # taken (a fix of a gate already passed is not)
+                    with lock:
+                        pending_fix.append(item.t_frame_s)
+        finally:
+            program.busy("estimator", None)
         st("estimator").record(t_wake, time.perf_counter() - w0)
 
     def vision_body() -> None:
@@ -186,20 +200,24 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
             return
         t_wake = clock.now()
         w0 = time.perf_counter()
-        program.monitor.busy("vision", t_wake)
-        if faults.active("vision-stall", frame.t_exposure_s):
-            while faults.active("vision-stall", clock.now()) and not done.is_set():
-                time.sleep(0.005)
-        result = program.process_frame(frame)
-        program.monitor.busy("vision", None)
+        program.busy("vision", t_wake)
+        try:
+            if faults.active("vision-stall", frame.t_exposure_s):  # the thread hangs on this frame
+                end = faults.end_of("vision-stall", frame.t_exposure_s)
+                while clock.now() < end and not done.is_set():
+                    time.sleep(0.005)
+            result = program.process_frame(frame)
+        finally:
+            program.busy("vision", None)
         s = st("vision")
-        s.dropped = camera.skipped
         s.record(t_wake, time.perf_counter() - w0)
         if result is not None:
             try:
                 est_q.put(("fix", result, clock.now()), timeout=0.02)
             except queue.Full:
-                s.dropped += 1
+                s.fix_drops += 1
+        s.dropped = camera.skipped + s.fix_drops
+        program.stats.frames_skipped = camera.skipped
 
     tick = [0]
 
@@ -246,15 +264,12 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
             if max_s is not None and now > max_s:
                 break
             c = stats.get("control")
-            last = c.wakes[-1] if c is not None and c.wakes else 0.0
-            if now - last > CONTROL_STALL_S and not control_stalled and program._took_off:
-                control_stalled = True
-                ev = FailsafeEvent(now, FailsafeKind.THREAD_STALLED, FailsafeAction.LEVEL_AND_SLOW,
-                                   f"control thread silent for {1e3 * (now - last):.0f} ms (the autopilot's RX-loss failsafe takes over)", last)
-                program.monitor.history.append(ev)
-                program.recorder.failsafe(ev)
-            elif now - last <= CONTROL_STALL_S:
-                control_stalled = False
+            last = c.last_wake if c is not None and c.samples else 0.0
+            stalled_now = now - last > CONTROL_STALL_S
+            if stalled_now != control_stalled:
+                control_stalled = stalled_now
+                with program.lock:  # judged at the control thread's next step (the autopilot's RX-loss failsafe flies meanwhile)
+                    program.monitor.stalled_elsewhere("control", last if stalled_now else None)
             if log is not None and now >= next_batch:
                 next_batch = now + TIMING_BATCH_S
                 for s in list(stats.values()):
@@ -265,27 +280,32 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
         done.set()
         for t in threads:
             t.join(timeout=2.0)
-        # what arrived before the end still reaches the estimator (the log keeps all of it)
-        while True:
-            try:
-                kind, item, t_done = est_q.get_nowait()
-            except queue.Empty:
-                break
-            program.on_sensors(item) if kind == "sensors" else program.deliver(item, t_done)
-        last = sensors.read(0.0)
-        if len(last.imu) or len(last.range):
-            program.on_sensors(last)
         link.send(disarmed(clock.now()))
         sys.setswitchinterval(old_switch)
+        stuck = [t.name for t in threads if t.is_alive()]
+        if stuck:
+            errors.append(f"threads still running at the end: {', '.join(stuck)}")
+        try:  # what arrived before the end still reaches the estimator
+            while True:
+                try:
+                    kind, item, t_done = est_q.get_nowait()
+                except queue.Empty:
+                    break
+                program.on_sensors(item) if kind == "sensors" else program.deliver(item, t_done)
+            last = sensors.read(0.0)
+            if len(last.imu) or len(last.range):
+                program.on_sensors(last)
+        except Exception as exc:  # noqa: BLE001 - the flight is over; say why the last samples were not taken
+            errors.append(f"drain: {exc.__class__.__name__}: {exc}")
         if log is not None:
             for s in list(stats.values()):
                 wakes, proc = s.take_batch()
                 if wakes:
                     log.threads(s.name, wakes, proc, s.dropped)
             log.thread_timing = None
-    out = {name: s.summary() | ({"priority": priorities[name]} if name in priorities else {}) for name, s in sorted(stats.items())}
+    out = {name: s.summary() for name, s in sorted(stats.items())}
     lat = np.asarray(latencies_ms)
     out["end_to_end"] = {"exposure_to_command_ms_p50": _pct(lat, 50), "exposure_to_command_ms_p99": _pct(lat, 99), "fixes": int(len(lat))}
     if errors:
         out["errors"] = errors
-    return clock.now() if not math.isnan(clock.now()) else 0.0, out
+    return clock.now(), out

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import bisect
+from collections import deque
 import math
 import threading
 import time
@@ -61,6 +62,12 @@ class OpenCVCamera:
         self._thread.start()
 
     def _grab(self) -> None:
+        try:
+            self._grab_frames()
+        finally:
+            self._cap.release()  # here, in the thread that reads it: never under a read in progress
+
+    def _grab_frames(self) -> None:
         while not self._stopped:
             ok, bgr = self._cap.read()  # blocks for the next frame; releases the GIL
             if not ok:
@@ -90,7 +97,6 @@ class OpenCVCamera:
     def close(self) -> None:
         self._stopped = True
         self._thread.join(timeout=2.0)
-        self._cap.release()
 
 
 class StreamSource:
@@ -112,7 +118,7 @@ class StreamSource:
         self._t0: float | None = None
         self._imu_next = 0
         self._range_next = 0
-        self.commands: list[RateCommand] = []
+        self.commands: deque[RateCommand] = deque(maxlen=100_000)  # the last ~30 min at 50 Hz
         self.sensors = _StreamSensors(self)
         self.camera = _StreamCamera(self)
         self.autopilot = _RecordingLink(self)
@@ -259,5 +265,7 @@ def _jpeg(b64: str) -> Callable[[], np.ndarray]:
         import base64
 
         bgr = cv2.imdecode(np.frombuffer(base64.b64decode(b64), np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise LogError("a logged camera frame is not a readable JPEG")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     return decode

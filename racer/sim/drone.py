@@ -19,7 +19,7 @@ from racer.messages import MOTORS, ON_GROUND, POS, QUAT, RATE, SPECIFIC_FORCE, T
 from racer.sim.vehicle import Vehicle, native_params
 from racer.track import Track
 
-__all__ = ["MOTORS", "ON_GROUND", "POS", "QUAT", "RATE", "SPECIFIC_FORCE", "T", "VEL", "Dynamics", "SensorBatch", "SimulatedRacer", "state_from_row"]
+__all__ = ["MOTORS", "ON_GROUND", "POS", "QUAT", "RATE", "SPECIFIC_FORCE", "T", "VEL", "Dynamics", "SensorBatch", "SimulatedRacer"]
 
 
 class Dynamics(Protocol):
@@ -45,7 +45,6 @@ class SensorBatch:
     truth: np.ndarray  # (N, 22): truth rows
 
 
-state_from_row = state_from_truth_row
 
 
 class SimulatedRacer:
@@ -82,4 +81,4 @@ class SimulatedRacer:
         return SensorBatch(self.dynamics.drain_imu(), self.dynamics.drain_range(), self.dynamics.drain_truth())
 
     def truth(self) -> StateSample:
-        return state_from_row(self.dynamics.state_row()[0])
+        return state_from_truth_row(self.dynamics.state_row()[0])

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import multiprocessing.connection
 import threading
 import time
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from racer.errors import RacerError
 from racer.messages import (
     EMPTY_IMU,
     EMPTY_RANGE,
@@ -38,6 +40,7 @@ from racer.messages import (
 )
 
 WORLD_STEP_S = 0.0025
+MAX_PACKETS = 400  # sensor packets kept for a reader that stopped reading (1 s of them)
 SLOTS = 8  # frames in flight between the processes; a slot is reused after 8 frames (133 ms), and the reader copies it at once
 START_TIMEOUT_S = 60.0
 
@@ -61,12 +64,11 @@ def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tup
     world = SimWorld(spec.track, spec.vehicle, spec.cameras, spec.environment, spec.seed, takeoff_t_s=spec.takeoff_t_s, realtime=True)
     ports = [world.camera(n) for n in spec.camera_names] if spec.environment is not None else []
     shm = shared_memory.SharedMemory(name=shm_name) if shm_name else None
-    slots = np.ndarray((SLOTS, *shape), dtype=np.uint8, buffer=shm.buf) if shm is not None else None
+    slots, seq = _views(shm, shape) if shm is not None else (None, None)
     truth: list[np.ndarray] = []
     passages: list[dict] = []
     world.truth_sink = lambda s: truth.append(s.rows)
-    world.passage_sink = lambda p: passages.append({"t_s": p.t_s, "gate_index": p.gate_index, "gate_name": p.gate_name,
-                                                    "offset_gate_m": list(p.offset_gate_m), "speed_mps": p.speed_mps})
+    world.passage_sink = lambda p: passages.append(p.to_record())
     out_conn.send(("ready",))
     msg = cmd_conn.recv()
     if msg[0] != "start":
@@ -103,14 +105,16 @@ def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tup
             for port in ports:
                 frame = port.read(0.0)
                 if frame is not None and slots is not None:
+                    seq[slot] = -1
                     slots[slot] = frame.image
+                    seq[slot] = frame.index
                     out.append(("frame", port.name, slot, frame.index, frame.t_exposure_s, frame.t_arrival_s, frame.exposure_duration_s))
                     slot = (slot + 1) % SLOTS
             if world.ended:
                 end, detail = world.end()
                 out.append(("end", end.value, detail, {"mean_speed_mps": world.mean_speed_mps, "top_speed_mps": world.top_speed_mps,
                                                        "path_length_m": world.path_length_m, "autopilot_failsafe_s": world.autopilot.failsafe_s,
-                                                       "passages": [_passage(p) for p in world.referee.passages], "t_s": world.t_s,
+                                                       "passages": [p.to_record() for p in world.referee.passages], "t_s": world.t_s,
                                                        "render_dropped": sum(pt.camera.render_dropped for pt in ports)}))
             for item in out:
                 out_conn.send(item)
@@ -127,12 +131,19 @@ def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tup
     finally:
         world.close()
         if shm is not None:
-            del slots
+            del slots, seq
             shm.close()
 
 
-def _passage(p) -> dict:  # noqa: ANN001
-    return {"t_s": p.t_s, "gate_index": p.gate_index, "gate_name": p.gate_name, "offset_gate_m": list(p.offset_gate_m), "speed_mps": p.speed_mps}
+def _views(shm: shared_memory.SharedMemory, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The frame slots and, after them, each slot's frame index (-1 while being written)."""
+    n = SLOTS * int(np.prod(shape))
+    return (np.ndarray((SLOTS, *shape), dtype=np.uint8, buffer=shm.buf),
+            np.ndarray((SLOTS,), dtype=np.int64, buffer=shm.buf, offset=n))
+
+
+class SimError(RacerError):
+    """The simulator process could not start or broke off."""
 
 
 class SimProcess:
@@ -151,16 +162,24 @@ class SimProcess:
         if spec.environment is not None and spec.camera_names:
             cam = spec.cameras.camera(spec.camera_names[0])
             shape = (cam.height_px, cam.width_px, 3)
-            self._shm = shared_memory.SharedMemory(create=True, size=SLOTS * int(np.prod(shape)))
-            self._slots = np.ndarray((SLOTS, *shape), dtype=np.uint8, buffer=self._shm.buf)
+            self._shm = shared_memory.SharedMemory(create=True, size=SLOTS * int(np.prod(shape)) + 8 * SLOTS)
+            self._slots, self._seq = _views(self._shm, shape)
         self._proc = ctx.Process(target=_child, args=(spec, cmd_child, self._out_child_send, self._shm.name if self._shm else None, shape),
                                  name="racer-sim", daemon=True)
-        self._proc.start()
+        try:
+            self._proc.start()
+        except BaseException:
+            self._release_shm()
+            raise
         cmd_child.close()
+        self._out_child_send.close()  # only the child writes: its death is then an EOF here
         self.cond = threading.Condition()
         self._imu: list[np.ndarray] = []
         self._range: list[np.ndarray] = []
-        self._frames: dict[str, list[tuple]] = {n: [] for n in spec.camera_names}
+        self._frames: dict[str, CameraFrame | None] = {n: None for n in spec.camera_names}
+        self.frames_unread = 0
+        self.frames_torn = 0
+        self.packets_dropped = 0
         self._truth_last: np.ndarray | None = None
         self.truth_sink = None
         self.passage_sink = None
@@ -168,16 +187,25 @@ class SimProcess:
         self.end_info: tuple[str, str, dict] | None = None
         self._ack = (math.nan, 0, False)
         self._sent = 0
+        self.commands_lost = 0
         self._send_lock = threading.Lock()
         self._rx: threading.Thread | None = None
         self.t0: float | None = None
         self.sensors = _SensorPort(self)
         self.autopilot = _AutopilotPort(self)
         self._cameras = {n: _CameraPort(self, n) for n in spec.camera_names}
-        if not self._out.poll(START_TIMEOUT_S):
+        ready = multiprocessing.connection.wait([self._out, self._proc.sentinel], START_TIMEOUT_S)
+        msg = None
+        if self._out in ready:
+            try:
+                msg = self._out.recv()
+            except (EOFError, OSError):
+                msg = None
+        if msg is None or msg[0] != "ready":
             self.close()
-            raise RuntimeError("the simulator process did not start")
-        self._out.recv()  # ready
+            raise SimError("the simulator process did not start (it failed while building the world, or took over a minute)")
+        self._rx = threading.Thread(target=self._receive, name="sim-link", daemon=True)
+        self._rx.start()
 
     def camera(self, name: str) -> _CameraPort:
         return self._cameras[name]
@@ -185,21 +213,19 @@ class SimProcess:
     def start(self, t0: float) -> None:
         self.t0 = t0
         self._cmd_parent.send(("start", t0))
-        self._rx = threading.Thread(target=self._receive, name="sim-link", daemon=True)
-        self._rx.start()
 
     @property
     def ended(self) -> bool:
         return self.end_info is not None
 
     def truth(self) -> StateSample:
-        """The latest true state (waits for the first one)."""
+        """The latest true state (the child sends one before the start)."""
         with self.cond:
             if self._truth_last is None:
-                self.cond.wait_for(lambda: self._truth_last is not None, 5.0)
+                self.cond.wait_for(lambda: self._truth_last is not None or self.end_info is not None, 5.0)
             row = self._truth_last
         if row is None:
-            raise RuntimeError("the simulator process sent no state")
+            raise SimError("the simulator process sent no state")
         return state_from_truth_row(row)
 
     def _receive(self) -> None:
@@ -207,21 +233,30 @@ class SimProcess:
             while True:
                 m = self._out.recv()
                 kind = m[0]
+                if kind == "frame":
+                    name, slot, index, t_exp, t_arr, exp_s = m[1:]
+                    image = self._slots[slot].copy()  # outside the lock: 2.6 MB
+                    if int(self._seq[slot]) != index:  # the child wrote the slot again before we copied it
+                        self.frames_torn += 1
+                        continue
                 with self.cond:
                     if kind == "sensors":
                         if len(m[1]):
                             self._imu.append(m[1])
                         if len(m[2]):
                             self._range.append(m[2])
+                        if len(self._imu) > MAX_PACKETS:  # a reader that stopped reading: keep the newest
+                            del self._imu[: len(self._imu) - MAX_PACKETS]
+                            self.packets_dropped += 1
+                        if len(self._range) > MAX_PACKETS:
+                            del self._range[: len(self._range) - MAX_PACKETS]
                     elif kind == "truth":
                         self._truth_last = m[1][-1]
-                        if self.t0 is None:  # the state before the start: not for the log
-                            self.cond.notify_all()
-                            continue
                     elif kind == "frame":
-                        name, slot, index, t_exp, t_arr, exp_s = m[1:]
-                        image = self._slots[slot].copy()
-                        self._frames[name].append(CameraFrame(index, name, t_exp, t_arr, exp_s, _image=image))
+                        q = self._frames[name]
+                        if q is not None:
+                            self.frames_unread += 1  # the port keeps the newest frame only
+                        self._frames[name] = CameraFrame(index, name, t_exp, t_arr, exp_s, _image=image)
                     elif kind == "ack":
                         self._ack = (m[1], m[2], m[3])
                     elif kind == "passage":
@@ -229,44 +264,63 @@ class SimProcess:
                     elif kind == "end":
                         self.end_info = (m[1], m[2], m[3])
                     self.cond.notify_all()
-                if kind == "truth" and self.truth_sink is not None:
-                    self.truth_sink(TruthSamples(m[1]))
-                elif kind == "passage" and self.passage_sink is not None:
-                    self.passage_sink(m[1])
-                elif kind == "end":
+                sink = self.truth_sink if kind == "truth" else self.passage_sink if kind == "passage" else None
+                if sink is not None:
+                    sink(TruthSamples(m[1]) if kind == "truth" else m[1])
+                if kind == "end":
                     return
-        except (EOFError, OSError):
+        except Exception as exc:  # noqa: BLE001 - the child died or its stream broke: the run ends, never hangs
             with self.cond:
                 if self.end_info is None:
-                    self.end_info = ("error", "the simulator process ended unexpectedly", {})
+                    reason = "ended unexpectedly" if isinstance(exc, (EOFError, OSError)) else f"stream failed ({exc.__class__.__name__})"
+                    self.end_info = ("error", f"the simulator process {reason}", {"passages": list(self.passages)})
                 self.cond.notify_all()
 
     def send(self, command: RateCommand) -> None:
+        """Never blocks for long: a child that stopped reading loses the command (counted)."""
         c = command
-        with self._send_lock:
-            try:
-                self._cmd_parent.send(("cmd", (c.t_s, c.roll_rate_radps, c.pitch_rate_radps, c.yaw_rate_radps, c.throttle_frac, c.armed)))
-                self._sent += 1
-            except (BrokenPipeError, OSError):
-                pass
+        if not self._send_lock.acquire(timeout=0.05):
+            self.commands_lost += 1
+            return
+        try:
+            if self.end_info is not None and not self._proc.is_alive():
+                self.commands_lost += 1
+                return
+            self._cmd_parent.send(("cmd", (c.t_s, c.roll_rate_radps, c.pitch_rate_radps, c.yaw_rate_radps, c.throttle_frac, c.armed)))
+            self._sent += 1
+        except (BrokenPipeError, OSError):
+            self.commands_lost += 1
+        finally:
+            self._send_lock.release()
 
     def close(self) -> None:
-        with self._send_lock:
+        if self._send_lock.acquire(timeout=1.0):
             try:
                 self._cmd_parent.send(("stop",))
             except (BrokenPipeError, OSError):
                 pass
+            finally:
+                self._send_lock.release()
         self._proc.join(timeout=5.0)
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(timeout=2.0)
         if self._rx is not None:
-            self._rx.join(timeout=1.0)
+            self._rx.join(timeout=2.0)
+        self.truth_sink = self.passage_sink = None
+        self._release_shm()
+
+    def _release_shm(self) -> None:
         if self._shm is not None:
-            del self._slots
-            self._shm.close()
-            self._shm.unlink()
-            self._shm = None
+            shm, self._shm = self._shm, None
+            self._slots = self._seq = None
+            try:
+                shm.unlink()
+            finally:
+                try:
+                    shm.close()
+                except BufferError:  # a view still alive: the memory goes with the process
+                    pass
 
 
 class _SensorPort:
@@ -296,14 +350,11 @@ class _CameraPort:
     def read(self, timeout_s: float) -> CameraFrame | None:
         s = self.sim
         with s.cond:
-            q = s._frames[self.name]
-            if not q and timeout_s > 0:
-                s.cond.wait_for(lambda: bool(q) or s.end_info is not None, timeout_s)
-            if not q:
-                return None
-            newest = q[-1]
-            self.skipped += len(q) - 1
-            q.clear()
+            if s._frames[self.name] is None and timeout_s > 0:
+                s.cond.wait_for(lambda: s._frames[self.name] is not None or s.end_info is not None, timeout_s)
+            newest = s._frames[self.name]
+            s._frames[self.name] = None
+            self.skipped = s.frames_unread
             return newest
 
     def close(self) -> None:
@@ -318,8 +369,10 @@ class _AutopilotPort:
         self.sim.send(command)
 
     def status(self, t_s: float) -> LinkStatus:
-        t_ack, received, failsafe = self.sim._ack
-        return LinkStatus(t_s, not self.sim.ended or True, t_ack, self.sim._sent, 0, failsafe)
+        sim = self.sim
+        t_ack, _received, failsafe = sim._ack
+        connected = sim._proc.is_alive() and not (sim.end_info is not None and sim.end_info[0] == "error")
+        return LinkStatus(t_s, connected, t_ack, sim._sent, sim.commands_lost, failsafe)
 
     def close(self) -> None:
         pass

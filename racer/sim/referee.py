@@ -32,6 +32,13 @@ class GatePassage:
     offset_gate_m: tuple[float, float]  # (y right, z down) of the crossing in the gate frame
     speed_mps: float
 
+    def to_record(self) -> dict:
+        return {"t_s": self.t_s, "gate_index": self.gate_index, "gate_name": self.gate_name, "offset_gate_m": list(self.offset_gate_m), "speed_mps": self.speed_mps}
+
+    @classmethod
+    def from_record(cls, r: dict) -> GatePassage:
+        return cls(r["gate_index"], r["gate_name"], r["t_s"], tuple(r["offset_gate_m"]), r["speed_mps"])
+
 
 @dataclass(frozen=True)
 class RefereeParams:

@@ -215,6 +215,7 @@ class GateNetRuntime:
         if backend not in BACKENDS:
             raise ModelError(f"unknown backend {backend!r} (have: {', '.join(BACKENDS)})")
         self.path = Path(model_path)
+        self.frame_time_s = 0.0  # exposure time of the frame being inferred (set by the caller; for logs and fault injection)
         data, self.config, self.input_size_px = _read_model(self.path)
         cache_dir = Path(cache_dir) if cache_dir is not None else self.path.parent / ".engine-cache"
         self.fallbacks: list[str] = []
