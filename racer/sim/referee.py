@@ -85,9 +85,10 @@ class GateSet:
         return np.einsum("ngj,gji->ngi", rel, self.world_from_gate)
 
     def frame_distance(self, q_gates: np.ndarray) -> np.ndarray:
-        """(G, 3) gate-frame points of one sample to (G,) distances to each gate's frame."""
-        d = np.abs(q_gates[:, None, :] - self.box_centres) - self.box_halves
-        return np.linalg.norm(np.maximum(d, 0.0), axis=2).min(axis=1)
+        """(G, 3) gate-frame points of one sample to (G,) distances to each gate's frame; or
+        (N, G, 3) of N samples to (N, G)."""
+        d = np.abs(q_gates[..., None, :] - self.box_centres) - self.box_halves
+        return np.linalg.norm(np.maximum(d, 0.0), axis=-1).min(axis=-1)
 
 
 def distance_to_gate_frame(gate: Gate, points_ned_m: np.ndarray) -> np.ndarray:
@@ -129,10 +130,29 @@ class Referee:
         if len(t_s) == 0 or self.end is not None:
             return self.end
         q_all = self._gates.to_gates(positions_ned_m)
-        for k in range(len(t_s)):
-            self._judge_sample(float(t_s[k]), positions_ned_m[k], velocities_ned_mps[k], q_all[k])
+        # Vectorised over the batch: only the samples where something may happen (a bound, a
+        # floor, a frame or a gate plane crossed) go through the sample-by-sample rules.
+        prm = self.params
+        p = np.asarray(positions_ned_m, dtype=float)
+        h = -p[:, 2]
+        with np.errstate(invalid="ignore"):
+            air = self.airborne | np.maximum.accumulate(h > self._podium_height_m + prm.airborne_height_m)
+            odd = ~np.isfinite(p).all(axis=1)
+            odd |= (air & (h < prm.floor_clearance_m)) | (h < self._podium_height_m - 0.05)
+            odd |= (h > prm.ceiling_m) | (p[:, :2] < self._lo).any(axis=1) | (p[:, :2] > self._hi).any(axis=1)
+            odd |= self._gates.frame_distance(q_all).min(axis=1) < prm.collision_radius_m
+            x = q_all[:, :, 0]
+            x_prev = np.vstack([self._last_q[None, :, 0] if self._last_q is not None else np.full((1, x.shape[1]), np.nan), x[:-1]])
+            odd |= ((x_prev < 0.0) & (x >= 0.0)).any(axis=1)
+        for k in np.flatnonzero(odd):
+            if k > 0:
+                self.airborne = bool(air[k - 1])
+                self._last_q, self._last_t = q_all[k - 1], float(t_s[k - 1])
+            self._judge_sample(float(t_s[k]), p[k], velocities_ned_mps[k], q_all[k])
             if self.end is not None:
-                break
+                return self.end
+        self.airborne = bool(air[-1])
+        self._last_q, self._last_t = q_all[-1], float(t_s[-1])
         return self.end
 
     def _judge_sample(self, t: float, p: np.ndarray, v: np.ndarray, q: np.ndarray) -> None:
