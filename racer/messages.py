@@ -35,14 +35,15 @@ def _rows(a: np.ndarray, width: int, what: str) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ImuSamples:
-    """IMU samples in time order, (N, 7): t_s, specific force body FRD (m/s^2), rate body FRD
-    (rad/s). Non-finite values are passed on as read: judging them is the failsafe's job."""
+class _Rows:
+    """Samples in time order, one row each, the sample time (s, flight clock) in column 0.
+    Non-finite values are passed on as read: judging them is the failsafe's job."""
 
     rows: np.ndarray
+    WIDTH = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "rows", _rows(self.rows, 7, "ImuSamples"))
+        object.__setattr__(self, "rows", _rows(self.rows, self.WIDTH, type(self).__name__))
 
     @property
     def t_s(self) -> float:
@@ -52,22 +53,17 @@ class ImuSamples:
         return len(self.rows)
 
 
-@dataclass(frozen=True)
-class RangeSamples:
+class ImuSamples(_Rows):
+    """IMU samples, (N, 7): t_s, specific force body FRD (m/s^2), rate body FRD (rad/s)."""
+
+    WIDTH = 7
+
+
+class RangeSamples(_Rows):
     """Downward range-finder samples, (N, 3): t_s, range along the body z axis (m, NaN when
     none), valid 0/1."""
 
-    rows: np.ndarray
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "rows", _rows(self.rows, 3, "RangeSamples"))
-
-    @property
-    def t_s(self) -> float:
-        return float(self.rows[-1, 0]) if len(self.rows) else math.nan
-
-    def __len__(self) -> int:
-        return len(self.rows)
+    WIDTH = 3
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,12 @@ missing sample: silence is for the failsafe to judge, not an exception.
 
 from __future__ import annotations
 
+import threading
 from typing import Protocol, runtime_checkable
 
-from racer.messages import CameraFrame, LinkStatus, RateCommand, SensorPacket
+import numpy as np
+
+from racer.messages import EMPTY_IMU, EMPTY_RANGE, CameraFrame, ImuSamples, LinkStatus, RangeSamples, RateCommand, SensorPacket
 
 
 @runtime_checkable
@@ -47,3 +50,37 @@ class AutopilotLink(Protocol):
     def status(self, t_s: float) -> LinkStatus: ...
 
     def close(self) -> None: ...
+
+
+class SensorQueue:
+    """A SensorSource over rows a producer puts (the simulated world, the simulator process's
+    receiver): bounded to the newest `max_packets` puts when nobody reads (counted in
+    `dropped`). `cond` is the producer's condition, so a read wakes on its notify."""
+
+    def __init__(self, cond: threading.Condition, max_packets: int = 400) -> None:
+        self.cond = cond
+        self.max_packets = max_packets
+        self.dropped = 0
+        self._imu: list[np.ndarray] = []
+        self._range: list[np.ndarray] = []
+
+    def put(self, imu_rows: np.ndarray, range_rows: np.ndarray) -> None:
+        """Under `cond`."""
+        for rows, q in ((imu_rows, self._imu), (range_rows, self._range)):
+            if len(rows):
+                q.append(rows)
+                if len(q) > self.max_packets:
+                    del q[0]
+                    self.dropped += 1
+
+    def read(self, timeout_s: float) -> SensorPacket:
+        with self.cond:
+            if not self._imu and not self._range and timeout_s > 0:
+                self.cond.wait(timeout_s)
+            imu = ImuSamples(np.vstack(self._imu)) if self._imu else EMPTY_IMU
+            rng = RangeSamples(np.vstack(self._range)) if self._range else EMPTY_RANGE
+            self._imu, self._range = [], []
+        return SensorPacket(imu, rng)
+
+    def close(self) -> None:
+        pass

@@ -25,15 +25,11 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from racer.errors import RacerError
+from racer.ports import SensorQueue
 from racer.messages import (
-    EMPTY_IMU,
-    EMPTY_RANGE,
     CameraFrame,
-    ImuSamples,
     LinkStatus,
-    RangeSamples,
     RateCommand,
-    SensorPacket,
     StateSample,
     TruthSamples,
     state_from_truth_row,
@@ -174,12 +170,9 @@ class SimProcess:
         cmd_child.close()
         self._out_child_send.close()  # only the child writes: its death is then an EOF here
         self.cond = threading.Condition()
-        self._imu: list[np.ndarray] = []
-        self._range: list[np.ndarray] = []
         self._frames: dict[str, CameraFrame | None] = {n: None for n in spec.camera_names}
         self.frames_unread = 0
         self.frames_torn = 0
-        self.packets_dropped = 0
         self._truth_last: np.ndarray | None = None
         self.truth_sink = None
         self.passage_sink = None
@@ -191,7 +184,7 @@ class SimProcess:
         self._send_lock = threading.Lock()
         self._rx: threading.Thread | None = None
         self.t0: float | None = None
-        self.sensors = _SensorPort(self)
+        self.sensors = SensorQueue(self.cond, MAX_PACKETS)
         self.autopilot = _AutopilotPort(self)
         self._cameras = {n: _CameraPort(self, n) for n in spec.camera_names}
         ready = multiprocessing.connection.wait([self._out, self._proc.sentinel], START_TIMEOUT_S)
@@ -241,15 +234,7 @@ class SimProcess:
                         continue
                 with self.cond:
                     if kind == "sensors":
-                        if len(m[1]):
-                            self._imu.append(m[1])
-                        if len(m[2]):
-                            self._range.append(m[2])
-                        if len(self._imu) > MAX_PACKETS:  # a reader that stopped reading: keep the newest
-                            del self._imu[: len(self._imu) - MAX_PACKETS]
-                            self.packets_dropped += 1
-                        if len(self._range) > MAX_PACKETS:
-                            del self._range[: len(self._range) - MAX_PACKETS]
+                        self.sensors.put(m[1], m[2])
                     elif kind == "truth":
                         self._truth_last = m[1][-1]
                     elif kind == "frame":
@@ -321,24 +306,6 @@ class SimProcess:
                     shm.close()
                 except BufferError:  # a view still alive: the memory goes with the process
                     pass
-
-
-class _SensorPort:
-    def __init__(self, sim: SimProcess) -> None:
-        self.sim = sim
-
-    def read(self, timeout_s: float) -> SensorPacket:
-        s = self.sim
-        with s.cond:
-            if not s._imu and not s._range and timeout_s > 0:
-                s.cond.wait(timeout_s)
-            imu = ImuSamples(np.vstack(s._imu)) if s._imu else EMPTY_IMU
-            rng = RangeSamples(np.vstack(s._range)) if s._range else EMPTY_RANGE
-            s._imu, s._range = [], []
-        return SensorPacket(imu, rng)
-
-    def close(self) -> None:
-        pass
 
 
 class _CameraPort:

@@ -23,22 +23,18 @@ import numpy as np
 
 from racer.camera import CameraSet
 from racer.messages import (
-    EMPTY_IMU,
-    EMPTY_RANGE,
     POS,
     QUAT,
     VEL,
     CameraFrame,
-    ImuSamples,
     LinkStatus,
-    RangeSamples,
     RateCommand,
-    SensorPacket,
     StateSample,
     TruthSamples,
     state_from_truth_row,
 )
 from racer.geometry import euler_from_quat
+from racer.ports import SensorQueue
 from racer.sim.camera_feed import SimulatedCamera
 from racer.sim.drone import SimulatedRacer
 from racer.sim.referee import GatePassage, Referee, RunEnd
@@ -84,15 +80,13 @@ class SimWorld:
         self.t_s = 0.0
         self.truth_sink: Callable[[TruthSamples], None] | None = None
         self.passage_sink: Callable[[GatePassage], None] | None = None
-        self._imu: list[np.ndarray] = []
-        self._range: list[np.ndarray] = []
         self._truth_recent = np.zeros((0, 22))
         self._cameras: dict[str, SimCameraPort] = {}
         self.realtime = realtime
         # real time: the render worker yields the CPU to the world's clock and the flight's threads (nice 10)
         init = _background if realtime else None
         self._render_pool = ThreadPoolExecutor(1, thread_name_prefix="sim-render", initializer=init) if environment is not None else None
-        self.sensors = SimSensorPort(self)
+        self.sensors = SensorQueue(self.lock)  # the IMU and range finder
         self.autopilot = SimAutopilot(self)
         # lap statistics, from the truth
         self.top_speed_mps = 0.0
@@ -140,10 +134,7 @@ class SimWorld:
         self.autopilot.apply(t_end_s)
         batch = self.drone.advance_to(t_end_s)
         self.t_s = t_end_s
-        if len(batch.imu):
-            self._imu.append(batch.imu)
-        if len(batch.range):
-            self._range.append(batch.range)
+        self.sensors.put(batch.imu, batch.range)
         tr = batch.truth
         if len(tr):
             self._truth_recent = np.vstack([self._truth_recent[-200:], tr])
@@ -198,26 +189,6 @@ def _background() -> None:
     from racer.flight.priority import set_thread_priority
 
     set_thread_priority("background")
-
-
-class SimSensorPort:
-    """The IMU and range finder (a SensorSource)."""
-
-    def __init__(self, world: SimWorld) -> None:
-        self.world = world
-
-    def read(self, timeout_s: float) -> SensorPacket:
-        w = self.world
-        with w.lock:
-            if not w._imu and not w._range and timeout_s > 0:
-                w.lock.wait(timeout_s)
-            imu = ImuSamples(np.vstack(w._imu)) if w._imu else EMPTY_IMU
-            rng = RangeSamples(np.vstack(w._range)) if w._range else EMPTY_RANGE
-            w._imu, w._range = [], []
-        return SensorPacket(imu, rng)
-
-    def close(self) -> None:
-        pass
 
 
 class SimCameraPort:
