@@ -75,12 +75,15 @@ def test_given_repeated_samples_the_imu_is_stuck_but_a_drone_at_rest_never_is():
     assert ev[0].t_fault_s == pytest.approx(stuck[0, 0])
 
 
-def test_frozen_frames_are_refused_from_the_second_copy():
+def test_a_repeated_frame_is_refused_at_once_and_three_are_a_frozen_camera():
     m = FailsafeMonitor(FailsafeParams(), np.zeros(2) - 50, np.zeros(2) + 50)
     assert m.observe_frame(0.0, b"a") and m.observe_frame(1 / 60, b"b")
-    assert not m.observe_frame(2 / 60, b"b")
-    ev = m.update(2 / 60)
-    assert (FailsafeKind.CAMERA_FROZEN, False) in kinds(ev)
+    assert not m.observe_frame(2 / 60, b"b")  # no fix from a repeat
+    assert m.update(2 / 60) == []  # one repeat is not yet a frozen camera (a static scene's noise may repeat in simulation)
+    assert not m.observe_frame(3 / 60, b"b")
+    ev = m.update(3 / 60)
+    assert (FailsafeKind.CAMERA_FROZEN, False) in kinds(ev) and ev[0].t_fault_s == pytest.approx(1 / 60)
+    assert m.observe_frame(4 / 60, b"c")
 
 
 def test_link_estimate_and_bounds_faults():

@@ -30,7 +30,7 @@ class FailsafeParams:
     camera_lost_s: float = 0.15  # ours: 9 frames of the 60 Hz camera missing
     vision_outage_level_s: float = 2.0  # ours: without usable frames for this long, stop racing (odometry drifts ~0.5 m/s)
     vision_outage_descend_s: float = 5.0
-    frozen_frames: int = 2  # ours: a repeated identical frame is frozen at once (real sensor noise never repeats)
+    frozen_frames: int = 3  # ours: three identical frames are a frozen camera (a repeat is refused at once; the simulator's static podium repeats one pair in ~100)
     thread_stall_s: float = 0.15  # ours: a thread busy with one input this long has stopped answering
     link_lost_s: float = 0.1  # ours: five 50 Hz commands without an acknowledgement
     max_speed_mps: float = 30.0  # ours: well above the Racer AI's ~15 m/s top speed
@@ -75,6 +75,8 @@ class FailsafeMonitor:
         self._t_frame_s = math.nan
         self._frame_digest: bytes | None = None
         self._same_frames = 0
+        self._t_frame_prev_s = math.nan
+        self._t_repeat_from_s = math.nan
         self._t_vision_good_s = math.nan  # last frame that was neither frozen nor non-finite
         self._vision_problem: tuple[FailsafeKind, float, str] | None = None
         self._busy: dict[str, float] = {}
@@ -132,16 +134,20 @@ class FailsafeMonitor:
 
     def observe_frame(self, t_exposure_s: float, digest: bytes) -> bool:
         """A frame reached the vision thread; False when it must not be used (frozen)."""
-        self._t_frame_s = t_exposure_s
+        self._t_frame_prev_s, self._t_frame_s = self._t_frame_s, t_exposure_s
         if digest == self._frame_digest:
+            if self._same_frames == 0:
+                self._t_repeat_from_s = self._t_frame_prev_s  # the frame that is being repeated
             self._same_frames += 1
         else:
             self._same_frames = 0
             self._frame_digest = digest
+        if self._same_frames == 0:
+            return True
+        # a repeat gives no fix at once; the camera is declared frozen from the frozen_frames-th
         if self._same_frames + 1 >= self.params.frozen_frames:
-            self._vision_problem = (K.CAMERA_FROZEN, t_exposure_s, f"{self._same_frames + 1} identical frames")
-            return False
-        return True
+            self._vision_problem = (K.CAMERA_FROZEN, self._t_repeat_from_s, f"{self._same_frames + 1} identical frames")
+        return False
 
     def observe_gatenet(self, t_exposure_s: float, finite: bool) -> None:
         if finite:
