@@ -117,7 +117,9 @@ pub fn gate_fix<'py>(
         silhouette_rounds,
         max_iter,
     };
-    let f = ::pnp::gate_fix(&problem).map_err(NativeError::Pnp)?;
+    // ~0.1-0.3 ms of Levenberg-Marquardt: the GIL is released so the estimator and control
+    // threads run meanwhile (the inputs are owned copies above)
+    let f = py.detach(|| ::pnp::gate_fix(&problem)).map_err(NativeError::Pnp)?;
     let arr = |v: [f64; 3]| v.to_vec().into_pyarray(py);
     Ok((arr(f.body_world_m), f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m.map(arr), f.distance_m))
 }

@@ -8,6 +8,11 @@ queues (what does not fit is dropped and counted, never queued without bound):
   and PnP release the GIL, so it runs beside the others on the second core);
 - `control`: 50 Hz on absolute deadlines, the command to the autopilot link;
 - `vision_log` and `log`: the flight log's threads (racer/flight/log.py).
+The GIL: the native calls that take long release it, so the threads overlap on 2 cores:
+onnxruntime's GateNet run (~4 ms), OpenCV's resize and JPEG/PNG encoding, PnP's gate fix in
+rust/pnp (0.1-0.3 ms, src/pnp.rs), the MHE fit (src/mhe.rs), the simulator's physics and the
+rasteriser (src/sim.rs, src/raster.rs; in the simulator's own process here anyway). Snake-gate
+(~20 us) and the gate-prior's judgement (~40 us) keep it: releasing costs about as much.
 The main thread watches the control thread (a control thread that stops answering is a
 failsafe the autopilot's own RX-loss failsafe answers) and the end of the race.
 
