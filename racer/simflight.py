@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -100,10 +101,10 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
     wall0 = time.perf_counter()
     faults = faults or FaultPlan()
     believed_track = believed_track or track
-    cameras = cameras or load_camera_set()
-    believed_cameras = believed_cameras or cameras
-    params = params or EstimatorParams.load()
     on_vision = state == "vision"
+    cameras = cameras or (load_camera_set() if on_vision else None)  # a file read and validated: only when a camera flies
+    believed_cameras = believed_cameras or cameras
+    params = params or _default_params()
     if on_vision and (environment is None or runtime is None):
         raise ValueError("flying on vision needs an environment to render and a GateNet runtime")
     recorder: OnboardRecorder | None = log
@@ -195,6 +196,11 @@ def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int
         state_source=state, takeoff_t_s=program.takeoff_t_s, active_camera=program.controller.active_camera,
         mode="realtime" if realtime else "lockstep", failsafes=program.failsafe_summary(), extra=extra,
     )
+
+
+@cache
+def _default_params() -> EstimatorParams:
+    return EstimatorParams.load()
 
 
 def _run(world, program: OnboardProgram, sensors, camera, link, log, after_tick, stop, faults: FaultPlan, realtime: bool,  # noqa: ANN001

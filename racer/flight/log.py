@@ -196,12 +196,12 @@ class McapFlightLog(OnboardRecorder):
         self.write("/tf", 0.0, fg.map_transform(0.0))
 
     # ---- the writing core ---------------------------------------------------------------
-    def _add(self, topic: str, t_s: float, data: bytes) -> None:
+    def _add(self, topic: str, t_s: float, data: bytes, compressible: bool = True) -> None:
         ns = _ns(t_s)
         with self._lock:
             if self._closed:
                 return
-            self._writer.add_message(self._channels[topic], ns, data)
+            self._writer.add_message(self._channels[topic], ns, data, compressible=compressible)
             self.messages += 1
             if t_s > self._last_t:
                 self._last_t = t_s
@@ -366,7 +366,7 @@ class McapFlightLog(OnboardRecorder):
                 t = frame.t_exposure_s
                 ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
                 if ok:
-                    self._add("/camera/image", t, dumps(fg.compressed_image(t, frame.camera, jpg.tobytes(), "jpeg")))
+                    self._add("/camera/image", t, dumps(fg.compressed_image(t, frame.camera, jpg.tobytes(), "jpeg")), compressible=False)
                 if result.mask is not None and result.mask.size:
                     ok, png = cv2.imencode(".png", result.mask)
                     if ok:

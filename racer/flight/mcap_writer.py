@@ -60,6 +60,7 @@ class McapWriter:
         self._t_min: int | None = None
         self._t_max = 0
         self._buf = bytearray()
+        self._chunk_compressible = True
         self._index: dict[int, list[int]] = {}  # channel -> flat [log_time, offset, ...] of the open chunk
         self._chunk_t_min: int | None = None
         self._chunk_t_max = 0
@@ -86,7 +87,11 @@ class McapWriter:
         self._write(rec)
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None) -> None:
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None, compressible: bool = True) -> None:
+        """`compressible` False (a JPEG, say): the chunk holding it is stored as it is, since
+        lz4 spends ~4 ms a MB on data it cannot shrink."""
+        if not compressible:
+            self._chunk_compressible = False
         buf = self._buf
         idx = self._index.get(channel_id)
         if idx is None:
@@ -108,14 +113,16 @@ class McapWriter:
         """Writes the open chunk (if it holds anything) and its message indexes."""
         if not self._buf:
             return
-        raw = bytes(self._buf)
-        data = lz4.frame.compress(raw) if self.compress else raw
-        compression = "lz4" if self.compress else ""
+        raw = self._buf
+        squeeze = self.compress and self._chunk_compressible
+        data = lz4.frame.compress(raw) if squeeze else raw
+        compression = "lz4" if squeeze else ""
         t0, t1 = self._chunk_t_min or 0, self._chunk_t_max
-        content = struct.pack("<QQQI", t0, t1, len(raw), zlib.crc32(raw)) + _str(compression) + struct.pack("<Q", len(data)) + data
-        chunk = _record(OP_CHUNK, content)
+        head = struct.pack("<QQQI", t0, t1, len(raw), zlib.crc32(raw)) + _str(compression) + struct.pack("<Q", len(data))
         chunk_start = self._pos
-        self._write(chunk)
+        self._write(struct.pack("<BQ", OP_CHUNK, len(head) + len(data)) + head)
+        self._write(data)  # the records as they are: no copy of megabytes of frames
+        chunk_len = self._pos - chunk_start
         index_start = self._pos
         offsets = []
         parts = []
@@ -128,7 +135,7 @@ class McapWriter:
             pos += len(rec)
         self._write(b"".join(parts))
         offsets_map = b"".join(struct.pack("<HQ", c, o) for c, o in offsets)
-        self._chunk_indexes.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, chunk_start, len(chunk)) + struct.pack("<I", len(offsets_map)) + offsets_map
+        self._chunk_indexes.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", t0, t1, chunk_start, chunk_len) + struct.pack("<I", len(offsets_map)) + offsets_map
                                            + struct.pack("<Q", pos - index_start) + _str(compression) + struct.pack("<QQ", len(data), len(raw))))
         self._n_messages += sum(len(v) // 2 for v in self._index.values())
         self._t_min = t0 if self._t_min is None else min(self._t_min, t0)
@@ -137,6 +144,7 @@ class McapWriter:
         self._buf = bytearray()
         self._index = {}
         self._chunk_t_min, self._chunk_t_max = None, 0
+        self._chunk_compressible = True
 
     def flush(self) -> None:
         """Closes the open chunk and flushes the file: what was added so far survives a kill."""
