@@ -31,7 +31,7 @@ class FailsafeParams:
     vision_outage_level_s: float = 2.0  # ours: without usable frames for this long, stop racing (odometry drifts ~0.5 m/s)
     vision_outage_descend_s: float = 5.0
     frozen_frames: int = 3  # ours: three identical frames are a frozen camera (a repeat is refused at once; the simulator's static podium repeats one pair in ~100)
-    thread_stall_s: float = 0.15  # ours: a thread busy with one input this long has stopped answering
+    thread_stall_s: float = 0.12  # ours: a thread busy with one input this long has stopped answering (vision p99 in real time ~26 ms)
     link_lost_s: float = 0.1  # ours: five 50 Hz commands without an acknowledgement
     max_speed_mps: float = 30.0  # ours: well above the Racer AI's ~15 m/s top speed
     bounds_margin_m: float = 10.0  # ours: around the track's gates and podium
