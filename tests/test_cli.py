@@ -69,3 +69,15 @@ def test_tracks_lists_the_shipped_tracks():
     out = run("tracks").stdout
     for name in ("demo", "washington", "baltimore", "littleton", "austin"):
         assert name in out
+
+
+def test_bad_fly_options_of_the_flight_program_exit_2_with_one_line(tmp_path):
+    for args, says in ((("--fault", "warp@1"), "--fault: unknown fault 'warp'"), (("--fault", "imu-nan@soon"), "--fault: expected KIND@T"),
+                       (("--map", str(tmp_path / "none.yaml")), "none.yaml"), (("--believed-calibration", str(tmp_path / "c.yaml")), "c.yaml")):
+        res = run("fly", "--track", "demo", "--no-log", *args)
+        assert res.returncode == 2 and says in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, res.stderr
+
+
+def test_log_recover_of_a_missing_log_is_an_error_and_writes_nothing(tmp_path):
+    res = run("log", "recover", str(tmp_path / "gone.mcap"))
+    assert res.returncode == 2 and "no such log" in res.stderr and not list(tmp_path.iterdir())
