@@ -49,17 +49,19 @@ def main() -> None:
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MCAP log to write (default: racer-logs/<track>-seed<N>-<time>.mcap). Never overwritten.")
 @click.option("--no-log", is_flag=True, help="Fly without writing a log.")
+@click.option("--log-frame-scale", default=1.0, show_default=True, type=click.FloatRange(0.1, 1.0), help="Log camera frames at this fraction of their size (JPEG work falls with its square).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")
 @_fails_cleanly
 def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, calibration: str,
         believed_calibration: str | None, environment_name: str | None, model: str | None, vision_latency: str, realtime: bool,
-        fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, as_json: bool) -> None:
+        fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, log_frame_scale: float, as_json: bool) -> None:
     """Fly a track in the embedded simulator and print the result."""
     from racer.flightcmd import FlyOptions, fly_command, stop_signal
 
     opts = FlyOptions(track=track, map_track=map_track, seed=seed, tuning=tuning, vehicle=vehicle, state=state_source, estimator=estimator,
                       calibration=calibration, believed_calibration=believed_calibration, environment=environment_name, model=model,
-                      vision_latency=vision_latency, realtime=realtime, faults=fault_specs, log_path=log_path, no_log=no_log)
+                      vision_latency=vision_latency, realtime=realtime, faults=fault_specs, log_path=log_path, no_log=no_log,
+                      log_frame_scale=log_frame_scale)
     summary = fly_command(opts, lambda line: click.echo(line, err=True), sys.argv)
     if summary.get("end") == "stopped":
         click.echo(f"racer: {summary['end_detail']}; log {summary.get('log') or '(none)'} closed", err=True)

@@ -38,6 +38,7 @@ class FlyOptions:
     faults: tuple[str, ...] = ()
     log_path: Path | None = None
     no_log: bool = False
+    log_frame_scale: float = 1.0
 
 
 def _latency(text: str) -> float | None:
@@ -99,7 +100,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     log = None
     if not o.no_log:
         log_path = o.log_path or default_log_path(trk.name, o.seed)
-        log = McapFlightLog(log_path, threaded=o.realtime, block_images=not o.realtime)
+        log = McapFlightLog(log_path, threaded=o.realtime, block_images=not o.realtime, frame_scale=o.log_frame_scale)
         _describe_run(log, o, argv, trk, believed, cams, believed_cams, veh, runtime)
 
     stopped = threading.Event()

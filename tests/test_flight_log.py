@@ -169,3 +169,23 @@ def test_a_truncated_or_foreign_file_is_a_clear_error(tmp_path):
     empty.write_bytes(b"\x89MCAP0\r\n")
     res = subprocess.run([*RACER, "log", "info", str(empty)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "no readable records" in res.stderr and res.stderr.count("\n") == 1
+
+
+def test_frames_can_be_logged_smaller_with_their_corners_scaled_alike(tmp_path):
+    import base64
+
+    import cv2
+
+    from racer.messages import CameraFrame
+    from racer.vision.pipeline import PerceptionResult
+
+    log = McapFlightLog(tmp_path / "half.mcap", frame_scale=0.5)
+    image = np.zeros((720, 1200, 3), np.uint8)
+    corners = np.tile([[600.0, 360.0]], (8, 1))
+    result = PerceptionResult(0.5, None, "no gate in the mask", {"total": 1.0}, corners, np.ones(8, bool), 10, 100, np.zeros((360, 360), np.uint8))
+    log.vision(CameraFrame(3, "right_centre", 0.5, 0.53, 0.004, _image=image), result)
+    log.close(None)
+    t = read_topics(tmp_path / "half.mcap", ["/camera/image", "/camera/annotations"])
+    img = cv2.imdecode(np.frombuffer(base64.b64decode(t["/camera/image"][0]["data"]), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (360, 600, 3)
+    assert t["/camera/annotations"][0]["points"][0]["points"][0] == {"x": 300.0, "y": 180.0}

@@ -151,7 +151,12 @@ class McapFlightLog(OnboardRecorder):
     frame)."""
 
     def __init__(self, path: Path, threaded: bool = False, block_images: bool = True, flush_s: float = 0.5,
-                 queue_size: int = 20000, image_queue_size: int = 8) -> None:
+                 queue_size: int = 20000, image_queue_size: int = 8, frame_scale: float = 1.0) -> None:
+        """`frame_scale`: camera frames are logged at this fraction of their size (1: as
+        taken; 0.5 makes the log smaller and quarters the JPEG work: 7 -> 3.5 ms a frame here)."""
+        if not 0.1 <= frame_scale <= 1.0:
+            raise LogError(f"frame scale {frame_scale}: expected a fraction in [0.1, 1]")
+        self.frame_scale = frame_scale
         self.path = Path(path)
         if self.path.exists() or self.path.is_symlink():
             raise LogError(f"{self.path}: a file is already there; choose another --log path (racer never overwrites a log)")
@@ -364,14 +369,18 @@ class McapFlightLog(OnboardRecorder):
             w0 = time.perf_counter()
             try:
                 t = frame.t_exposure_s
-                ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+                image = frame.image
+                if self.frame_scale < 1.0:
+                    image = cv2.resize(image, None, fx=self.frame_scale, fy=self.frame_scale, interpolation=cv2.INTER_AREA)
+                ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
                 if ok:
                     self._add("/camera/image", t, dumps(fg.compressed_image(t, frame.camera, jpg.tobytes(), "jpeg")), compressible=False)
                 if result.mask is not None and result.mask.size:
                     ok, png = cv2.imencode(".png", result.mask)
                     if ok:
                         self._add("/camera/mask", t, dumps(fg.compressed_image(t, frame.camera + "_mask", png.tobytes(), "png")))
-                self._add("/camera/annotations", t, dumps(fg.corner_annotations(t, result.corners_px, result.usable, result.measurement is not None)))
+                corners = np.asarray(result.corners_px) * self.frame_scale  # in the logged image's pixels
+                self._add("/camera/annotations", t, dumps(fg.corner_annotations(t, corners, result.usable, result.measurement is not None)))
                 timing = self.thread_timing
                 if timing is not None:
                     timing("vision_log", w0, time.perf_counter() - w0)
