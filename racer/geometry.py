@@ -46,6 +46,37 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
     )
 
 
+def quat_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a rotation matrix (Shepperd's method: the largest term first)."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        return (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
+    k = int(np.argmax([r[0, 0], r[1, 1], r[2, 2]]))
+    if k == 0:
+        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
+        return ((r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s)
+    if k == 1:
+        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
+        return ((r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s)
+    s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
+    return ((r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s)
+
+
+def quat_after_body_rates(q: np.ndarray, rates_body_radps, dt_s: float) -> np.ndarray:  # noqa: ANN001 - 3 floats
+    """q ⊗ exp(ω dt / 2), normalised: a world_from_body attitude after dt at body rates ω."""
+    w = np.asarray(rates_body_radps, dtype=float)
+    angle = float(np.linalg.norm(w)) * dt_s
+    if angle < 1e-12:
+        return np.asarray(q, dtype=float)
+    axis = w / np.linalg.norm(w)
+    b0, (b1, b2, b3) = math.cos(angle / 2), axis * math.sin(angle / 2)
+    a0, a1, a2, a3 = (float(v) for v in q)
+    out = np.array([a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+                    a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0])
+    return out / np.linalg.norm(out)
+
+
 def euler_from_quat(q: np.ndarray) -> tuple[float, float, float]:
     """(roll, pitch, yaw) of a world_from_body quaternion, without building the matrix."""
     w, x, y, z = (float(v) for v in q)

@@ -124,6 +124,16 @@ class Gate:
             pts += [(x, -s, -s), (x, s, -s), (x, s, s), (x, -s, s)]
         return np.array(pts)
 
+    def bars_gate_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's four bars (top, bottom, left, right) as boxes in the gate frame:
+        centres (4, 3) and half extents (4, 3). The referee's collisions and the log's scene
+        both draw on these."""
+        i, o, d = self.inner_size_m, self.outer_size_m, self.depth_m
+        mid, band = (i + o) / 4, (o - i) / 4
+        centres = [(0, 0, -mid), (0, 0, mid), (0, -mid, 0), (0, mid, 0)]
+        halves = [(d / 2, o / 2, band), (d / 2, o / 2, band), (d / 2, band, o / 2), (d / 2, band, o / 2)]
+        return np.array(centres, dtype=float), np.array(halves, dtype=float)
+
     def corners_ned_m(self, face: int = -1) -> np.ndarray:
         """The same 8 corners in world NED (8, 3)."""
         return self.corners_gate_m(face) @ self.world_from_gate.T + self.center_ned_m

@@ -18,7 +18,7 @@ import numpy as np
 
 from racer.control.loops import ThrustLoop, TiltCommand, attitude_to_rates, rate_limit, velocity_to_tilt
 from racer.control.tuning import Tuning
-from racer.geometry import euler_from_quat, rot_z
+from racer.geometry import euler_from_quat, quat_after_body_rates, rot_z
 from racer.messages import FailsafeAction, RateCommand, StateSample
 
 MAX_TILT_RAD = math.radians(20.0)  # ours: braking gently keeps the attitude dead-reckoning valid
@@ -91,23 +91,5 @@ class SafeController:
             # below 1 m), so hold the weight open loop: hover thrust, a little less to sink
             throttle = self.hover_throttle_frac * (SINK_THRUST_OF_HOVER if action is FailsafeAction.DESCEND else 1.0) / max(cos_bank, 0.5)
         if not np.isfinite(state.attitude_world_from_body).all():
-            self._dead_reckoned_q = _integrate(q, rates, self.dt_s)
+            self._dead_reckoned_q = quat_after_body_rates(q, rates, self.dt_s)
         return RateCommand(state.t_s, rates[0], rates[1], rates[2], float(np.clip(throttle, 0.0, 1.0)))
-
-
-def _integrate(q: np.ndarray, rates_body_radps: tuple[float, float, float], dt_s: float) -> np.ndarray:
-    """q ⊗ exp(ω dt / 2): the attitude after dt at body rates ω."""
-    w = np.asarray(rates_body_radps, dtype=float)
-    angle = float(np.linalg.norm(w)) * dt_s
-    if angle < 1e-12:
-        return q
-    axis = w / np.linalg.norm(w)
-    dq = np.array([math.cos(angle / 2), *(axis * math.sin(angle / 2))])
-    a0, a1, a2, a3 = q
-    b0, b1, b2, b3 = dq
-    out = np.array([a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-                    a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0])
-    return out / np.linalg.norm(out)
-
-
-

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from racer.geometry import quat_from_matrix
+
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "data" / "foxglove"
 POINTS, LINE_LOOP = 1, 2  # foxglove.PointsAnnotationType
 LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4  # foxglove.LogLevel
@@ -84,14 +86,11 @@ def gates_scene(t_s: float, gates, namespace: str, rgba: tuple[float, float, flo
     """Each gate's four frame bars as cubes, in world_ned."""
     entities = []
     for g in gates:
-        i, o, d = g.inner_size_m, g.outer_size_m, g.depth_m
-        mid, band = (i + o) / 4, (o - i) / 2
-        bars = [((0, 0, -mid), (d, o, band)), ((0, 0, mid), (d, o, band)), ((0, -mid, 0), (d, band, o)), ((0, mid, 0), (d, band, o))]
-        q = _quat_from_matrix(g.world_from_gate)
+        q = quat_from_matrix(g.world_from_gate)
         cubes = []
-        for centre_g, size in bars:
-            c = g.center_ned_m + g.world_from_gate @ np.array(centre_g, dtype=float)
-            cubes.append({"pose": {"position": _v(c), "orientation": _q(q)}, "size": _v(size), "color": _rgba(*rgba)})
+        for centre_g, half in zip(*g.bars_gate_m()):
+            c = g.center_ned_m + g.world_from_gate @ centre_g
+            cubes.append({"pose": {"position": _v(c), "orientation": _q(q)}, "size": _v(2 * half), "color": _rgba(*rgba)})
         entities.append({"timestamp": stamp(t_s), "frame_id": "world_ned", "id": f"{namespace}/{g.name}", "lifetime": {"sec": 0, "nsec": 0},
                          "frame_locked": True, "metadata": [{"key": "gate", "value": g.name}], "arrows": [], "cubes": cubes, "spheres": [],
                          "cylinders": [], "lines": [], "triangles": [], "texts": [], "models": []})
@@ -100,19 +99,3 @@ def gates_scene(t_s: float, gates, namespace: str, rgba: tuple[float, float, flo
 
 def log_line(t_s: float, level: int, message: str) -> dict:
     return {"timestamp": stamp(t_s), "level": level, "message": message, "name": "racer", "file": "", "line": 0}
-
-
-def _quat_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        return (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
-    k = int(np.argmax([r[0, 0], r[1, 1], r[2, 2]]))
-    if k == 0:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        return ((r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s)
-    if k == 1:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        return ((r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s)
-    s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-    return ((r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s)

@@ -197,7 +197,7 @@ class McapFlightLog(OnboardRecorder):
         self._images: queue.Queue = queue.Queue(maxsize=image_queue_size)
         self._image_thread = threading.Thread(target=self._image_loop, name="vision-log", daemon=True)
         self._image_thread.start()
-        self.thread_timing: Callable[[str, float, float], None] | None = None  # set by the real-time runner
+        self.thread_timing: Callable[[str, float], None] | None = None  # (thread, processing s): set by the real-time runner
         self.write("/tf", 0.0, fg.map_transform(0.0))
 
     # ---- the writing core ---------------------------------------------------------------
@@ -280,7 +280,7 @@ class McapFlightLog(OnboardRecorder):
                 fn(*args)
                 timing = self.thread_timing
                 if timing is not None:
-                    timing("log", w0, time.perf_counter() - w0)
+                    timing("log", time.perf_counter() - w0)
             except Exception:  # noqa: BLE001 - a record that cannot be written is dropped, never the flight
                 self._drop()
 
@@ -383,7 +383,7 @@ class McapFlightLog(OnboardRecorder):
                 self._add("/camera/annotations", t, dumps(fg.corner_annotations(t, corners, result.usable, result.measurement is not None)))
                 timing = self.thread_timing
                 if timing is not None:
-                    timing("vision_log", w0, time.perf_counter() - w0)
+                    timing("vision_log", time.perf_counter() - w0)
             except Exception:  # noqa: BLE001 - an image that cannot be logged is dropped, never the flight
                 self._drop(images=True)
 

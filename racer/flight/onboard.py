@@ -172,16 +172,11 @@ class OnboardProgram:
             image = frame.image  # a lazy render, a decode: may fail on a bad file
             digest = frame_digest(image)
         except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
-            with self.lock:
-                self.stats.frames_rejected += 1
-                self.stats.count(f"frame error ({exc.__class__.__name__})")
-            return None
+            return self._refuse(f"frame error ({exc.__class__.__name__})", rejected=True)
         with self.lock:
             gate_index, t_gate = self._gate
             if not self.monitor.observe_frame(frame.t_exposure_s, digest):
-                self.stats.frames_rejected += 1
-                self.stats.count("frozen frame")
-                return None
+                return self._refuse("frozen frame", rejected=True)
             est = self.estimator.estimate_at(frame.t_exposure_s)
             if est is None:
                 s = self.estimator.state()
@@ -195,10 +190,7 @@ class OnboardProgram:
         try:
             result = self.pipeline.process(image, frame.t_exposure_s, gate, attitude, position)
         except Exception as exc:  # noqa: BLE001 - the flight goes on without this frame; the reason is counted
-            with self.lock:
-                self.stats.frames_taken += 1
-                self.stats.count(f"pipeline error ({exc.__class__.__name__})")
-            return None
+            return self._refuse(f"pipeline error ({exc.__class__.__name__})", rejected=False)
         with self.lock:
             self.monitor.observe_gatenet(frame.t_exposure_s, result.gatenet_finite)
             self.stats.frames_taken += 1
@@ -210,6 +202,16 @@ class OnboardProgram:
             self.stats.count(result.reason)
         self.recorder.vision(frame, result)
         return result
+
+    def _refuse(self, reason: str, rejected: bool) -> None:
+        """A frame that gives no result: counted as refused before the pipeline (`rejected`)
+        or as taken by it, with the reason."""
+        with self.lock:
+            if rejected:
+                self.stats.frames_rejected += 1
+            else:
+                self.stats.frames_taken += 1
+            self.stats.count(reason)
 
     # ---- control thread -------------------------------------------------------------------
     def control_step(self, t_s: float, link: LinkStatus | None = None) -> RateCommand:

@@ -142,7 +142,7 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
             return stats[name]
 
     if log is not None:
-        log.thread_timing = lambda name, w0, proc: st(name).record(clock.now() - proc, proc)
+        log.thread_timing = lambda name, proc: st(name).record(clock.now() - proc, proc)  # stamped at the wake-up
     est_q: queue.Queue = queue.Queue(maxsize=512)
     latencies_ms: deque = deque(maxlen=KEEP_SAMPLES)
     pending_fix: list[float] = []  # exposure times of fixes delivered, awaiting the next command

@@ -53,10 +53,9 @@ class RefereeParams:
 def _frame_boxes(gate: Gate) -> tuple[np.ndarray, np.ndarray]:
     """Centres and half extents (gate frame) of the four bars and two legs, (6, 3) each; a gate
     without room for legs gets empty far-away boxes in their place."""
-    i, o, d, w = gate.inner_size_m, gate.outer_size_m, gate.depth_m, gate.leg_width_m
-    mid, band = (i + o) / 4, (o - i) / 4
-    centres = [(0, 0, -mid), (0, 0, mid), (0, -mid, 0), (0, mid, 0)]
-    halves = [(d / 2, o / 2, band), (d / 2, o / 2, band), (d / 2, band, o / 2), (d / 2, band, o / 2)]
+    o, d, w = gate.outer_size_m, gate.depth_m, gate.leg_width_m
+    bar_centres, bar_halves = gate.bars_gate_m()
+    centres, halves = [tuple(c) for c in bar_centres], [tuple(h) for h in bar_halves]
     leg_len = -float(gate.center_ned_m[2]) - o / 2
     for y in (-(o / 2 - w / 2), o / 2 - w / 2):
         if leg_len > 0:
