@@ -43,6 +43,18 @@ def fill_polygons(
     """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
     (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
 
+def project_quads(
+    quads_camera: npt.NDArray[np.float64],
+    lens: tuple[float, float, float, float, tuple[float, float, float, float]],
+    near_m: float,
+    max_segment_px: float,
+    near_pieces: int,
+    limit_px: tuple[float, float],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Pixel polygons (points (M, 2), starts (N + 1,)) of quads (N, 4, 3) in the camera frame,
+    edges cut for the fisheye's curves, clipped at the near plane; empty for a quad behind, off
+    the image or not finite (rust/raster). Releases the GIL."""
+
 class SnakeGateDetection:
     """What snake_gate found; the corners stay in Rust until asked for (the gate-prior's
     binding reads them directly). SnakeGateDetection(corners, valid) wraps other corners."""

@@ -17,6 +17,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PyQuadSimulator>()?;
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
+    m.add_function(wrap_pyfunction!(raster::project_quads, m)?)?;
     m.add_class::<snake::PyDetection>()?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
     m.add_function(wrap_pyfunction!(pnp::gate_fix, m)?)?;

@@ -1,8 +1,10 @@
-//! Bindings of the raster crate: polygon filling for the renderer.
+//! Bindings of the raster crate: quad projection and polygon filling for the renderer.
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArrayDyn, PyUntypedArrayMethods};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadwriteArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
+use crate::arrays::{fisheye, Lens};
 use crate::errors::NativeError;
 
 /// fill_polygons(image, points, starts, values)
@@ -43,4 +45,48 @@ pub fn fill_polygons(
     let data = image.as_slice_mut().map_err(|_| NativeError::Value("image must be C-contiguous".into()))?;
     let mut canvas = raster::Canvas::new(data, w, h, c).map_err(NativeError::Raster)?;
     py.detach(|| raster::fill_polygons(&mut canvas, &pts, &starts, &values)).map_err(NativeError::Raster)
+}
+
+/// project_quads(quads_camera, lens, near_m, max_segment_px, near_pieces, limit_px)
+///
+/// Pixel polygons of quads ((N, 4, 3) float64, camera frame): `(points (M, 2) float64,
+/// starts (N + 1,) int64)`, polygon k being `points[starts[k]:starts[k + 1]]`, as
+/// fill_polygons takes them; a quad behind the near plane, off the image or not finite gives
+/// an empty polygon. Edges are cut so that the fisheye's curves show (rust/raster's project
+/// module says how). Releases the GIL while projecting.
+#[pyfunction]
+pub fn project_quads<'py>(
+    py: Python<'py>,
+    quads_camera: PyReadonlyArray3<'py, f64>,
+    lens: Lens,
+    near_m: f64,
+    max_segment_px: f64,
+    near_pieces: usize,
+    limit_px: [f64; 2],
+) -> Result<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<i64>>), NativeError> {
+    if quads_camera.shape()[1..] != [4, 3] {
+        return Err(NativeError::Value(format!("quads_camera must be (N, 4, 3) float64, got {:?}", quads_camera.shape())));
+    }
+    if !(near_m.is_finite() && near_m > 0.0 && max_segment_px.is_finite() && max_segment_px > 0.0 && (1..=1024).contains(&near_pieces)) {
+        return Err(NativeError::Value(format!(
+            "project_quads: near_m and max_segment_px must be positive and finite and near_pieces in 1..=1024, got {near_m}, {max_segment_px}, {near_pieces}"
+        )));
+    }
+    let flat = quads_camera.as_slice().map_err(|_| NativeError::Value("quads_camera must be C-contiguous".into()))?;
+    let quads: Vec<[[f64; 3]; 4]> = flat
+        .chunks_exact(12)
+        .map(|q| [[q[0], q[1], q[2]], [q[3], q[4], q[5]], [q[6], q[7], q[8]], [q[9], q[10], q[11]]])
+        .collect();
+    let cam = fisheye(lens);
+    let opts = ::raster::ProjectOptions { near_m, max_segment_px, near_pieces, limit_px };
+    let (points, ends) = py.detach(|| {
+        let (mut points, mut ends) = (Vec::with_capacity(quads.len() * 16), Vec::with_capacity(quads.len()));
+        ::raster::project_quads(&quads, &cam, &opts, &mut points, &mut ends);
+        (points, ends)
+    });
+    let n = points.len();
+    let flat_points: Vec<f64> = points.into_iter().flatten().collect();
+    let points = Array2::from_shape_vec((n, 2), flat_points).unwrap_or_else(|_| Array2::zeros((0, 2))).into_pyarray(py);
+    let starts: Vec<i64> = std::iter::once(0).chain(ends.into_iter().map(|e| e as i64)).collect();
+    Ok((points, starts.into_pyarray(py)))
 }

@@ -5,9 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from racer._native import project_quads
 from racer.camera import load_camera_set
+from racer.errors import ParameterError
 from racer.geometry import matrix_from_euler
-from racer.sim.render import CameraPose, Effects, Renderer, clip_near
+from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import ENVIRONMENTS, QuadKind, build_scene, environment
 from racer.track import load_track
 
@@ -126,11 +128,24 @@ def test_corners_match_projection_and_hidden_corners_are_flagged(cam, austin_sce
             assert (ids[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] == g + 1).any()
 
 
-def test_clip_near_keeps_the_part_in_front():
-    quad = np.array([[-1.0, 0, -1.0], [1.0, 0, -1.0], [1.0, 0, 1.0], [-1.0, 0, 1.0]])
-    out = clip_near(quad, 0.05)
-    assert len(out) == 4 and (out[:, 2] >= 0.05 - 1e-12).all()
-    assert len(clip_near(quad - [0, 0, 5.0], 0.05)) == 0
+def test_quads_project_through_the_lens_and_clip_at_the_near_plane(cam):
+    from racer.sim.render import MAX_SEGMENT_PX, NEAR_M, NEAR_PIECES
+
+    ahead = np.array([[-1.0, -1.0, 6.0], [1.0, -1.0, 6.0], [1.0, 1.0, 6.0], [-1.0, 1.0, 6.0]])
+    through = np.array([[-1.0, 0.3, -1.0], [1.0, 0.3, -1.0], [1.0, 0.3, 1.0], [-1.0, 0.3, 1.0]])
+    behind = ahead - [0, 0, 10.0]
+    limit = (cam.width_px - 0.5, cam.height_px - 0.5)
+    pts, starts = project_quads(np.stack([ahead, through, behind]), cam.lens, NEAR_M, MAX_SEGMENT_PX, NEAR_PIECES, limit)
+    n = np.diff(starts)
+    # ahead: its corners where the lens puts them, every edge cut into the same power of two
+    assert n[0] % 4 == 0 and (n[0] // 4) & (n[0] // 4 - 1) == 0
+    corners_px, _ = cam.project(ahead)
+    np.testing.assert_allclose(pts[starts[0] : starts[1] : n[0] // 4], corners_px, atol=1e-9)
+    # through the near plane: clipped to the part in front (4 corners padded to 5), 64 pieces an edge
+    assert n[1] == 5 * NEAR_PIECES and np.isfinite(pts[starts[1] : starts[2]]).all()
+    assert n[2] == 0
+    with pytest.raises(ParameterError):
+        project_quads(np.zeros((1, 3, 3)), cam.lens, NEAR_M, MAX_SEGMENT_PX, NEAR_PIECES, limit)
 
 
 def test_effects_change_the_image_not_the_mask(cam, austin_scene):

@@ -2,9 +2,10 @@
 
 How: every quad of the scene is moved into the camera frame, clipped against the near plane in
 3D, its edges cut into short pieces (a straight edge is a curve through the fisheye lens), each
-piece end projected through the calibration's distortion, and the resulting polygon filled by
-the pixel-centre rule (Rust, racer._native.fill_polygons), far objects first (painter's
-algorithm). Because the polygons
+piece end projected through the calibration's distortion (Rust, racer._native.project_quads),
+and the resulting polygon filled by the pixel-centre rule (racer._native.fill_polygons), far
+objects first (painter's algorithm); both native calls release the GIL, so a render on a
+worker thread leaves the GIL to GateNet's thread most of its time. Because the polygons
 are drawn in the distorted image directly, there is no undistorted intermediate image and no
 remap: the mask is as exact as the polygon edges (see tests/test_render.py, IoU >= 0.99 against
 per-pixel ray casting).
@@ -27,7 +28,7 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from racer._native import fill_polygons, frame_silhouette_px
+from racer._native import fill_polygons, frame_silhouette_px, project_quads
 from racer.camera import FisheyeCamera
 from racer.sim.scenery import QuadKind, Scene
 
@@ -35,7 +36,6 @@ NEAR_M = 0.05
 MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
 NEAR_PIECES = 64  # pieces an edge for quads cut by the near plane
 OCCLUDER_ID = 255
-_EMPTY = np.zeros((0, 2))
 
 
 @dataclass(frozen=True)
@@ -82,39 +82,14 @@ class Frame:
         return [int(g) for g in np.flatnonzero(self.corners_visible.any(axis=1))]
 
 
-def _fill(image: np.ndarray, polys: list[np.ndarray], values: np.ndarray) -> None:
-    """Fills polygons in order with the pixel-centre rule (racer._native.fill_polygons)."""
-    if not polys:
+def _fill(image: np.ndarray, points: np.ndarray, lengths: np.ndarray, values: np.ndarray) -> None:
+    """Fills polygons of `lengths` points each, one after the other in `points`, in order with
+    the pixel-centre rule (racer._native.fill_polygons)."""
+    if not len(lengths):
         return
-    starts = np.zeros(len(polys) + 1, dtype=np.int64)
-    np.cumsum([len(p) for p in polys], out=starts[1:])
-    fill_polygons(image, np.ascontiguousarray(np.concatenate(polys), dtype=np.float64), starts, np.ascontiguousarray(values))
-
-
-def clip_near(poly_cam: np.ndarray, near: float = NEAR_M) -> np.ndarray:
-    """Sutherland-Hodgman clip of a polygon (N, 3) in the camera frame against z >= near."""
-    out = []
-    n = len(poly_cam)
-    for k in range(n):
-        a, b = poly_cam[k], poly_cam[(k + 1) % n]
-        a_in, b_in = a[2] >= near, b[2] >= near
-        if a_in:
-            out.append(a)
-        if a_in != b_in:
-            t = (near - a[2]) / (b[2] - a[2])
-            out.append(a + t * (b - a))
-    return np.array(out) if out else np.zeros((0, 3))
-
-
-def _subdivide(poly: np.ndarray, pieces: np.ndarray) -> np.ndarray:
-    """Points along the closed polygon (N, 3), `pieces[k]` pieces on edge k."""
-    nxt = np.roll(poly, -1, axis=0)
-    out = []
-    for k in range(len(poly)):
-        m = int(pieces[k])
-        t = (np.arange(m) / m)[:, None]
-        out.append(poly[k] + t * (nxt[k] - poly[k]))
-    return np.concatenate(out)
+    starts = np.zeros(len(lengths) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=starts[1:])
+    fill_polygons(image, np.ascontiguousarray(points), starts, np.ascontiguousarray(values))
 
 
 class Renderer:
@@ -157,62 +132,6 @@ class Renderer:
 
     # -- geometry -------------------------------------------------------------------------
 
-    def _project_polygons(self, verts_cam: np.ndarray) -> list[np.ndarray]:
-        """Pixel polygons (float64 x, y) of quads (n, 4, 3) in the camera frame,
-        vectorised for the quads wholly in front of the near plane; quads wholly behind give
-        an empty polygon."""
-        cam = self.camera
-        n = len(verts_cam)
-        polys: list[np.ndarray] = [_EMPTY] * n
-        if n == 0:
-            return polys
-        z = verts_cam[:, :, 2]
-        in_front = (z >= NEAR_M).all(axis=1)
-        straddle = (z >= NEAR_M).any(axis=1) & ~in_front
-        # Pieces per edge from the edge's angle seen from the camera (the lens maps about fx
-        # pixels to a radian), rounded up to a power of two so that quads can be cut together.
-        front = np.flatnonzero(in_front)
-        if len(front):
-            v = verts_cam[front]
-            a = v / np.linalg.norm(v, axis=2, keepdims=True)
-            cosang = np.einsum("nkc,nkc->nk", a, a[:, [1, 2, 3, 0]])
-            ang = np.arccos(np.clip(cosang, -1.0, 1.0)).max(axis=1)
-            need = np.clip(np.ceil(ang * cam.fx_px / MAX_SEGMENT_PX), 1, 64)
-            bucket = np.left_shift(1, np.ceil(np.log2(need)).astype(int))
-            for p in np.unique(bucket):
-                sel = front[bucket == p]
-                vv = verts_cam[sel]
-                if p == 1:
-                    pts = vv
-                else:
-                    t = (np.arange(p) / p)[None, None, :, None]
-                    nxt = vv[:, [1, 2, 3, 0]]
-                    pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(len(sel), 4 * p, 3)
-                uv, _ = cam.project(pts.reshape(-1, 3))
-                uv = uv.reshape(len(sel), -1, 2)
-                lo, hi = uv.min(axis=1), uv.max(axis=1)
-                onscreen = (hi[:, 0] >= -0.5) & (lo[:, 0] < self._limit[0]) & (hi[:, 1] >= -0.5) & (lo[:, 1] < self._limit[1])
-                for j in np.flatnonzero(onscreen):
-                    polys[sel[j]] = uv[j]
-        # Quads through the near plane: clipped one by one (3 to 5 corners, padded to 5 by
-        # repeating the last), then cut and projected together, 64 pieces an edge: they are
-        # close to the camera, where edges bend most.
-        clipped = []
-        for q in np.flatnonzero(straddle):
-            poly = clip_near(verts_cam[q])
-            if len(poly) >= 3:
-                clipped.append((q, np.concatenate([poly, np.repeat(poly[-1:], 5 - len(poly), axis=0)])))
-        if clipped:
-            vv = np.stack([c[1] for c in clipped])
-            nxt = vv[:, [1, 2, 3, 4, 0]]
-            t = (np.arange(NEAR_PIECES) / NEAR_PIECES)[None, None, :, None]
-            pts = (vv[:, :, None, :] + t * (nxt - vv)[:, :, None, :]).reshape(-1, 3)
-            uv, _ = cam.project(pts)
-            uv = uv.reshape(len(clipped), -1, 2)
-            for j, (q, _poly) in enumerate(clipped):
-                polys[q] = uv[j]
-        return polys
-
     # -- drawing ----------------------------------------------------------------------------
 
     def render(self, pose: CameraPose, effects: Effects = Effects()) -> Frame:
@@ -237,14 +156,13 @@ class Renderer:
         facing = np.einsum("nk,nk->n", self._normal[idx], pos - self._verts[idx, 0]) > 0
         keep &= facing | ~one
         idx = idx[keep]
-        polys = self._project_polygons((self._verts[idx] - pos) @ rot)
-        drawn = np.array([len(p) >= 3 for p in polys], dtype=bool)
+        points, starts = project_quads(np.ascontiguousarray((self._verts[idx] - pos) @ rot), cam.lens, NEAR_M, MAX_SEGMENT_PX, NEAR_PIECES, self._limit)
+        lengths = np.diff(starts)
+        drawn = lengths >= 3  # the others are empty: behind, off the image
         colours = np.clip(self._colour[idx[drawn]] * gain + 0.5, 0, 255).astype(np.uint8)
-        kept = [p for p, d in zip(polys, drawn) if d]
-        _fill(image, kept, colours)
-        id_values = self._id_value[idx[drawn]]
-        solid = np.flatnonzero(id_values)
-        _fill(ids, [kept[k] for k in solid], id_values[solid].astype(np.uint8)[:, None])
+        _fill(image, points, lengths[drawn], colours)
+        solid = drawn & (self._id_value[idx] != 0)
+        _fill(ids, points[np.repeat(solid, lengths)], lengths[solid], self._id_value[idx[solid]].astype(np.uint8)[:, None])
 
         corners_px, in_front, visible = self._corners(rot, pos, ids)
         blur_px = 0.0
