@@ -8,6 +8,12 @@ import math
 import numpy as np
 
 
+def clamp(x: float, lo: float, hi: float) -> float:
+    """x limited to [lo, hi], as np.clip gives for a float (NaN stays NaN), at a tenth of its
+    cost on scalars: the 50 Hz controller clamps a dozen values a step."""
+    return min(max(x, lo), hi)
+
+
 def rot_z(yaw_rad: float) -> np.ndarray:
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

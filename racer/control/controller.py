@@ -26,7 +26,7 @@ from racer.control.planner import GateSequence, choose_camera_sign, plan
 from racer.control.speed import SpeedPolicy, predicted_pass_offset_m
 from racer.control.tuning import Tuning
 from racer.messages import RateCommand, StateSample
-from racer.geometry import rot_z, wrap_angle
+from racer.geometry import clamp, rot_z, wrap_angle
 from racer.track import Track
 
 
@@ -96,9 +96,9 @@ class RaceController:
         max_accel = math.radians(t.max_yaw_accel_degps2)
         error = wrap_angle(bearing - self._flight_yaw_cmd)
         stopping_rate = math.copysign(math.sqrt(2.0 * max_accel * abs(error)), error)
-        wanted = float(np.clip(stopping_rate, -max_rate, max_rate))
+        wanted = clamp(stopping_rate, -max_rate, max_rate)
         dv = max_accel * self.dt_s
-        self._yaw_rate_cmd = float(np.clip(wanted, self._yaw_rate_cmd - dv, self._yaw_rate_cmd + dv))
+        self._yaw_rate_cmd = clamp(wanted, self._yaw_rate_cmd - dv, self._yaw_rate_cmd + dv)
         if abs(error) < abs(self._yaw_rate_cmd) * self.dt_s:
             self._yaw_rate_cmd = error / self.dt_s
         self._flight_yaw_cmd = wrap_angle(self._flight_yaw_cmd + self._yaw_rate_cmd * self.dt_s)
@@ -129,7 +129,7 @@ class RaceController:
         dc_f = flat_from_world @ target.centerline_offset_ned_m
         alpha = tu.lateral.alpha_center if add.gate_centerline else 0.0
         v_lat = (1 - alpha) * tu.lateral.kp1_per_s * dp_f[1] + alpha * tu.lateral.kp2_per_s * dc_f[1]
-        v_lat = float(np.clip(v_lat, -tu.lateral.max_lateral_speed_mps, tu.lateral.max_lateral_speed_mps))
+        v_lat = clamp(float(v_lat), -tu.lateral.max_lateral_speed_mps, tu.lateral.max_lateral_speed_mps)
 
         bearing_off = abs(wrap_angle(math.atan2(float(to_gate[1]), float(to_gate[0])) - flight_yaw))
         in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)

@@ -10,10 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from racer.control.tuning import Attitude, PitchForAltitude, Thrust, Velocity
-from racer.geometry import wrap_angle
+from racer.geometry import clamp, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -57,8 +55,8 @@ def rate_limit(previous: TiltCommand | None, tilt: TiltCommand, limit_radps: flo
         return tilt
     step = limit_radps * dt_s
     return TiltCommand(
-        previous.pitch_rad + float(np.clip(tilt.pitch_rad - previous.pitch_rad, -step, step)),
-        previous.roll_rad + float(np.clip(tilt.roll_rad - previous.roll_rad, -step, step)),
+        previous.pitch_rad + clamp(tilt.pitch_rad - previous.pitch_rad, -step, step),
+        previous.roll_rad + clamp(tilt.roll_rad - previous.roll_rad, -step, step),
     )
 
 
@@ -107,12 +105,12 @@ class ThrustLoop:
 
     def step(self, altitude_cmd_m: float, altitude_m: float, climb_rate_mps: float, cos_bank: float, dt_s: float) -> float:
         p = self.params
-        err = float(np.clip(altitude_cmd_m - altitude_m, -p.max_altitude_error_m, p.max_altitude_error_m))
+        err = clamp(altitude_cmd_m - altitude_m, -p.max_altitude_error_m, p.max_altitude_error_m)
         if not self.saturated:
             self.integral_ms += err * dt_s
         u = p.kp_per_m * err + p.ki_per_ms * self.integral_ms - p.kd_per_mps * climb_rate_mps
         raw = (self.hover_throttle_frac + u) / max(cos_bank, 0.3)
-        throttle = float(np.clip(raw, p.min_throttle_frac, p.max_throttle_frac))
+        throttle = clamp(raw, p.min_throttle_frac, p.max_throttle_frac)
         self.saturated_high = raw >= p.max_throttle_frac
         self.saturated = raw >= p.max_throttle_frac or raw <= p.min_throttle_frac
         return throttle
@@ -136,11 +134,11 @@ def attitude_to_rates(
     else:
         d_cmd = [wrap_angle(c - q) for c, q in zip(euler_cmd, euler_cmd_prev)]
     fb_max = p.max_feedback_radps
-    fb = [float(np.clip(p.kp * e / dt_s, -fb_max, fb_max)) for e in err]
+    fb = [clamp(p.kp * e / dt_s, -fb_max, fb_max) for e in err]
     phi_dot = d_cmd[0] / dt_s + fb[0]
     theta_dot = d_cmd[1] / dt_s + fb[1]
     psi_dot = (d_cmd[2] / dt_s if p.yaw_feedforward else 0.0) + fb[2]
-    psi_dot = float(np.clip(psi_dot, -max_yaw_rate_radps, max_yaw_rate_radps))
+    psi_dot = clamp(psi_dot, -max_yaw_rate_radps, max_yaw_rate_radps)
     sr, cr = math.sin(roll), math.cos(roll)
     sp, cp = math.sin(pitch), math.cos(pitch)
     p_cmd = phi_dot - sp * psi_dot

@@ -77,6 +77,9 @@ class GateSet:
         self.box_centres = np.array([b[0] for b in boxes])  # (G, 6, 3)
         self.box_halves = np.array([b[1] for b in boxes])
         self.inner_half_m = np.array([g.inner_size_m / 2 for g in gates])
+        # How far along its normal (gate-frame x) any part of a gate reaches: a point farther
+        # than this plus a radius is at least the radius from the frame, with no box test.
+        self.reach_x_m = (np.abs(self.box_centres[:, :, 0]) + self.box_halves[:, :, 0]).max(axis=1)  # (G,)
 
     def to_gates(self, points_ned_m: np.ndarray) -> np.ndarray:
         """(N, 3) NED points to (N, G, 3) in every gate frame."""
@@ -139,9 +142,14 @@ class Referee:
             odd = ~np.isfinite(p).all(axis=1)
             odd |= (air & (h < prm.floor_clearance_m)) | (h < self._podium_height_m - 0.05)
             odd |= (h > prm.ceiling_m) | (p[:, :2] < self._lo).any(axis=1) | (p[:, :2] > self._hi).any(axis=1)
-            odd |= self._gates.frame_distance(q_all).min(axis=1) < prm.collision_radius_m
             x = q_all[:, :, 0]
-            x_prev = np.vstack([self._last_q[None, :, 0] if self._last_q is not None else np.full((1, x.shape[1]), np.nan), x[:-1]])
+            # the box test only for samples within a frame's reach along some gate's normal
+            near = (np.abs(x) < self._gates.reach_x_m + prm.collision_radius_m).any(axis=1)
+            if near.any():
+                odd[near] |= self._gates.frame_distance(q_all[near]).min(axis=1) < prm.collision_radius_m
+            x_prev = np.empty_like(x)
+            x_prev[0] = self._last_q[:, 0] if self._last_q is not None else np.nan
+            x_prev[1:] = x[:-1]
             odd |= ((x_prev < 0.0) & (x >= 0.0)).any(axis=1)
         for k in np.flatnonzero(odd):
             if k > 0:

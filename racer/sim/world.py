@@ -153,15 +153,20 @@ class SimWorld:
             for p in self.referee.passages[n_before:]:
                 self.passage_sink(p)
         lap_end = self.referee.end_t_s if end is not None else math.inf
-        in_lap = (tr[:, 0] <= lap_end) & (tr[:, 0] >= self.takeoff_t_s)
-        if np.any(in_lap):
-            sp = np.linalg.norm(tr[in_lap][:, VEL], axis=1)
-            self.top_speed_mps = max(self.top_speed_mps, float(sp.max()))
-            self._speed_sum += float(sp.sum())
-            self._speed_n += int(sp.size)
-            pts = np.vstack([self._last_pos, tr[in_lap][:, POS]])
-            self.path_length_m += float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-            self._last_pos = pts[-1]
+        # The lap's statistics over a handful of rows: plain floats cost a tenth of numpy here.
+        rows = [r for r in tr[:, :7].tolist() if self.takeoff_t_s <= r[0] <= lap_end]
+        if rows:
+            speeds = [math.sqrt(r[4] * r[4] + r[5] * r[5] + r[6] * r[6]) for r in rows]
+            self.top_speed_mps = max(self.top_speed_mps, max(speeds))
+            self._speed_sum += _sum(speeds)
+            self._speed_n += len(speeds)
+            last, steps = self._last_pos, []
+            for r in rows:
+                dx, dy, dz = r[1] - last[0], r[2] - last[1], r[3] - last[2]
+                steps.append(math.sqrt(dx * dx + dy * dy + dz * dz))
+                last = r[1:4]
+            self.path_length_m += _sum(steps)
+            self._last_pos = last
         if end is None:
             self.referee.timeout(self.t_s - self.takeoff_t_s)
 
@@ -183,6 +188,14 @@ class SimWorld:
 
     def end(self) -> tuple[RunEnd | None, str]:
         return self.referee.end, self.referee.end_detail
+
+
+def _sum(xs: list[float]) -> float:
+    """Left to right from the first term, as numpy sums a short row."""
+    total = xs[0]
+    for x in xs[1:]:
+        total += x
+    return total
 
 
 def _background() -> None:
