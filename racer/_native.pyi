@@ -43,6 +43,20 @@ def fill_polygons(
     """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
     (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
 
+class RowLayout:
+    """How sample rows of `width` numbers become JSON objects (rust/logrows): fields are
+    (key, first column, kind "number" | "array" | "bool", count)."""
+
+    def __init__(self, fields: list[tuple[str, int, str, int]], width: int) -> None: ...
+    @property
+    def width(self) -> int: ...
+
+def mcap_row_records(
+    layout: RowLayout, rows: npt.NDArray[np.float64], channel_id: int, first_sequence: int
+) -> tuple[bytes, npt.NDArray[np.uint64]]:
+    """MCAP message records of every row, one compact JSON object each (non-finite numbers as
+    null), and each record's (log time ns, offset). Releases the GIL."""
+
 def project_quads(
     quads_camera: npt.NDArray[np.float64],
     lens: tuple[float, float, float, float, tuple[float, float, float, float]],

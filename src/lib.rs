@@ -4,6 +4,7 @@ use pyo3::prelude::*;
 
 mod arrays;
 mod errors;
+mod logrows;
 mod mhe;
 mod pnp;
 mod prior;
@@ -18,6 +19,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     m.add_function(wrap_pyfunction!(raster::project_quads, m)?)?;
+    m.add_class::<logrows::PyRowLayout>()?;
+    m.add_function(wrap_pyfunction!(logrows::mcap_row_records, m)?)?;
     m.add_class::<snake::PyDetection>()?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
     m.add_function(wrap_pyfunction!(pnp::gate_fix, m)?)?;

@@ -189,3 +189,25 @@ def test_frames_can_be_logged_smaller_with_their_corners_scaled_alike(tmp_path):
     img = cv2.imdecode(np.frombuffer(base64.b64decode(t["/camera/image"][0]["data"]), np.uint8), cv2.IMREAD_COLOR)
     assert img.shape == (360, 600, 3)
     assert t["/camera/annotations"][0]["points"][0]["points"][0] == {"x": 300.0, "y": 180.0}
+
+
+def test_sample_rows_read_back_exactly_with_null_for_non_finite_and_in_time_order(tmp_path):
+    from racer.messages import ImuSamples, RangeSamples, SensorPacket
+
+    rng = np.random.default_rng(3)
+    imu = np.column_stack([np.arange(1, 301) * 0.0023, rng.normal(size=(300, 6)) * [1e-9, 1, 1e6, 1, 1, 1]])
+    imu[7, 2] = np.nan
+    imu[9, 5] = np.inf
+    log = McapFlightLog(tmp_path / "rows.mcap", flush_s=0.0)
+    for k in range(0, 300, 9):  # packets as the sensor thread hands them over
+        log.sensors(SensorPacket(ImuSamples(imu[k : k + 9]), RangeSamples(np.array([[imu[k, 0], 1.5, 1.0]]))))
+    log.close({"finished": True, "end": "test"})
+    got = read_topics(tmp_path / "rows.mcap", ["/sensors/imu", "/sensors/range"])
+    rows = got["/sensors/imu"]
+    assert [r["t_s"] for r in rows] == imu[:, 0].tolist()
+    back = np.array([r["accel_body_mps2"] + r["gyro_body_radps"] for r in rows], dtype=float)  # null -> nan
+    expect = imu[:, 1:].copy()
+    expect[~np.isfinite(expect)] = np.nan
+    np.testing.assert_array_equal(back, expect)  # the shortest round-trip text: every bit back
+    assert rows[7]["accel_body_mps2"][1] is None and rows[9]["gyro_body_radps"][1] is None
+    assert len(got["/sensors/range"]) == 34 and got["/sensors/range"][0] == {"t_s": imu[0, 0], "range_m": 1.5, "valid": True}

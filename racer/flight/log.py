@@ -31,6 +31,7 @@ from racer.flight import foxglove as fg
 from racer.flight.mcap_writer import McapWriter
 from racer.flight.onboard import OnboardRecorder
 from racer.flight.priority import set_thread_priority
+from racer._native import RowLayout, mcap_row_records
 from racer.messages import (
     MOTORS,
     ON_GROUND,
@@ -38,9 +39,13 @@ from racer.messages import (
     QUAT,
     RATE,
     SPECIFIC_FORCE,
+    T,
+    TRUTH_WIDTH,
     VEL,
     CameraFrame,
     FailsafeEvent,
+    ImuSamples,
+    RangeSamples,
     RateCommand,
     SensorPacket,
     StateSample,
@@ -97,6 +102,18 @@ FOXGLOVE_TOPICS: dict[str, str] = {
     "/camera/annotations": "ImageAnnotations",
     "/log": "Log",
 }
+# Topics logged straight from sample rows, one JSON object a row encoded natively (these
+# three are 750 messages a simulated second: a dict and an encoder call each cost lockstep
+# about 4 ms a simulated second). (key, first column, kind, count); keys as in RACER_TOPICS.
+ROW_TOPICS: dict[str, tuple[int, list[tuple[str, int, str, int]]]] = {
+    "/sensors/imu": (ImuSamples.WIDTH, [("t_s", 0, "number", 1), ("accel_body_mps2", 1, "array", 3), ("gyro_body_radps", 4, "array", 3)]),
+    "/sensors/range": (RangeSamples.WIDTH, [("t_s", 0, "number", 1), ("range_m", 1, "number", 1), ("valid", 2, "bool", 1)]),
+    "/truth/state": (TRUTH_WIDTH, [("t_s", T, "number", 1), ("position_ned_m", POS.start, "array", 3), ("velocity_ned_mps", VEL.start, "array", 3),
+                                   ("attitude_world_from_body", QUAT.start, "array", 4), ("rate_body_radps", RATE.start, "array", 3),
+                                   ("motor_thrust_n", MOTORS.start, "array", 4), ("specific_force_body_mps2", SPECIFIC_FORCE.start, "array", 3),
+                                   ("on_ground", ON_GROUND, "bool", 1)]),
+}
+PENDING_ROWS_MAX = 4096  # rows of a topic held for encoding in one call at the most (else at each flush)
 POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
 JPEG_QUALITY = 80
 
@@ -177,6 +194,9 @@ class McapFlightLog(OnboardRecorder):
             if name not in fox_ids:
                 fox_ids[name] = self._writer.register_schema(name=f"foxglove.{name}", encoding="jsonschema", data=fg.schema(name))
             self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=fox_ids[name])
+        self._layouts = {topic: RowLayout(fields, width) for topic, (width, fields) in ROW_TOPICS.items()}
+        self._pending: dict[str, list[np.ndarray]] = {topic: [] for topic in ROW_TOPICS}
+        self._pending_n = dict.fromkeys(ROW_TOPICS, 0)
         self.flush_s = flush_s
         self._last_flush = time.monotonic()
         self._n_since_check = 0
@@ -212,29 +232,46 @@ class McapFlightLog(OnboardRecorder):
                 self._last_t = t_s
             self._maybe_flush_locked(1)
 
-    def _add_batch(self, topic: str, times_s: list[float], datas: list[bytes]) -> None:
-        """Many messages of one topic under one lock (times finite)."""
-        cid = self._channels[topic]
+    def _add_rows(self, topic: str, rows: np.ndarray) -> None:
+        """Sample rows of a ROW_TOPICS topic: held, and encoded together at the next flush
+        (or once PENDING_ROWS_MAX are held), so a kill loses no more than it would anyway."""
+        if not len(rows):
+            return
         with self._lock:
             if self._closed:
                 return
-            add = self._writer.add_message
-            for t, d in zip(times_s, datas):
-                add(cid, int(t * 1e9 + 0.5) if 0 < t < 1e9 else _ns(t), d)
-            self.messages += len(datas)
-            if times_s and times_s[-1] > self._last_t:
-                self._last_t = times_s[-1]
-            self._maybe_flush_locked(len(datas))
+            self._pending[topic].append(rows)
+            self._pending_n[topic] += len(rows)
+            t = float(rows[-1, 0])
+            if t > self._last_t:
+                self._last_t = t
+            if self._pending_n[topic] >= PENDING_ROWS_MAX:
+                self._encode_locked(topic)
+            self._maybe_flush_locked(0)
+
+    def _encode_locked(self, topic: str) -> None:
+        blocks = self._pending[topic]
+        if not blocks:
+            return
+        rows = np.ascontiguousarray(blocks[0] if len(blocks) == 1 else np.concatenate(blocks), dtype=np.float64)
+        self._pending[topic], self._pending_n[topic] = [], 0
+        cid = self._channels[topic]
+        records, index = mcap_row_records(self._layouts[topic], rows, cid, self._writer.next_sequence)
+        self._writer.add_records(cid, records, index)
+        self.messages += len(index)
 
     def _maybe_flush_locked(self, n_added: int) -> None:
-        """Every 64 messages, look at the clock: a chunk closes and the file flushes every flush_s."""
-        self._n_since_check += n_added
+        """Every 64 messages (or row batches), look at the clock: a chunk closes and the file
+        flushes every flush_s."""
+        self._n_since_check += max(n_added, 1)
         if self._n_since_check >= 64:
             self._n_since_check = 0
             if time.monotonic() - self._last_flush >= self.flush_s:
                 self._flush_locked()
 
     def _flush_locked(self) -> None:
+        for topic in self._pending:
+            self._encode_locked(topic)
         self._writer.flush()  # closes the chunk in progress and flushes the file
         self._last_flush = time.monotonic()
 
@@ -294,26 +331,22 @@ class McapFlightLog(OnboardRecorder):
         self._submit(self._write_sensors, packet.imu.rows, packet.range.rows)
 
     def _write_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
-        rows = imu.tolist()
-        self._add_batch("/sensors/imu", [r[0] for r in rows], [dumps({"t_s": r[0], "accel_body_mps2": r[1:4], "gyro_body_radps": r[4:7]}) for r in rows])
-        rows = rng.tolist()
-        self._add_batch("/sensors/range", [r[0] for r in rows], [dumps({"t_s": r[0], "range_m": r[1], "valid": bool(r[2])}) for r in rows])
+        self._add_rows("/sensors/imu", imu)
+        self._add_rows("/sensors/range", rng)
 
     def truth(self, samples: TruthSamples) -> None:
         self._submit(self._write_truth, samples.rows)
 
     def _write_truth(self, rows: np.ndarray) -> None:
-        lst = rows.tolist()
-        self._add_batch("/truth/state", [r[0] for r in lst],
-                        [dumps({"t_s": r[0], "position_ned_m": r[1:4], "velocity_ned_mps": r[4:7], "attitude_world_from_body": r[7:11], "rate_body_radps": r[11:14],
-                                "motor_thrust_n": r[14:18], "specific_force_body_mps2": r[18:21], "on_ground": bool(r[21])}) for r in lst])
-        if lst and all(math.isfinite(x) for x in lst[-1][:11]):
-            last = rows[-1]
-            t = float(last[0])
-            if t >= self._next_pose_t:
-                self._next_pose_t = t + POSE_EVERY_S - 1e-9
-                self._add("/truth/pose", t, dumps(fg.pose_in_frame(t, last[POS], last[QUAT])))
-                self._add("/tf", t, dumps(fg.frame_transform(t, "world_ned", "truth_body", last[POS], last[QUAT])))
+        self._add_rows("/truth/state", rows)
+        if not len(rows):
+            return
+        last = rows[-1].tolist()
+        t = last[0]
+        if t >= self._next_pose_t and all(math.isfinite(x) for x in last[:11]):
+            self._next_pose_t = t + POSE_EVERY_S - 1e-9
+            self._add("/truth/pose", t, dumps(fg.pose_in_frame(t, last[POS], last[QUAT])))
+            self._add("/tf", t, dumps(fg.frame_transform(t, "world_ned", "truth_body", last[POS], last[QUAT])))
 
     def control(self, state: StateSample, command: RateCommand, internals) -> None:  # noqa: ANN001
         self._submit(self._write_control, state, command, internals)
@@ -416,6 +449,8 @@ class McapFlightLog(OnboardRecorder):
         if summary is not None:
             self._add("/race/summary", self._last_t, dumps(summary | {"log_dropped": self.dropped, "log_images_dropped": self.images_dropped}))
         with self._lock:
+            for topic in self._pending:
+                self._encode_locked(topic)
             self._closed = True
             self._writer.finish()
             self._file.close()

@@ -109,6 +109,32 @@ class McapWriter:
         if len(buf) >= self.chunk_bytes:
             self.close_chunk()
 
+    def add_records(self, channel_id: int, records: bytes, index) -> None:  # noqa: ANN001 - (N, 2) uint64 array
+        """Message records made elsewhere (racer._native.mcap_row_records) for one channel:
+        `index` holds each record's log time and offset in `records`; their sequence numbers
+        must start at `next_sequence`."""
+        n = len(index)
+        if n == 0:
+            return
+        buf = self._buf
+        entries = index.copy()
+        entries[:, 1] += len(buf)
+        self._index.setdefault(channel_id, []).extend(entries.ravel().tolist())
+        buf += records
+        self._seq += n
+        self._counts[channel_id] += n
+        t_lo, t_hi = int(index[:, 0].min()), int(index[:, 0].max())
+        if self._chunk_t_min is None or t_lo < self._chunk_t_min:
+            self._chunk_t_min = t_lo
+        if t_hi > self._chunk_t_max:
+            self._chunk_t_max = t_hi
+        if len(buf) >= self.chunk_bytes:
+            self.close_chunk()
+
+    @property
+    def next_sequence(self) -> int:
+        return self._seq
+
     def close_chunk(self) -> None:
         """Writes the open chunk (if it holds anything) and its message indexes."""
         if not self._buf:
