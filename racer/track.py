@@ -155,6 +155,21 @@ class Gate:
         """Points (N, 3) in NED to the gate frame."""
         return (np.asarray(points_ned_m) - self.center_ned_m) @ self.world_from_gate
 
+    @cached_property
+    def _frame_floats(self) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
+        return tuple(self.center_ned_m.tolist()), tuple(tuple(col) for col in self.world_from_gate.T.tolist())
+
+    def point_to_gate(self, p_ned_m) -> tuple[float, float, float]:  # noqa: ANN001 - 3 numbers
+        """One NED point in the gate frame, in plain floats (the controller's per-step path)."""
+        (cx, cy, cz), cols = self._frame_floats
+        dx, dy, dz = float(p_ned_m[0]) - cx, float(p_ned_m[1]) - cy, float(p_ned_m[2]) - cz
+        return tuple(dx * a + dy * b + dz * c for a, b, c in cols)  # type: ignore[return-value]
+
+    def vector_to_gate(self, v_ned) -> tuple[float, float, float]:  # noqa: ANN001 - 3 numbers
+        """A direction (velocity) in the gate frame, in plain floats."""
+        vx, vy, vz = float(v_ned[0]), float(v_ned[1]), float(v_ned[2])
+        return tuple(vx * a + vy * b + vz * c for a, b, c in self._frame_floats[1])  # type: ignore[return-value]
+
 
 @dataclass(frozen=True)
 class Track:

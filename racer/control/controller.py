@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 
 from racer.atmosphere import SEA_LEVEL_DENSITY_KGPM3, isa_air_density_kgpm3
 from racer.control.loops import (
@@ -26,7 +25,7 @@ from racer.control.planner import GateSequence, choose_camera_sign, plan
 from racer.control.speed import SpeedPolicy, predicted_pass_offset_m
 from racer.control.tuning import Tuning
 from racer.messages import RateCommand, StateSample
-from racer.geometry import clamp, rot_z, wrap_angle
+from racer.geometry import clamp, wrap_angle
 from racer.track import Track
 
 
@@ -82,8 +81,7 @@ class RaceController:
         """Flight (camera) yaw command: towards the gate, rate limited, frozen when close."""
         t = self.tuning.heading
         gate = self.gates.gate
-        d = gate.center_ned_m[:2] - state.position_ned_m[:2]
-        bearing = math.atan2(float(d[1]), float(d[0]))
+        bearing = math.atan2(float(gate.center_ned_m[1] - state.position_ned_m[1]), float(gate.center_ned_m[0] - state.position_ned_m[0]))
         if self._flight_yaw_cmd is None:
             self._flight_yaw_cmd = state.euler_rad[2] + self.camera_yaw_rad
         if distance_m < t.no_realign_distance_m or self._boosting or self._taking_off:
@@ -110,8 +108,11 @@ class RaceController:
         gate = self.gates.gate
         roll, pitch, yaw = state.euler_rad
         flight_yaw = yaw + self.camera_yaw_rad
-        to_gate = gate.center_ned_m - state.position_ned_m
-        distance_m = float(np.linalg.norm(to_gate[:2]))
+        # plain floats below: numpy on 3-vectors costs ten times more at the control rate
+        px, py, pz = state.position_ned_m.tolist()
+        vx, vy, vz = state.velocity_ned_mps.tolist()
+        gx, gy = float(gate.center_ned_m[0]) - px, float(gate.center_ned_m[1]) - py
+        distance_m = math.sqrt(gx * gx + gy * gy)
 
         if self._t_first_s is None:
             self._t_first_s = state.t_s
@@ -121,25 +122,27 @@ class RaceController:
         flight_yaw_cmd = self._heading(state, distance_m)
         # Velocities and tilts live in the commanded flight frame, so that a heading still
         # being reached does not turn forward speed into a lateral error.
-        flat_from_world = rot_z(flight_yaw_cmd).T
-        v_f = flat_from_world @ state.velocity_ned_mps
+        c, s = math.cos(flight_yaw_cmd), math.sin(flight_yaw_cmd)
+        v_fx, v_fy = c * vx + s * vy, -s * vx + c * vy
 
         # Lateral velocity: towards the target, mixed with the centre-line (paper eq.).
-        dp_f = flat_from_world @ (target.target_ned_m - state.position_ned_m)
-        dc_f = flat_from_world @ target.centerline_offset_ned_m
+        tgt = target.target_ned_m
+        dp_fy = -s * (float(tgt[0]) - px) + c * (float(tgt[1]) - py)
+        cl = target.centerline_offset_ned_m
+        dc_fy = -s * float(cl[0]) + c * float(cl[1])
         alpha = tu.lateral.alpha_center if add.gate_centerline else 0.0
-        v_lat = (1 - alpha) * tu.lateral.kp1_per_s * dp_f[1] + alpha * tu.lateral.kp2_per_s * dc_f[1]
-        v_lat = clamp(float(v_lat), -tu.lateral.max_lateral_speed_mps, tu.lateral.max_lateral_speed_mps)
+        v_lat = (1 - alpha) * tu.lateral.kp1_per_s * dp_fy + alpha * tu.lateral.kp2_per_s * dc_fy
+        v_lat = clamp(v_lat, -tu.lateral.max_lateral_speed_mps, tu.lateral.max_lateral_speed_mps)
 
-        bearing_off = abs(wrap_angle(math.atan2(float(to_gate[1]), float(to_gate[0])) - flight_yaw))
+        bearing_off = abs(wrap_angle(math.atan2(gy, gx) - flight_yaw))
         in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)
         offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
-        speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, float(v_f[0]))
+        speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, v_fx)
 
-        altitude_err = self.altitude_m - state.height_m
-        climb = -float(state.velocity_ned_mps[2])
+        altitude_err = self.altitude_m + pz
+        climb = -vz
         reduction = self.p4a.reduction_rad(self.thrust.saturated_high, altitude_err, climb, self.dt_s)
-        tilt = velocity_to_tilt((speed.speed_mps, v_lat), (float(v_f[0]), float(v_f[1])), tu.velocity)
+        tilt = velocity_to_tilt((speed.speed_mps, v_lat), (v_fx, v_fy), tu.velocity)
         tilt = limit_tilt(tilt, tu.velocity, add.coupled_saturation, reduction)
 
         phase = "race"
@@ -169,8 +172,9 @@ class RaceController:
             # austin sank the drone 0.5 m). While the thrust loop saturates, yaw waits.
             rates = (rates[0], rates[1], rates[2] * tu.heading.yaw_rate_when_saturated_frac)
 
-        cos_bank = float(state.world_from_body[2, 2])
-        throttle = self.thrust.step(self.altitude_m, state.height_m, climb, cos_bank, self.dt_s)
+        _w, qx, qy, _z = state.attitude_world_from_body.tolist()
+        cos_bank = 1 - 2 * (qx * qx + qy * qy)  # world_from_body[2, 2]
+        throttle = self.thrust.step(self.altitude_m, -pz, climb, cos_bank, self.dt_s)
         if phase == "boost":
             throttle = tu.boost.throttle_frac
 

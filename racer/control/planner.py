@@ -53,47 +53,44 @@ class GateSequence:
         """True when this position completed a passage of the current gate."""
         if self.done:
             return False
-        q = self.gate.to_gate(position_ned_m[None, :])[0]
+        q = self.gate.point_to_gate(position_ned_m)
         passed = (
             self._last_along is not None
             and self._last_along < 0.0 <= q[0]
             and abs(q[1]) < self.window_m
             and abs(q[2]) < self.window_m
         )
-        self._last_along = float(q[0])
+        self._last_along = q[0]
         if passed:
             self.index += 1
             self._last_along = None
             if not self.done:
-                self._last_along = float(self.gate.to_gate(position_ned_m[None, :])[0][0])
+                self._last_along = self.gate.point_to_gate(position_ned_m)[0]
         return passed
 
 
 def plan(gate: Gate, position_ned_m: np.ndarray, altitude_m: float, params: Planner, centerline: bool) -> PlanTarget:
-    c = gate.center_ned_m
-    n = np.array([gate.normal_ned[0], gate.normal_ned[1], 0.0])
-    n /= max(float(np.linalg.norm(n)), 1e-9)
-    p = np.array([position_ned_m[0], position_ned_m[1], 0.0])
-    rel = p - np.array([c[0], c[1], 0.0])
-    along = float(rel @ n)
-    foot = np.array([c[0], c[1], 0.0]) + along * n
-    to_centerline = foot - p
+    # plain floats: this runs every control step, where numpy on 3-vectors costs ten times more
+    cx, cy = float(gate.center_ned_m[0]), float(gate.center_ned_m[1])
+    nx, ny = float(gate.normal_ned[0]), float(gate.normal_ned[1])
+    norm = max(math.sqrt(nx * nx + ny * ny), 1e-9)
+    nx, ny = nx / norm, ny / norm
+    px, py = float(position_ned_m[0]), float(position_ned_m[1])
+    along = (px - cx) * nx + (py - cy) * ny
+    to_cl_x, to_cl_y = cx + along * nx - px, cy + along * ny - py
+    tx, ty = cx, cy
     if centerline:
-        start = np.array([c[0], c[1], 0.0]) - params.centerline_offset_m * n
+        sx, sy = cx - params.centerline_offset_m * nx, cy - params.centerline_offset_m * ny
         r = params.carrot_distance_m
-        if np.linalg.norm(start - p) > r:
-            target = start
+        if math.sqrt((sx - px) ** 2 + (sy - py) ** 2) > r:
+            tx, ty = sx, sy
         else:
             # Farthest point of the segment start → centre within r of the drone.
-            lateral = float(np.linalg.norm(to_centerline))
-            reach = math.sqrt(max(r * r - lateral * lateral, 0.0))
-            s = min(along + reach, 0.0)
-            s = max(s, -params.centerline_offset_m)
-            target = np.array([c[0], c[1], 0.0]) + s * n
-    else:
-        target = np.array([c[0], c[1], 0.0])
-    target[2] = -altitude_m
-    return PlanTarget(target, gate.index, to_centerline, along)
+            lateral_sq = to_cl_x * to_cl_x + to_cl_y * to_cl_y
+            reach = math.sqrt(max(r * r - lateral_sq, 0.0))
+            s = max(min(along + reach, 0.0), -params.centerline_offset_m)
+            tx, ty = cx + s * nx, cy + s * ny
+    return PlanTarget(np.array([tx, ty, -altitude_m]), gate.index, np.array([to_cl_x, to_cl_y, 0.0]), along)
 
 
 def choose_camera_sign(track: Track, camera: str) -> float:

@@ -24,8 +24,8 @@ class SpeedDecision:
 
 def predicted_pass_offset_m(gate: Gate, position_ned_m: np.ndarray, velocity_ned_mps: np.ndarray) -> float:
     """Distance from the gate centre where the current velocity line crosses the gate plane."""
-    q = gate.to_gate(position_ned_m[None, :])[0]
-    v = velocity_ned_mps @ gate.world_from_gate
+    q = gate.point_to_gate(position_ned_m)
+    v = gate.vector_to_gate(velocity_ned_mps)
     if q[0] >= 0.0 or v[0] <= 0.5:
         return float("inf")
     t = -q[0] / v[0]
