@@ -57,6 +57,9 @@ def mcap_row_records(
     """MCAP message records of every row, one compact JSON object each (non-finite numbers as
     null), and each record's (log time ns, offset). Releases the GIL."""
 
+def base64(data: bytes) -> bytes:
+    """Standard base64 with padding (rust/logrows), the GIL released."""
+
 def project_quads(
     quads_camera: npt.NDArray[np.float64],
     lens: tuple[float, float, float, float, tuple[float, float, float, float]],

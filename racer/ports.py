@@ -52,6 +52,10 @@ class AutopilotLink(Protocol):
     def close(self) -> None: ...
 
 
+def _stack(blocks: list[np.ndarray]) -> np.ndarray:
+    return blocks[0] if len(blocks) == 1 else np.vstack(blocks)
+
+
 class SensorQueue:
     """A SensorSource over rows a producer puts (the simulated world, the simulator process's
     receiver): bounded to the newest `max_packets` puts when nobody reads (counted in
@@ -77,8 +81,8 @@ class SensorQueue:
         with self.cond:
             if not self._imu and not self._range and timeout_s > 0:
                 self.cond.wait(timeout_s)
-            imu = ImuSamples(np.vstack(self._imu)) if self._imu else EMPTY_IMU
-            rng = RangeSamples(np.vstack(self._range)) if self._range else EMPTY_RANGE
+            imu = ImuSamples(_stack(self._imu)) if self._imu else EMPTY_IMU
+            rng = RangeSamples(_stack(self._range)) if self._range else EMPTY_RANGE
             self._imu, self._range = [], []
         return SensorPacket(imu, rng)
 

@@ -21,6 +21,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(raster::project_quads, m)?)?;
     m.add_class::<logrows::PyRowLayout>()?;
     m.add_function(wrap_pyfunction!(logrows::mcap_row_records, m)?)?;
+    m.add_function(wrap_pyfunction!(logrows::base64, m)?)?;
     m.add_class::<snake::PyDetection>()?;
     m.add_function(wrap_pyfunction!(snake::snake_gate, m)?)?;
     m.add_function(wrap_pyfunction!(pnp::gate_fix, m)?)?;

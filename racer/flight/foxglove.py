@@ -9,13 +9,13 @@ Frames: `world_ned` is racer's NED world; `map` above it is ENU (z up), the fram
 
 from __future__ import annotations
 
-import base64
 import math
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 
+from racer._native import base64 as b64
 from racer.geometry import quat_from_matrix
 
 SCHEMA_DIR = Path(__file__).resolve().parent.parent / "data" / "foxglove"
@@ -61,7 +61,7 @@ def map_transform(t_s: float) -> dict:
 
 
 def compressed_image(t_s: float, frame_id: str, data: bytes, fmt: str) -> dict:
-    return {"timestamp": stamp(t_s), "frame_id": frame_id, "data": base64.b64encode(data).decode("ascii"), "format": fmt}
+    return {"timestamp": stamp(t_s), "frame_id": frame_id, "data": b64(data).decode("ascii"), "format": fmt}
 
 
 def corner_annotations(t_s: float, corners_px: np.ndarray, usable: np.ndarray, measured: bool) -> dict:

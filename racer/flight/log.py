@@ -113,6 +113,7 @@ ROW_TOPICS: dict[str, tuple[int, list[tuple[str, int, str, int]]]] = {
                                    ("motor_thrust_n", MOTORS.start, "array", 4), ("specific_force_body_mps2", SPECIFIC_FORCE.start, "array", 3),
                                    ("on_ground", ON_GROUND, "bool", 1)]),
 }
+WRITER_BATCH_S = 0.01  # the threaded writer's wake-up period: ~25 records a batch in flight
 PENDING_ROWS_MAX = 4096  # rows of a topic held for encoding in one call at the most (else at each flush)
 POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
 JPEG_QUALITY = 80
@@ -298,6 +299,8 @@ class McapFlightLog(OnboardRecorder):
                 self.dropped += 1
 
     def _write_loop(self) -> None:
+        """Wakes every WRITER_BATCH_S and writes what came meanwhile: one wake-up (and one
+        take of the GIL from the flight's threads) per batch, not per record."""
         set_thread_priority("background")
         q = self._queue
         assert q is not None
@@ -309,17 +312,25 @@ class McapFlightLog(OnboardRecorder):
                     if not self._closed and time.monotonic() - self._last_flush >= self.flush_s:
                         self._flush_locked()
                 continue
+            w0 = time.perf_counter()
+            n = 0
+            while item is not None:
+                fn, args = item
+                try:
+                    fn(*args)
+                except Exception:  # noqa: BLE001 - a record that cannot be written is dropped, never the flight
+                    self._drop()
+                n += 1
+                try:
+                    item = q.get_nowait()
+                except queue.Empty:
+                    break
+            timing = self.thread_timing
+            if timing is not None and n:
+                timing("log", time.perf_counter() - w0)
             if item is None:
                 return
-            fn, args = item
-            w0 = time.perf_counter()
-            try:
-                fn(*args)
-                timing = self.thread_timing
-                if timing is not None:
-                    timing("log", time.perf_counter() - w0)
-            except Exception:  # noqa: BLE001 - a record that cannot be written is dropped, never the flight
-                self._drop()
+            time.sleep(WRITER_BATCH_S)
 
     def write(self, topic: str, t_s: float, record: dict) -> None:
         self._submit(lambda: self._add(topic, t_s, dumps(record)))

@@ -72,7 +72,7 @@ def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tup
     t0 = msg[1]
     slot = 0
     stopping = False
-    out_conn.send(("truth", world.drone.dynamics.state_row()))
+    out_conn.send([("truth", world.drone.dynamics.state_row())])
     try:
         while not stopping:
             t = time.monotonic() - t0
@@ -112,8 +112,8 @@ def _child(spec: WorldSpec, cmd_conn, out_conn, shm_name: str | None, shape: tup
                                                        "path_length_m": world.path_length_m, "autopilot_failsafe_s": world.autopilot.failsafe_s,
                                                        "passages": [p.to_record() for p in world.referee.passages], "t_s": world.t_s,
                                                        "render_dropped": sum(pt.camera.render_dropped for pt in ports)}))
-            for item in out:
-                out_conn.send(item)
+            if out:
+                out_conn.send(out)  # one message a step: each costs the parent's receiver a wake-up and the GIL
             if world.ended:
                 while not stopping:  # wait for the parent to say stop
                     m = cmd_conn.recv()
@@ -224,35 +224,40 @@ class SimProcess:
     def _receive(self) -> None:
         try:
             while True:
-                m = self._out.recv()
-                kind = m[0]
-                if kind == "frame":
-                    name, slot, index, t_exp, t_arr, exp_s = m[1:]
-                    image = self._slots[slot].copy()  # outside the lock: 2.6 MB
-                    if int(self._seq[slot]) != index:  # the child wrote the slot again before we copied it
-                        self.frames_torn += 1
-                        continue
+                items = self._out.recv()  # what the child's step made, in one message
+                images = {}
+                for m in items:
+                    if m[0] == "frame":
+                        slot, index = m[2], m[3]
+                        image = self._slots[slot].copy()  # outside the lock: 2.6 MB
+                        if int(self._seq[slot]) != index:  # the child wrote the slot again before we copied it
+                            self.frames_torn += 1
+                            continue
+                        images[slot] = image
                 with self.cond:
-                    if kind == "sensors":
-                        self.sensors.put(m[1], m[2])
-                    elif kind == "truth":
-                        self._truth_last = m[1][-1]
-                    elif kind == "frame":
-                        q = self._frames[name]
-                        if q is not None:
-                            self.frames_unread += 1  # the port keeps the newest frame only
-                        self._frames[name] = CameraFrame(index, name, t_exp, t_arr, exp_s, _image=image)
-                    elif kind == "ack":
-                        self._ack = (m[1], m[2], m[3])
-                    elif kind == "passage":
-                        self.passages.append(m[1])
-                    elif kind == "end":
-                        self.end_info = (m[1], m[2], m[3])
+                    for m in items:
+                        kind = m[0]
+                        if kind == "sensors":
+                            self.sensors.put(m[1], m[2])
+                        elif kind == "truth":
+                            self._truth_last = m[1][-1]
+                        elif kind == "frame" and m[2] in images:
+                            name, slot, index, t_exp, t_arr, exp_s = m[1:]
+                            if self._frames[name] is not None:
+                                self.frames_unread += 1  # the port keeps the newest frame only
+                            self._frames[name] = CameraFrame(index, name, t_exp, t_arr, exp_s, _image=images[slot])
+                        elif kind == "ack":
+                            self._ack = (m[1], m[2], m[3])
+                        elif kind == "passage":
+                            self.passages.append(m[1])
+                        elif kind == "end":
+                            self.end_info = (m[1], m[2], m[3])
                     self.cond.notify_all()
-                sink = self.truth_sink if kind == "truth" else self.passage_sink if kind == "passage" else None
-                if sink is not None:
-                    sink(TruthSamples(m[1]) if kind == "truth" else m[1])
-                if kind == "end":
+                for m in items:
+                    sink = self.truth_sink if m[0] == "truth" else self.passage_sink if m[0] == "passage" else None
+                    if sink is not None:
+                        sink(TruthSamples(m[1]) if m[0] == "truth" else m[1])
+                if any(m[0] == "end" for m in items):
                     return
         except Exception as exc:  # noqa: BLE001 - the child died or its stream broke: the run ends, never hangs
             with self.cond:

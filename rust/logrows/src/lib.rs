@@ -142,6 +142,30 @@ pub fn message_records(layout: &Layout, rows: &[f64], channel_id: u16, first_seq
     index
 }
 
+const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+
+/// Standard base64 (RFC 4648, with padding) of `data`: how JSON carries an image's bytes.
+pub fn base64(data: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(data.len().div_ceil(3) * 4);
+    let mut chunks = data.chunks_exact(3);
+    for c in &mut chunks {
+        let n = (u32::from(c[0]) << 16) | (u32::from(c[1]) << 8) | u32::from(c[2]);
+        out.extend_from_slice(&[B64[(n >> 18) as usize & 63], B64[(n >> 12) as usize & 63], B64[(n >> 6) as usize & 63], B64[n as usize & 63]]);
+    }
+    match *chunks.remainder() {
+        [a] => {
+            let n = u32::from(a) << 16;
+            out.extend_from_slice(&[B64[(n >> 18) as usize & 63], B64[(n >> 12) as usize & 63], b'=', b'=']);
+        }
+        [a, b] => {
+            let n = (u32::from(a) << 16) | (u32::from(b) << 8);
+            out.extend_from_slice(&[B64[(n >> 18) as usize & 63], B64[(n >> 12) as usize & 63], B64[(n >> 6) as usize & 63], b'=']);
+        }
+        _ => {}
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -182,6 +206,14 @@ mod tests {
         assert_eq!(u32::from_le_bytes(r[11..15].try_into().unwrap()), 41);
         assert_eq!(u64::from_le_bytes(r[15..23].try_into().unwrap()), 500_000_000);
         assert_eq!(&r[31..], br#"{"t_s":0.5,"accel":[0.0,0.0,0.0],"ok":false}"#);
+    }
+
+    #[test]
+    fn base64_is_rfc_4648_with_padding() {
+        for (raw, enc) in [("", ""), ("f", "Zg=="), ("fo", "Zm8="), ("foo", "Zm9v"), ("foob", "Zm9vYg=="), ("fooba", "Zm9vYmE="), ("foobar", "Zm9vYmFy")] {
+            assert_eq!(base64(raw.as_bytes()), enc.as_bytes());
+        }
+        assert_eq!(base64(&[0xff, 0xfe, 0x00]), b"//4A");
     }
 
     #[test]
