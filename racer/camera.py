@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from racer.config import StrictModel, load_model
+from racer.config import StrictModel, is_path, load_model
 from racer.errors import ConfigError
 from racer.geometry import rot_y, rot_z
 
@@ -29,12 +29,15 @@ DEFAULT_CALIBRATION = "racer_ai"
 MAX_OFF_AXIS_RAD = math.radians(100.0)
 
 
+MAX_IMAGE_PX = 4096  # ours: a side; the renderer and GateNet hold a few full frames (16384^2 ran out of memory)
+
+
 class CalibrationSpec(StrictModel):
-    image_width: Annotated[int, Field(gt=0, le=16384)]
-    image_height: Annotated[int, Field(gt=0, le=16384)]
+    image_width: Annotated[int, Field(ge=16, le=MAX_IMAGE_PX)]
+    image_height: Annotated[int, Field(ge=16, le=MAX_IMAGE_PX)]
     distortion_model: Literal["equidistant"]
-    distortion_coefficients: Annotated[list[float], Field(min_length=4, max_length=4)]
-    camera_matrix: Annotated[list[float], Field(min_length=9, max_length=9)]
+    distortion_coefficients: Annotated[list[Annotated[float, Field(ge=-10, le=10)]], Field(min_length=4, max_length=4)]
+    camera_matrix: Annotated[list[Annotated[float, Field(ge=-1e5, le=1e5)]], Field(min_length=9, max_length=9)]
 
     @field_validator("camera_matrix")
     @classmethod
@@ -45,9 +48,29 @@ class CalibrationSpec(StrictModel):
             raise ValueError("expected [fx, 0, cx, 0, fy, cy, 0, 0, 1]")
         return k
 
+    @model_validator(mode="after")
+    def _lens_images_the_frame(self) -> CalibrationSpec:
+        """The principal point on the image, and a lens that never folds over: the distorted
+        angle grows with the true one up to MAX_OFF_AXIS_RAD and reaches the image's corners."""
+        fx, cx, fy, cy = self.camera_matrix[0], self.camera_matrix[2], self.camera_matrix[4], self.camera_matrix[5]
+        if not (0 <= cx <= self.image_width and 0 <= cy <= self.image_height):
+            raise ValueError(f"principal point ({cx}, {cy}) px is off the {self.image_width}x{self.image_height} image")
+        k1, k2, k3, k4 = self.distortion_coefficients
+        th = np.linspace(0.0, MAX_OFF_AXIS_RAD, 721)
+        t2 = th * th
+        slope = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+        if slope.min() <= 0:
+            bad = math.degrees(th[int(np.argmax(slope <= 0))])
+            raise ValueError(f"distortion_coefficients: the lens folds over {bad:.0f} deg off the axis (the distorted angle must grow up to {math.degrees(MAX_OFF_AXIS_RAD):.0f} deg)")
+        corner = math.hypot(max(cx, self.image_width - cx) / fx, max(cy, self.image_height - cy) / fy)
+        reach = MAX_OFF_AXIS_RAD * (1 + MAX_OFF_AXIS_RAD**2 * (k1 + MAX_OFF_AXIS_RAD**2 * (k2 + MAX_OFF_AXIS_RAD**2 * (k3 + MAX_OFF_AXIS_RAD**2 * k4))))
+        if reach < corner:
+            raise ValueError(f"the lens reaches {reach:.2f} rad of distorted angle at {math.degrees(MAX_OFF_AXIS_RAD):.0f} deg; the image corners need {corner:.2f}")
+        return self
+
 
 class MountSpec(StrictModel):
-    translation_m: tuple[float, float, float]
+    translation_m: tuple[Annotated[float, Field(ge=-2, le=2)], Annotated[float, Field(ge=-2, le=2)], Annotated[float, Field(ge=-2, le=2)]]
     yaw_deg: Annotated[float, Field(ge=-180, le=180)]
     tilt_up_deg: Annotated[float, Field(ge=-90, le=90)]
 
@@ -211,8 +234,12 @@ def build_camera(spec: CameraSpec) -> FisheyeCamera:
 
 def load_camera_set(name_or_path: str | Path = DEFAULT_CALIBRATION) -> CameraSet:
     """A calibration in calib/ by name ('racer_ai') or a path; raises ConfigError."""
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml") and not path.exists():
+    if is_path(str(name_or_path)):
+        path = Path(name_or_path)
+    else:
+        shipped = sorted(p.stem for p in CALIB_DIR.glob("*.yaml"))
+        if str(name_or_path) not in shipped:
+            raise ConfigError(str(name_or_path)[:80], "", f"not a shipped calibration (shipped: {', '.join(shipped)}); a file path ends in .yaml or holds a /")
         path = CALIB_DIR / f"{name_or_path}.yaml"
     spec = load_model(path, CameraSetSpec)
     t = spec.timing

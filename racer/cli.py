@@ -1,5 +1,9 @@
 """The `racer` command. Each command only hands over to library code; every RacerError ends
-as one line on stderr and exit code 2."""
+as one line on stderr and exit code 2.
+
+Exit codes: 0 done (a flight: finished the track), 2 bad input (a file, a field, an option),
+3 a flight that did not finish (crashed, missed a gate, timed out, left the hall), 128 + N a
+flight stopped by signal N (its log closed)."""
 
 from __future__ import annotations
 
@@ -13,6 +17,9 @@ import click
 from racer.errors import RacerError
 from racer.vision.config import CONFIGS
 
+EXIT_BAD_INPUT = 2
+EXIT_NOT_FINISHED = 3
+
 
 def _fails_cleanly(fn):  # noqa: ANN001, ANN202
     @wraps(fn)
@@ -21,7 +28,7 @@ def _fails_cleanly(fn):  # noqa: ANN001, ANN202
             return fn(*args, **kwargs)
         except RacerError as exc:
             click.echo(f"racer: error: {exc}", err=True)
-            sys.exit(2)
+            sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
 
@@ -55,7 +62,8 @@ def main() -> None:
 def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, calibration: str,
         believed_calibration: str | None, environment_name: str | None, model: str | None, vision_latency: str, realtime: bool,
         fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, log_frame_scale: float, as_json: bool) -> None:
-    """Fly a track in the embedded simulator and print the result."""
+    """Fly a track in the embedded simulator and print the result. Exit code 0 when the
+    drone finished, 3 when it did not, 2 for bad input, 128 + N when stopped by signal N."""
     from racer.flightcmd import FlyOptions, fly_command, stop_signal
 
     opts = FlyOptions(track=track, map_track=map_track, seed=seed, tuning=tuning, vehicle=vehicle, state=state_source, estimator=estimator,
@@ -70,8 +78,10 @@ def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str,
         sys.exit(128 + (stop_signal[0] or 15))
     if as_json:
         click.echo(json.dumps(clean(summary), allow_nan=False))
-        return
-    _print_flight(summary)
+    else:
+        _print_flight(summary)
+    if not summary.get("finished"):
+        sys.exit(EXIT_NOT_FINISHED)
 
 
 def clean(x):  # noqa: ANN001, ANN201

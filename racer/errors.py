@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from racer._native import EstimationError, GeometryError, ParameterError, RacerError
 
+MAX_MESSAGE_CHARS = 400  # an error is one line a person reads, whatever the input was
+
 __all__ = ["RacerError", "ParameterError", "GeometryError", "EstimationError", "ConfigError", "LogError"]
 
 
@@ -19,7 +21,8 @@ class ConfigError(RacerError):
         self.field = field
         self.expected = expected
         where = f"{path}: {field}" if field else path
-        super().__init__(f"{where}: {expected}")
+        line = f"{where}: {expected}".replace("\n", " ")
+        super().__init__(line if len(line) <= MAX_MESSAGE_CHARS else line[: MAX_MESSAGE_CHARS - 3] + "...")
 
 
 class LogError(RacerError):

@@ -88,13 +88,13 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     plan = FaultPlan(tuple(parse_fault(s) for s in o.faults))
     latency = _latency(o.vision_latency)
     env = runtime = None
+    names = [e.name for e in ENVIRONMENTS]
+    if o.environment is not None and o.environment not in names:  # checked on truth too: a typo is never ignored
+        raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {o.environment[:80]!r}")
     if o.state == "vision":
         from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
 
-        names = [e.name for e in ENVIRONMENTS]
         env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
-        if env_name not in names:
-            raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {env_name!r}")
         env = environment(env_name)
         runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2)
     log = None

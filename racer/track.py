@@ -19,8 +19,13 @@ from pydantic import Field, field_validator, model_validator
 from racer.config import StrictModel, load_model, resolve, shipped_names
 from racer.geometry import matrix_from_euler
 
-PositiveM = Annotated[float, Field(gt=0)]
-Vec3 = tuple[float, float, float]
+PositiveM = Annotated[float, Field(gt=0, le=20)]  # ours: an AIRR gate is 1.3-2.1 m; 20 m is no gate a drone races
+CoordM = Annotated[float, Field(ge=-1000, le=1000)]  # ours: a hall, not a country
+Vec3 = tuple[CoordM, CoordM, CoordM]
+AngleDeg = Annotated[float, Field(ge=-720, le=720)]
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"  # a track's and a gate's name: safe in a file name, a log, a topic
+MIN_GATE_SPACING_FACTOR = 1.0  # ours: gate centres at least one outer size apart (frames would overlap)
+PODIUM_CLEARANCE_M = 0.5  # ours: from the podium to any gate's frame, horizontally
 
 
 class GateGeometry(StrictModel):
@@ -37,28 +42,28 @@ class GateGeometry(StrictModel):
 
 
 class GateSpec(StrictModel):
-    name: Annotated[str, Field(min_length=1)]
+    name: Annotated[str, Field(pattern=NAME_PATTERN)]
     position_ned_m: Vec3
-    yaw_deg: float
-    pitch_deg: float = 0.0
-    roll_deg: float = 0.0
+    yaw_deg: AngleDeg
+    pitch_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    roll_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0
 
 
 class PodiumSpec(StrictModel):
     position_ned_m: Vec3
-    yaw_deg: float
+    yaw_deg: AngleDeg
 
 
 class TrackSpec(StrictModel):
-    name: Annotated[str, Field(min_length=1)]
-    description: str = ""
+    name: Annotated[str, Field(pattern=NAME_PATTERN)]
+    description: Annotated[str, Field(max_length=2000)] = ""
     gate: GateGeometry
-    gates: Annotated[list[GateSpec], Field(min_length=1)]
+    gates: Annotated[list[GateSpec], Field(min_length=1, max_length=200)]
     order: list[str] | None = None
     podium: PodiumSpec
     altitude_m: Annotated[float, Field(gt=0, le=20)]
     density_altitude_m: Annotated[float, Field(ge=-500, le=5000)] = 0.0
-    time_limit_s: Annotated[float, Field(gt=0)] = 60.0
+    time_limit_s: Annotated[float, Field(gt=0, le=3600)] = 60.0  # every run ends: an hour at most
 
     @field_validator("gates")
     @classmethod
@@ -69,6 +74,27 @@ class TrackSpec(StrictModel):
                 raise ValueError(f"duplicate gate name {g.name!r}")
             seen.add(g.name)
         return gates
+
+    @model_validator(mode="after")
+    def _gates_fit_the_hall(self) -> TrackSpec:
+        """Where the gates stand: above the floor (NED z up is negative), apart from each other
+        and from the podium, which stands on or above the floor."""
+        half = self.gate.outer_size_m / 2
+        if self.podium.position_ned_m[2] > 0:
+            raise ValueError(f"podium.position_ned_m: z {self.podium.position_ned_m[2]} m is under the floor (NED: z is 0 on the floor, negative above)")
+        px, py, _ = self.podium.position_ned_m
+        for g in self.gates:
+            x, y, z = g.position_ned_m
+            if -z < half:
+                raise ValueError(f"gate {g.name}: its centre {-z:.2f} m up puts the frame's bottom under the floor (needs at least {half:.2f} m, half the outer size)")
+            if math.hypot(x - px, y - py) < half + PODIUM_CLEARANCE_M:
+                raise ValueError(f"gate {g.name}: {math.hypot(x - px, y - py):.2f} m from the podium; expected at least {half + PODIUM_CLEARANCE_M:.2f} m")
+        for i, a in enumerate(self.gates):
+            for b in self.gates[i + 1:]:
+                d = math.dist(a.position_ned_m, b.position_ned_m)
+                if d < MIN_GATE_SPACING_FACTOR * self.gate.outer_size_m:
+                    raise ValueError(f"gates {a.name} and {b.name}: centres {d:.2f} m apart; expected at least the outer size {self.gate.outer_size_m} m")
+        return self
 
     @model_validator(mode="after")
     def _order_names_gates(self) -> TrackSpec:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from racer.config import StrictModel, bounded as _p, load_model, resolve, shipped_names
 
@@ -73,6 +73,12 @@ class Velocity(StrictModel):
     max_roll_deg: float = _p(45.0, 0.0, 89.0, "separate roll limit when coupled saturation is off (S.1)")
     attitude_rate_limit_degps: float = _p(160.0, 1.0, 5000.0, "paper: 320 deg/s; ours 160: on this airframe faster tilt changes take the motor range airmode needs for thrust (sweep in the issue note)")
 
+    @model_validator(mode="after")
+    def _pitch_range(self) -> Velocity:
+        if self.min_pitch_down_deg > self.max_pitch_down_deg:
+            raise ValueError(f"min_pitch_down_deg {self.min_pitch_down_deg} is above max_pitch_down_deg {self.max_pitch_down_deg}")
+        return self
+
 
 class Thrust(StrictModel):
     hover_throttle_frac: float = _p(0.67, 0.05, 0.95, "paper: hover feed-forward 67 % at sea level (scaled by air density)")
@@ -82,6 +88,12 @@ class Thrust(StrictModel):
     max_altitude_error_m: float = _p(2.0, 0.0, 20.0, "paper: altitude error saturated at +-2 m")
     min_throttle_frac: float = _p(0.15, 0.0, 1.0, "paper: thrust 15-100 %")
     max_throttle_frac: float = _p(1.0, 0.0, 1.0, "paper: thrust 15-100 %")
+
+    @model_validator(mode="after")
+    def _throttle_range(self) -> Thrust:
+        if not self.min_throttle_frac < self.hover_throttle_frac < self.max_throttle_frac:
+            raise ValueError(f"expected min_throttle_frac < hover_throttle_frac < max_throttle_frac, got {self.min_throttle_frac}, {self.hover_throttle_frac}, {self.max_throttle_frac}")
+        return self
 
 
 class PitchForAltitude(StrictModel):

@@ -17,6 +17,7 @@ from racer.config import StrictModel, load_model, resolve
 from racer.errors import ConfigError
 
 G0_MPS2 = 9.80665
+MIN_THRUST_TO_WEIGHT = 1.2  # ours: hover at 83 % throttle or less (the Racer AI: 1.46); below, a run would sit on the podium
 
 # section -> key -> (unit, number of values, lower bound, upper bound)
 VEHICLE_FIELDS: dict[str, dict[str, tuple[str, int, float, float]]] = {
@@ -80,7 +81,7 @@ VEHICLE_FIELDS: dict[str, dict[str, tuple[str, int, float, float]]] = {
 
 
 class Param(StrictModel):
-    value: float | list[float]
+    value: float | Annotated[list[float], Field(max_length=16)]
     unit: str
     source: Annotated[str, Field(min_length=1)]
 
@@ -144,6 +145,11 @@ def _check(path: str, spec: VehicleSpec) -> dict[str, dict[str, float | tuple[fl
             values[section][key] = float(v[0]) if n == 1 else tuple(float(x) for x in v)
     if values["range_finder"]["min_range_m"] >= values["range_finder"]["max_range_m"]:  # type: ignore[operator]
         raise ConfigError(path, "range_finder.min_range_m", "expected less than max_range_m")
+    a, g = values["airframe"], float(values["environment"]["gravity_mps2"])  # type: ignore[arg-type]
+    twr = 4 * float(a["max_thrust_per_motor_n"]) / (float(a["mass_kg"]) * g)  # type: ignore[arg-type]
+    if twr < MIN_THRUST_TO_WEIGHT:
+        raise ConfigError(path, "airframe.max_thrust_per_motor_n", f"4 motors of {a['max_thrust_per_motor_n']} N lift {twr:.2f} times the weight of "
+                          f"{a['mass_kg']} kg; expected at least {MIN_THRUST_TO_WEIGHT} (it must hover with a margin to fly at all)")
     return values
 
 

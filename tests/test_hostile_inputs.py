@@ -1,0 +1,326 @@
+"""Hostile inputs, file kind by file kind and option by option: each ends in exit code 2 and one
+line naming the file and the field, never a traceback, a hang or a silently wrong flight.
+
+The files are the shipped ones with one thing broken; the command is `racer fly`, which reads
+every kind of file before anything flies. In-process (click's runner), so a case costs
+milliseconds.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from racer.camera import CALIB_DIR
+from racer.cli import main
+from racer.config import DATA_DIR
+
+RUNNER = CliRunner()
+MAX_LINE = 500
+
+
+def fly(*args: str) -> tuple[int, str]:
+    res = RUNNER.invoke(main, ["fly", "--state", "truth", "--no-log", *args], catch_exceptions=True)
+    assert res.exception is None or isinstance(res.exception, SystemExit), f"{type(res.exception).__name__}: {res.exception}"
+    return res.exit_code, res.stderr
+
+
+def assert_clean_failure(code: int, err: str, *expected: str) -> None:
+    lines = [ln for ln in err.splitlines() if ln.startswith("racer: error:")]
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert len(lines[0]) <= MAX_LINE, len(lines[0])
+    for e in expected:
+        assert e in lines[0], (e, lines[0])
+
+
+def shipped(kind: str, name: str) -> dict:
+    return yaml.safe_load((DATA_DIR / kind / f"{name}.yaml").read_text())
+
+
+def write(tmp_path: Path, data: object, name: str = "f.yaml") -> str:
+    p = tmp_path / name
+    p.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
+    return str(p)
+
+
+def mutated(base: dict, path: str, value: object) -> dict:
+    """`base` with the value at a dotted path (list items by number) replaced, or removed
+    when `value` is DELETE."""
+    d = copy.deepcopy(base)
+    *head, last = path.split(".")
+    node = d
+    for k in head:
+        node = node[int(k)] if isinstance(node, list) else node[k]
+    key = int(last) if isinstance(node, list) else last
+    if value is DELETE:
+        del node[key]
+    else:
+        node[key] = value
+    return d
+
+
+DELETE = object()
+NAN, INF = float("nan"), float("inf")
+
+# ---- tracks ---------------------------------------------------------------------------------
+TRACK_CASES = [
+    ("name", "../../x", "name"),
+    ("name", "", "name"),
+    ("name", "a b", "name"),
+    ("name", "x" * 200, "name"),
+    ("name", 42, "name"),
+    ("description", "d" * 5000, "description"),
+    ("gates.0.position_ned_m", [NAN, 0.0, -1.75], "gates[0].position_ned_m[0]"),
+    ("gates.0.position_ned_m", [INF, 0.0, -1.75], "gates[0].position_ned_m[0]"),
+    ("gates.0.position_ned_m", [1e300, 0.0, -1.75], "gates[0].position_ned_m[0]"),
+    ("gates.0.position_ned_m", [12.0, -INF, -1.75], "gates[0].position_ned_m[1]"),
+    ("gates.0.position_ned_m", [12.0, 0.0], "gates[0].position_ned_m"),
+    ("gates.0.position_ned_m", [12.0, 0.0, -1.75, 1.0], "gates[0].position_ned_m"),
+    ("gates.0.position_ned_m", "north", "gates[0].position_ned_m"),
+    ("gates.0.position_ned_m", [True, 0.0, -1.75], "gates[0].position_ned_m"),
+    ("gates.0.position_ned_m", [12.0, 0.0, 1.0], "under the floor"),
+    ("gates.0.position_ned_m", [12.0, 0.0, -0.5], "under the floor"),
+    ("gates.0.position_ned_m", [0.5, 0.0, -1.75], "from the podium"),
+    ("gates.1.position_ned_m", [12.0, 0.5, -1.75], "apart"),
+    ("gates.0.yaw_deg", True, "gates[0].yaw_deg"),
+    ("gates.0.yaw_deg", NAN, "gates[0].yaw_deg"),
+    ("gates.0.yaw_deg", 1e9, "gates[0].yaw_deg"),
+    ("gates.0.yaw_deg", None, "gates[0].yaw_deg"),
+    ("gates.0.pitch_deg", 120.0, "gates[0].pitch_deg"),
+    ("gates.0.roll_deg", -INF, "gates[0].roll_deg"),
+    ("gates.0.name", "g 1", "gates[0].name"),
+    ("gates.0.name", "../g1", "gates[0].name"),
+    ("gates.0.colour", "red", "gates[0].colour"),
+    ("gates.1.name", "g1", "duplicate gate name"),
+    ("gates", [], "gates"),
+    ("gates", "g1", "gates"),
+    ("time_limit_s", INF, "time_limit_s"),
+    ("time_limit_s", 0, "time_limit_s"),
+    ("time_limit_s", -5, "time_limit_s"),
+    ("time_limit_s", 1e9, "time_limit_s"),
+    ("time_limit_s", True, "time_limit_s"),
+    ("altitude_m", 0, "altitude_m"),
+    ("altitude_m", 100, "altitude_m"),
+    ("altitude_m", NAN, "altitude_m"),
+    ("density_altitude_m", 1e6, "density_altitude_m"),
+    ("gate.inner_size_m", 0, "gate.inner_size_m"),
+    ("gate.inner_size_m", -1, "gate.inner_size_m"),
+    ("gate.inner_size_m", 4.0, "outer_size_m must be larger"),
+    ("gate.outer_size_m", 50.0, "gate.outer_size_m"),
+    ("gate.depth_m", NAN, "gate.depth_m"),
+    ("gate", DELETE, "gate"),
+    ("podium", DELETE, "podium"),
+    ("podium.position_ned_m", [0.0, 0.0, 0.5], "under the floor"),
+    ("podium.position_ned_m", [NAN, 0.0, -0.1], "podium.position_ned_m[0]"),
+    ("podium.yaw_deg", "east", "podium.yaw_deg"),
+    ("order", ["g1", "g2", "g9"], "unknown gate"),
+    ("order", ["g1", "g1", "g2"], "listed twice"),
+    ("order", [], "order"),
+    ("speed", 3, "speed"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), TRACK_CASES, ids=[f"{f}={str(v)[:20]}" for f, v, _ in TRACK_CASES])
+def test_a_broken_track_is_one_line_naming_the_field(tmp_path, field, value, expected):
+    path = write(tmp_path, mutated(shipped("tracks", "demo"), field, value))
+    code, err = fly("--track", path)
+    assert_clean_failure(code, err, path, expected)
+
+
+YAML_TEXTS = [
+    ("", "expected a mapping"),
+    ("- a\n- b\n", "expected a mapping"),
+    ("name: demo\nname: other\n", "given twice"),
+    ("a: [1, 2\n", "unreadable YAML"),
+    ("a: {b: 1\n", "unreadable YAML"),
+    ("\tname: demo\n", "unreadable YAML"),
+    ("a: !!python/object/apply:os.system ['true']\n", "unreadable YAML"),
+    ("a: &x [1]\n" + "".join(f"b{k}: *x\n" for k in range(100)), "aliases"),
+    ("name: demo\n" + "#" * (2 << 20) + "\n", "bytes"),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), YAML_TEXTS, ids=[e + str(i) for i, (_, e) in enumerate(YAML_TEXTS)])
+def test_unreadable_yaml_is_one_line(tmp_path, text, expected):
+    path = write(tmp_path, text)
+    code, err = fly("--track", path)
+    assert_clean_failure(code, err, path, expected)
+
+
+def test_a_yaml_alias_bomb_is_refused_quickly_with_a_short_message(tmp_path):
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"] + [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]" for k in range(1, 9)]
+    path = write(tmp_path, "\n".join(lines) + "\n")
+    code, err = fly("--track", path)
+    assert_clean_failure(code, err, "aliases")
+
+
+def test_bytes_that_are_not_text_are_one_line(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_bytes(b"\xff\xfe\x00garbage\x80\x81")
+    code, err = fly("--track", str(p))
+    assert_clean_failure(code, err, str(p), "cannot read")
+
+
+def test_a_directory_or_a_missing_file_is_one_line(tmp_path):
+    (tmp_path / "d.yaml").mkdir()
+    assert_clean_failure(*fly("--track", str(tmp_path / "d.yaml")), "d.yaml")
+    assert_clean_failure(*fly("--track", str(tmp_path / "none.yaml")), "file not found")
+
+
+# ---- vehicles, tuning, estimator --------------------------------------------------------------
+VEHICLE_CASES = [
+    ("airframe.mass_kg.value", 100.0, "airframe.max_thrust_per_motor_n", "weight"),
+    ("airframe.mass_kg.value", NAN, "airframe.mass_kg", ""),
+    ("airframe.mass_kg.value", True, "airframe.mass_kg", "boolean"),
+    ("airframe.mass_kg.unit", "g", "airframe.mass_kg.unit", "kg"),
+    ("airframe.inertia_kgm2.value", [0.01, 0.01], "airframe.inertia_kgm2.value", "3 number"),
+    ("airframe.inertia_kgm2.value", [0.01] * 40, "airframe.inertia_kgm2", ""),
+    ("airframe.mass_kg", DELETE, "airframe.mass_kg", "missing"),
+    ("airframe.max_thrust_per_motor_n.value", 1e9, "airframe.max_thrust_per_motor_n", ""),
+    ("imu.rate_hz.value", 0.0, "imu.rate_hz", ""),
+    ("range_finder.min_range_m.value", 150.0, "range_finder.min_range_m", ""),
+    ("environment.gravity_mps2.value", INF, "environment.gravity_mps2", ""),
+    ("integration.max_physics_step_s.value", 1.0, "integration.max_physics_step_s", ""),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "where", "expected"), VEHICLE_CASES, ids=[f"{f}={str(v)[:12]}" for f, v, _, _ in VEHICLE_CASES])
+def test_a_broken_vehicle_is_one_line_naming_the_field(tmp_path, field, value, where, expected):
+    path = write(tmp_path, mutated(shipped("vehicles", "racer_ai"), field, value))
+    assert_clean_failure(*fly("--vehicle", path), path, where, expected)
+
+
+TUNING_CASES = [
+    ({"thrust": {"min_throttle_frac": 0.9, "max_throttle_frac": 0.5}}, "min_throttle_frac"),
+    ({"velocity": {"min_pitch_down_deg": 60.0, "max_pitch_down_deg": 30.0}}, "min_pitch_down_deg"),
+    ({"thrust": {"kp_per_m": NAN}}, "thrust.kp_per_m"),
+    ({"thrust": {"kp_per_m": True}}, "thrust.kp_per_m"),
+    ({"speed": {"full_mps": 1e6}}, "speed.full_mps"),
+    ({"speed": {"full_mps": -INF}}, "speed.full_mps"),
+    ({"heading": {"camera": "up"}}, "heading.camera"),
+    ({"control_rate_hz": 0}, "control_rate_hz"),
+    ({"additions": {"boost": "yes please"}}, "additions.boost"),
+    ({"nonsense": 1}, "nonsense"),
+]
+
+
+@pytest.mark.parametrize(("override", "where"), TUNING_CASES, ids=[w for _, w in TUNING_CASES])
+def test_a_broken_tuning_is_one_line_naming_the_field(tmp_path, override, where):
+    base = shipped("tuning", "s5")
+    for k, v in override.items():
+        base[k] = {**base.get(k, {}), **v} if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    path = write(tmp_path, base)
+    assert_clean_failure(*fly("--tuning", path), path, where)
+
+
+ESTIMATOR_CASES = [
+    ({"mhe": {"min_fixes_to_jump": 0}}, "mhe.min_fixes_to_jump"),
+    ({"mhe": {"max_residual_px": NAN}}, "mhe.max_residual_px"),
+    ({"mhe": {"max_residual_px": INF}}, "mhe.max_residual_px"),
+    ({"mhe": {"weight_distance_m": True}}, "mhe.weight_distance_m"),
+    ({"mhe": {"nonsense": 1}}, "mhe.nonsense"),
+]
+
+
+@pytest.mark.parametrize(("override", "where"), ESTIMATOR_CASES, ids=[w for _, w in ESTIMATOR_CASES])
+def test_a_broken_estimator_file_is_one_line_naming_the_field(tmp_path, override, where):
+    base = shipped("estimators", "racer_ai")
+    for k, v in override.items():
+        base[k] = {**base.get(k, {}), **v}
+    path = write(tmp_path, base)
+    assert_clean_failure(*fly("--estimator", path), path, where)
+
+
+# ---- camera calibration -----------------------------------------------------------------------
+def calibration() -> dict:
+    return yaml.safe_load((CALIB_DIR / "racer_ai.yaml").read_text())
+
+
+CALIB_CASES = [
+    ("cameras.0.calibration.distortion_coefficients", [NAN, 0.0, 0.0, 0.0], "distortion_coefficients"),
+    ("cameras.0.calibration.distortion_coefficients", [-1.0, 0.0, 0.0, 0.0], "folds over"),
+    ("cameras.0.calibration.distortion_coefficients", [0.1, 0.0], "distortion_coefficients"),
+    ("cameras.0.calibration.camera_matrix", [574.0, 0.0, INF, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "camera_matrix"),
+    ("cameras.0.calibration.camera_matrix", [574.0, 0.0, 5000.0, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "principal point"),
+    ("cameras.0.calibration.camera_matrix", [-574.0, 0.0, 594.0, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "fx"),
+    ("cameras.0.calibration.camera_matrix", [1.0, 0.0, 594.0, 0.0, 1.0, 310.0, 0.0, 0.0, 1.0], "image corners"),
+    ("cameras.0.calibration.image_width", 16384, "image_width"),
+    ("cameras.0.calibration.image_width", 0, "image_width"),
+    ("cameras.0.calibration.image_height", 720.5, "image_height"),
+    ("cameras.0.calibration.distortion_model", "pinhole", "distortion_model"),
+    ("cameras.0.body_from_camera.translation_m", [1e9, 0.0, 0.0], "translation_m"),
+    ("cameras.0.body_from_camera.yaw_deg", NAN, "yaw_deg"),
+    ("rate_hz", 0, "rate_hz"),
+    ("exposure_s", -1.0, "exposure_s"),
+    ("timing.drop_probability", 1.0, "drop_probability"),
+    ("cameras", [], "cameras"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), CALIB_CASES, ids=[f"{f.split('.')[-1]}={str(v)[:16]}" for f, v, _ in CALIB_CASES])
+def test_a_broken_calibration_is_one_line_naming_the_field(tmp_path, field, value, expected):
+    path = write(tmp_path, mutated(calibration(), field, value))
+    assert_clean_failure(*fly("--calibration", path), path, expected)
+
+
+# ---- names, paths and options -----------------------------------------------------------------
+def test_a_local_file_named_like_a_shipped_track_never_shadows_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("demo").write_text("name: not-the-demo\n")
+    code, err = fly("--track", "demo")
+    assert code == 0 and "flying demo" in err
+    Path("mine").write_text("name: mine\n")
+    assert_clean_failure(*fly("--track", "mine"), "not a shipped track", "./mine")
+
+
+OPTION_CASES = [
+    (["--seed", "-1"], "--seed"),
+    (["--seed", "1.5"], "--seed"),
+    (["--seed", "abc"], "--seed"),
+    (["--track", "nosuch"], "not a shipped track"),
+    (["--track", ""], "not a shipped track"),
+    (["--tuning", "s9"], "not a shipped tuning"),
+    (["--vehicle", "boat"], "not a shipped vehicle"),
+    (["--estimator", "oracle"], "not a shipped estimator"),
+    (["--calibration", "fisheye9"], "not a shipped calibration"),
+    (["--state", "psychic"], "--state"),
+    (["--fault", "imu-nan"], "imu-nan"),
+    (["--fault", "meteor@3"], "meteor"),
+    (["--fault", "imu-nan@-1"], "imu-nan@-1"),
+    (["--fault", "imu-nan@nan"], "imu-nan@nan"),
+    (["--fault", "imu-nan@inf"], "imu-nan@inf"),
+    (["--fault", "imu-nan@3+-1"], "imu-nan@3+-1"),
+    (["--vision-latency", "-0.1"], "vision"),
+    (["--vision-latency", "nan"], "vision"),
+    (["--vision-latency", "soon"], "vision"),
+    (["--log-frame-scale", "0"], "--log-frame-scale"),
+    (["--log-frame-scale", "2"], "--log-frame-scale"),
+    (["--environment", "moon"], "moon"),
+]
+
+
+@pytest.mark.parametrize(("args", "expected"), OPTION_CASES, ids=[" ".join(a) for a, _ in OPTION_CASES])
+def test_a_bad_option_is_exit_2_and_one_line(args, expected):
+    res = RUNNER.invoke(main, ["fly", "--state", "truth", "--no-log", *args])
+    assert res.exit_code == 2, (res.exit_code, res.stderr)
+    assert "Traceback" not in res.stderr and expected in res.stderr, res.stderr
+    assert max(len(ln) for ln in res.stderr.splitlines()) <= MAX_LINE
+
+
+def test_a_flight_that_does_not_finish_exits_3_and_one_that_finishes_0(tmp_path):
+    short = mutated(shipped("tracks", "demo"), "time_limit_s", 1.0)
+    code, err = fly("--track", write(tmp_path, short, "short.yaml"))
+    assert code == 3, err
+    code, err = fly("--track", "demo")
+    assert code == 0, err
+
+
+def test_a_vehicle_too_heavy_to_fly_is_refused_at_load_not_flown(tmp_path):
+    heavy = mutated(shipped("vehicles", "racer_ai"), "airframe.mass_kg.value", 100.0)
+    code, err = fly("--vehicle", write(tmp_path, heavy))
+    assert_clean_failure(code, err, "weight", "1.2")
