@@ -34,8 +34,9 @@ impl From<NativeError> for PyErr {
                 ParameterError::new_err(format!("{field}: missing or not a number"))
             }
             NativeError::Raster(r) => ParameterError::new_err(r.to_string()),
+            NativeError::Pnp(e @ pnp::PnpError::BadSetting(_)) => ParameterError::new_err(e.to_string()),
             NativeError::Pnp(e) => GeometryError::new_err(e.to_string()),
-            NativeError::Mhe(e @ mhe::MheError::TooFewSamples { .. }) => EstimationError::new_err(e.to_string()),
+            NativeError::Mhe(e @ (mhe::MheError::TooFewSamples { .. } | mhe::MheError::NoFit)) => EstimationError::new_err(e.to_string()),
             NativeError::Mhe(e) => ParameterError::new_err(e.to_string()),
             NativeError::Value(msg) => ParameterError::new_err(msg),
         }

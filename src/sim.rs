@@ -112,6 +112,9 @@ fn state_row(t_s: f64, s: &RigidBodyState, specific_force: [f64; 3], row: &mut V
     row.push(if s.on_ground { 1.0 } else { 0.0 });
 }
 
+/// The longest one advance_to may simulate (ours: a track's time limit is an hour at most).
+const MAX_ADVANCE_S: f64 = 3600.0;
+
 fn to_array<'py>(py: Python<'py>, data: Vec<f64>, columns: usize) -> Bound<'py, PyArray2<f64>> {
     let rows = data.len() / columns;
     // The shape always matches: every row pushes exactly `columns` values.
@@ -148,10 +151,16 @@ impl PyQuadSimulator {
         });
     }
 
-    /// Runs physics, rate loop and sensors up to `t_end_s` (GIL released).
-    fn advance_to(&mut self, py: Python<'_>, t_end_s: f64) {
+    /// Runs physics, rate loop and sensors up to `t_end_s` (GIL released): at most
+    /// MAX_ADVANCE_S ahead, so that a call always ends (an hour takes a few seconds).
+    fn advance_to(&mut self, py: Python<'_>, t_end_s: f64) -> Result<(), NativeError> {
+        let now = self.inner.time_s();
+        if !(t_end_s.is_finite() && t_end_s - now <= MAX_ADVANCE_S) {
+            return Err(NativeError::Value(format!("advance_to: t_end_s must be finite and at most {MAX_ADVANCE_S} s ahead of {now} s, got {t_end_s}")));
+        }
         let sim = &mut self.inner;
         py.detach(|| sim.advance_to(t_end_s));
+        Ok(())
     }
 
     #[getter]

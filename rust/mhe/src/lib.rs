@@ -95,7 +95,15 @@ pub enum MheError {
     TooFewSamples { have: usize, need: usize },
     LengthMismatch { times: usize, values: usize },
     BadConfig(String),
+    /// The samples give no finite offset and velocity (never returned as a fit).
+    NoFit,
 }
+
+/// Bounds that keep a fit finite and its time bounded by its input: a flight is hours, not
+/// eons; a correction is metres or radians, not 1e300; a refit is hundreds of hypotheses.
+pub const MAX_TIME_S: f64 = 1e6;
+pub const MAX_VALUE: f64 = 1e6;
+pub const MAX_ITERATIONS: usize = 100_000;
 
 impl fmt::Display for MheError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -107,6 +115,7 @@ impl fmt::Display for MheError {
                 write!(f, "MHE got {times} times but {values} values")
             }
             MheError::BadConfig(s) => write!(f, "MHE setting {s}"),
+            MheError::NoFit => write!(f, "MHE samples give no finite fit"),
         }
     }
 }
@@ -116,8 +125,8 @@ impl std::error::Error for MheError {}
 impl MheConfig {
     pub fn validate(&self) -> Result<(), MheError> {
         let bad = |s: String| Err(MheError::BadConfig(s));
-        if self.iterations == 0 {
-            return bad("iterations: expected at least 1".into());
+        if self.iterations == 0 || self.iterations > MAX_ITERATIONS {
+            return bad(format!("iterations: expected 1 to {MAX_ITERATIONS}, got {}", self.iterations));
         }
         if self.hypothesis_samples == 1 {
             return bad("hypothesis_samples: expected 0 (use subset_fraction) or at least 2".into());
@@ -232,15 +241,16 @@ pub fn fit_axis_weighted(t_s: &[f64], value: &[f64], weights: Option<&[f64]>, t_
             return Err(MheError::LengthMismatch { times: t_s.len(), values: w.len() });
         }
     }
-    if !t_ref_s.is_finite() {
-        return Err(MheError::BadConfig(format!("t_ref_s: expected a finite time, got {t_ref_s}")));
+    if !(t_ref_s.is_finite() && t_ref_s.abs() <= MAX_TIME_S) {
+        return Err(MheError::BadConfig(format!("t_ref_s: expected a finite time within {MAX_TIME_S:e} s, got {t_ref_s}")));
     }
     let mut dt = Vec::with_capacity(t_s.len());
     let mut y = Vec::with_capacity(t_s.len());
     let mut wt = Vec::with_capacity(t_s.len());
     for (i, (&t, &v)) in t_s.iter().zip(value).enumerate() {
         let w = weights.map_or(1.0, |w| w[i]);
-        if t.is_finite() && v.is_finite() && w.is_finite() && w > 0.0 {
+        // a sample farther than MAX_TIME_S from the reference is as unusable as a NaN one
+        if t.is_finite() && (t - t_ref_s).abs() <= MAX_TIME_S && v.is_finite() && v.abs() <= MAX_VALUE && w.is_finite() && w > 0.0 && w <= MAX_VALUE {
             dt.push(t - t_ref_s);
             y.push(v);
             wt.push(w);
@@ -318,12 +328,31 @@ pub fn fit_axis_weighted(t_s: &[f64], value: &[f64], weights: Option<&[f64]>, t_
         }
     }
     let rms = if inliers > 0 { (ss / inliers as f64).sqrt() } else { f64::NAN };
+    if !(p.is_finite() && v.is_finite()) {
+        return Err(MheError::NoFit);
+    }
     Ok(MheFit { offset: p, velocity: v, t_ref_s, inliers, used, rejected_nonfinite, rms })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn huge_times_and_values_never_give_a_non_finite_fit() {
+        let cfg = MheConfig { iterations: 50, hypothesis_samples: 2, subset_fraction: 0.8, ridge_offset: 0.1, ridge_velocity: 10.0, inlier_threshold: 0.5, min_samples: 5 };
+        let mut rng = Rng::new(1);
+        let t = [1e300, 2e300, 3e300, 4e300, 5e300, 6e300];
+        let v = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5];
+        assert!(matches!(fit_axis_weighted(&t, &v, None, 0.0, &cfg, &mut rng), Err(MheError::TooFewSamples { .. })));
+        assert!(fit_axis_weighted(&v, &v, None, 1e300, &cfg, &mut rng).is_err());
+        let big = [1e200, -1e200, 1e200, -1e200, 1e200, -1e200];
+        assert!(fit_axis_weighted(&v, &big, None, 0.0, &cfg, &mut rng).is_err());
+        let too_many = MheConfig { iterations: MAX_ITERATIONS + 1, ..cfg };
+        assert!(matches!(fit_axis_weighted(&v, &v, None, 0.0, &too_many, &mut rng), Err(MheError::BadConfig(_))));
+        let ok = fit_axis_weighted(&v, &v, None, 0.0, &cfg, &mut rng).unwrap();
+        assert!(ok.offset.is_finite() && ok.velocity.is_finite());
+    }
 
     fn buffer(n: usize, p: f64, v: f64, outlier_every: usize, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
         let mut t = Vec::new();

@@ -134,6 +134,15 @@ fn project8(cam: &Fisheye, wfc: &Mat3, pos: Vec3, pts: &[Vec3; 8]) -> Option<[[f
 
 /// The body's position and yaw from one frame's gate corners (see the module documentation).
 pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
+    if p.max_iter == 0 || p.max_iter > crate::MAX_ITER || p.silhouette_rounds > crate::MAX_SILHOUETTE_ROUNDS {
+        return Err(PnpError::BadSetting(format!(
+            "max_iter must be 1 to {} and silhouette_rounds at most {}, got {} and {}",
+            crate::MAX_ITER,
+            crate::MAX_SILHOUETTE_ROUNDS,
+            p.max_iter,
+            p.silhouette_rounds
+        )));
+    }
     let mut used = [false; 8];
     let (mut pts, mut obs) = (Vec::with_capacity(8), Vec::with_capacity(8));
     for (i, u) in used.iter_mut().enumerate().filter(|(i, _)| p.usable[*i]) {
@@ -145,6 +154,17 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
     }
     if pts.len() < 3 {
         return Err(PnpError::TooFewPoints { got: pts.len() });
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for i in (0..8).filter(|&i| used[i]) {
+        for c in 0..2 {
+            lo[c] = lo[c].min(p.corners_px[i][c]);
+            hi[c] = hi[c].max(p.corners_px[i][c]);
+        }
+    }
+    let span_px = (hi[0] - lo[0]).min(hi[1] - lo[1]);
+    if !(span_px >= crate::MIN_SPAN_PX) {
+        return Err(PnpError::Degenerate { span_px });
     }
     let tilt = tilt(p.roll_rad, p.pitch_rad);
     let b = p.mount.body_from_camera;
@@ -188,6 +208,9 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
     }
     let centre: Vec3 = std::array::from_fn(|k| p.near_world_m.iter().chain(p.far_world_m).map(|q| q[k]).sum::<f64>() / 16.0);
     let distance_m = norm3([body[0] - centre[0], body[1] - centre[1], body[2] - centre[2]]);
+    if !(distance_m <= crate::MAX_FIX_DISTANCE_M) {
+        return Err(PnpError::TooFar { distance_m });
+    }
     Ok(GateFix { body_world_m: body, yaw_rad: s.yaw_rad, rms: s.rms, used, opencv_body_world_m: opencv_body, distance_m })
 }
 
@@ -242,6 +265,25 @@ mod tests {
             silhouette_rounds: rounds,
             max_iter: 50,
         }
+    }
+
+    #[test]
+    fn coincident_corners_and_bad_settings_give_no_fix() {
+        let g = gate();
+        let usable = [true; 8];
+        let one_pixel = [[600.0, 360.0]; 8];
+        assert!(matches!(gate_fix(&problem(&one_pixel, &usable, &g, 0.0, 0.0, 1)), Err(PnpError::Degenerate { .. })));
+        let mut line = [[0.0; 2]; 8];
+        for (i, c) in line.iter_mut().enumerate() {
+            *c = [500.0 + 20.0 * i as f64, 360.0];  // collinear: no height to the gate
+        }
+        assert!(matches!(gate_fix(&problem(&line, &usable, &g, 0.0, 0.0, 1)), Err(PnpError::Degenerate { .. })));
+        let corners = seen([0.3, 0.4, -1.8], 0.0, 0.0, 0.0, &g.0);
+        let mut endless = problem(&corners, &usable, &g, 0.0, 0.0, usize::MAX);
+        assert!(matches!(gate_fix(&endless), Err(PnpError::BadSetting(_))));
+        endless.silhouette_rounds = 1;
+        endless.max_iter = 0;
+        assert!(matches!(gate_fix(&endless), Err(PnpError::BadSetting(_))));
     }
 
     #[test]

@@ -23,7 +23,20 @@ pub enum PnpError {
     NonFinite,
     /// A corner ended behind the camera: the start was too far off.
     BehindCamera,
+    /// The corners used span less than MIN_SPAN_PX in the image (coincident, or a point).
+    Degenerate { span_px: f64 },
+    /// The solution is farther from the gate than MAX_FIX_DISTANCE_M: no camera sees a gate there.
+    TooFar { distance_m: f64 },
+    /// silhouette_rounds or max_iter beyond their bounds.
+    BadSetting(String),
 }
+
+/// The corners used must span this many pixels both ways (ours: a gate 100 m away still spans ~10).
+pub const MIN_SPAN_PX: f64 = 2.0;
+/// A fix this far from its gate is no fix (ours: the estimator buffers none beyond 30 m).
+pub const MAX_FIX_DISTANCE_M: f64 = 200.0;
+pub const MAX_ITER: usize = 1000;
+pub const MAX_SILHOUETTE_ROUNDS: usize = 16;
 
 impl std::fmt::Display for PnpError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -34,6 +47,9 @@ impl std::fmt::Display for PnpError {
             }
             PnpError::NonFinite => write!(f, "a point, the rotation or the start is not finite"),
             PnpError::BehindCamera => write!(f, "a gate corner lies behind the camera at the solution"),
+            PnpError::Degenerate { span_px } => write!(f, "the corners used span {span_px:.2} px; at least {MIN_SPAN_PX} px both ways are needed"),
+            PnpError::TooFar { distance_m } => write!(f, "the solution is {distance_m:.0} m from the gate (at most {MAX_FIX_DISTANCE_M} m)"),
+            PnpError::BadSetting(s) => write!(f, "{s}"),
         }
     }
 }

@@ -1,0 +1,121 @@
+"""The bindings under hostile values (seeded random and adversarial): every call ends, quickly,
+with a finite result or one of racer's errors; never a panic, a hang or a NaN called a success.
+benches/fuzz_native.py runs the same generators for a million calls."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from racer import _native as n
+from racer.errors import RacerError
+from racer.sim.vehicle import load_vehicle, native_params
+
+ODD = [0.0, -0.0, 1e-300, -1e-300, 1e300, -1e300, math.inf, -math.inf, math.nan, 1.0, -1.0, 0.5, 1e9, -1e9]
+LENS = (574.0, 574.0, 594.0, 310.0, (0.056, -0.016, 0.0, 0.0))
+
+
+def odd(rng: np.random.Generator, shape: tuple[int, ...], scale: float = 1000.0) -> np.ndarray:
+    """Mostly ordinary numbers, some of them the values that break code."""
+    a = rng.normal(0.0, scale, size=shape)
+    hits = rng.random(shape) < 0.15
+    a[hits] = rng.choice(ODD, size=int(hits.sum()))
+    return a
+
+
+def finite(x: object) -> bool:
+    if isinstance(x, (float, int, np.floating)):
+        return math.isfinite(float(x))
+    if isinstance(x, np.ndarray):
+        return bool(np.isfinite(x).all()) if x.dtype.kind == "f" else True
+    if isinstance(x, (tuple, list)):
+        return all(finite(v) for v in x if v is not None)
+    if isinstance(x, dict):
+        return all(finite(v) for k, v in x.items() if k != "rms")
+    return True
+
+
+def call(fn, *args, **kwargs):  # noqa: ANN001, ANN201
+    """The result, or None when racer's own error said no."""
+    try:
+        return fn(*args, **kwargs)
+    except RacerError:
+        return None
+
+
+def test_gate_fix_never_calls_nonsense_a_fix():
+    rng = np.random.default_rng(1)
+    near = np.array([[8.0, y, z] for s in (1.05, 0.75) for y, z in ((-s, -2 - s), (s, -2 - s), (s, -2 + s), (-s, -2 + s))])
+    far = near + [0.2, 0.0, 0.0]
+    bfc = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    fixes = 0
+    for k in range(1500):
+        corners = odd(rng, (8, 2)) if k % 3 else np.full((8, 2), rng.choice([0.0, 600.0, 1e9]))
+        usable = rng.random(8) < 0.8
+        t0 = time.perf_counter()
+        f = call(n.gate_fix, corners, usable, near, far, float(rng.choice(ODD)), float(rng.normal()), bfc, [0.1, 0.0, 0.0], LENS,
+                 odd(rng, (3,), 5.0).tolist(), float(rng.normal()), silhouette_rounds=int(rng.integers(0, 4)), max_iter=int(rng.integers(1, 60)))
+        assert time.perf_counter() - t0 < 0.5
+        if f is not None:
+            fixes += 1
+            pos, yaw, rms, used, _ocv, dist = f
+            assert finite(pos) and math.isfinite(yaw) and used >= 3 and dist <= 200.0, f
+    with pytest.raises(RacerError):  # an endless refinement is refused, not run
+        n.gate_fix(np.full((8, 2), 600.0), np.ones(8, bool), near, far, 0.0, 0.0, bfc, [0.1, 0, 0], LENS, [0, 0, -2], 0.0, silhouette_rounds=2**64 - 1)
+    with pytest.raises(RacerError):  # all eight corners on one pixel: no fix 5 km away
+        n.gate_fix(np.full((8, 2), 600.0), np.ones(8, bool), near, far, 0.0, 0.0, bfc, [0.1, 0, 0], LENS, [0, 0, -2], 0.0)
+
+
+def test_mhe_fit_is_finite_or_refuses():
+    rng = np.random.default_rng(2)
+    for k in range(1500):
+        m = int(rng.integers(0, 40))
+        t = np.sort(odd(rng, (m,), 10.0)) if k % 4 else np.linspace(1e300, 2e300, m)
+        v = odd(rng, (m,), 3.0)
+        w = np.abs(odd(rng, (m,), 1.0)) if k % 2 else None
+        fit = call(n.mhe_fit, t, v, float(rng.choice(ODD[:6] + [3.0])), iterations=int(rng.integers(1, 300)), min_samples=int(rng.integers(1, 8)), seed=k, weights=w)
+        if fit is not None:
+            assert finite(fit), fit
+    with pytest.raises(RacerError):
+        n.mhe_fit(np.arange(10.0), np.zeros(10), 0.0, iterations=10**9)
+
+
+def test_snake_gate_and_the_prior_end_on_any_mask():
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        h, w = int(rng.integers(1, 240)), int(rng.integers(1, 240))
+        kind = k % 4
+        mask = (rng.random((h, w)) < rng.random()).astype(np.uint8) * 255 if kind == 0 else np.full((h, w), 255 * (kind == 1), np.uint8)
+        if kind == 3:
+            with np.errstate(over="ignore"):  # 1e300 becomes inf in float32, as hostile as intended
+                mask = odd(rng, (h, w), 1.0).astype(np.float32)
+        t0 = time.perf_counter()
+        det = call(n.snake_gate, mask, roll_rad=float(rng.choice(ODD)), grid_stride=int(rng.integers(1, 30)), step_px=int(rng.integers(1, 9)),
+                   max_step_px=int(rng.integers(1, 20)), gap_px=int(rng.integers(0, 4)))
+        assert time.perf_counter() - t0 < 0.5
+        if det is not None and det.found:
+            c = det.corners[det.valid]
+            assert np.isfinite(c).all()
+            got = call(n.judge_gate_corners, det.corners, det.valid, odd(rng, (8, 2)), rng.random(8) < 0.7)
+            if got is not None:
+                assert np.isfinite(got[0][got[2]]).all()
+
+
+def test_projections_and_the_simulator_bound_their_inputs():
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        pts = odd(rng, (int(rng.integers(0, 20)), 3), 10.0)
+        uv, front = n.project_fisheye(pts, LENS)
+        assert np.isfinite(uv[front]).all()
+        quads = odd(rng, (int(rng.integers(0, 10)), 4, 3), 10.0)
+        points, starts = n.project_quads(quads, LENS, 0.05, 12.0, 64, (1199.5, 719.5))
+        assert np.isfinite(points).all() and starts[-1] == len(points)
+    sim = n.QuadSimulator(native_params(load_vehicle(), 1.225), [0.0, 0.0, -1.0], 0.0, 1)
+    for t in (math.inf, math.nan, 1e12):
+        with pytest.raises(RacerError):
+            sim.advance_to(t)
+    sim.advance_to(0.1)
+    assert sim.time_s == pytest.approx(0.1)
