@@ -20,6 +20,7 @@ import torch
 from racer.errors import RacerError
 from racer.training.gatenet import GateNet
 from racer.training.train import load_checkpoint
+from racer.vision.runtime import WEIGHTS_DIGEST_KEY, weights_digest
 
 OPSET = 17
 PARITY_TOLERANCE = 1e-4
@@ -72,7 +73,8 @@ def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = No
     digest = hashlib.sha256(b"".join(state[k].detach().numpy().tobytes() for k in sorted(state))).hexdigest()
     meta = {"racer.gatenet.config": json.dumps(model.config.to_dict()),
             "racer.input": "RGB float32 in [0, 1], NCHW, the 1200x720 frame centre-cropped to 720x720 and resized",
-            "racer.weights_sha256": digest}
+            "racer.weights_sha256": digest}  # of the torch weights, for the checkpoint it came from
+    meta[WEIGHTS_DIGEST_KEY] = weights_digest(proto)  # what every load checks
     for k, v in meta.items():
         p = proto.metadata_props.add()
         p.key, p.value = k, v

@@ -127,7 +127,7 @@ def _save(path: Path, payload: dict) -> None:
 
 def load_checkpoint(path: Path) -> dict:
     try:
-        ck = torch.load(path, map_location="cpu", weights_only=False)
+        ck = torch.load(path, map_location="cpu", weights_only=True)  # a checkpoint is data: never code from a user's file
     except FileNotFoundError:
         raise TrainError(f"{path}: no such checkpoint") from None
     except Exception as exc:  # noqa: BLE001 - any unreadable file becomes one clear error

@@ -38,6 +38,23 @@ class BackendUnavailable(Exception):
     """This backend cannot run here; the message says why (kept in the fallback log)."""
 
 
+WEIGHTS_DIGEST_KEY = "racer.onnx_weights_sha256"
+
+
+def weights_digest(proto) -> str:  # noqa: ANN001 - an onnx.ModelProto
+    """sha256 of every weight the graph holds (initializers and Constant nodes, by name), as
+    export writes it into the metadata and every load checks it."""
+    from onnx import numpy_helper
+
+    tensors = [(t.name, t) for t in proto.graph.initializer]
+    tensors += [(f"{node.name}/{a.name}", a.t) for node in proto.graph.node if node.op_type == "Constant" for a in node.attribute if a.HasField("t")]
+    h = hashlib.sha256()
+    for name, t in sorted(tensors, key=lambda nt: nt[0]):
+        a = numpy_helper.to_array(t)
+        h.update(name.encode() + b"\0" + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+    return h.hexdigest()
+
+
 def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int]:
     """The ONNX bytes, the config from its metadata (if any) and the input size; every
     problem becomes a ModelError naming the file."""
@@ -61,6 +78,9 @@ def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int]:
     if out_dims != [1, 1, dims[2], dims[3]]:
         raise ModelError(f"{path}: output shape {out_dims}, expected [1, 1, {dims[2]}, {dims[3]}]")
     meta = {p.key: p.value for p in proto.metadata_props}
+    want = meta.get(WEIGHTS_DIGEST_KEY)
+    if want is not None and weights_digest(proto) != want:
+        raise ModelError(f"{path}: its weights do not match the checksum in its metadata (the file is corrupt or was edited)")
     config = None
     if "racer.gatenet.config" in meta:
         try:
@@ -241,7 +261,21 @@ class GateNetRuntime:
                 self.fallbacks.append(f"{name} failed: {exc.__class__.__name__}: {exc}")
         if self._impl is None:
             raise ModelError(f"{self.path}: no backend could run it ({'; '.join(self.fallbacks)})")
+        self._trial()
         log.info("GateNet %s on %s%s", self.path.name, self.backend, f" ({'; '.join(self.fallbacks)})" if self.fallbacks else "")
+
+    def _trial(self) -> None:
+        """One inference on a grey frame before anything flies: the output must be what the
+        graph declares and finite (a graph can declare one shape and compute another)."""
+        size = self.input_size_px
+        try:
+            out = self._impl.run(np.full((1, 3, size, size), 0.5, dtype=np.float32))
+        except Exception as exc:  # noqa: BLE001 - a graph that cannot run is a bad model file
+            raise ModelError(f"{self.path}: the trial inference failed ({exc.__class__.__name__}: {str(exc)[:120]})") from None
+        if tuple(np.shape(out)) != (1, 1, size, size):
+            raise ModelError(f"{self.path}: the trial inference gave shape {tuple(np.shape(out))}, expected (1, 1, {size}, {size})")
+        if not np.isfinite(out).all():
+            raise ModelError(f"{self.path}: the trial inference gave non-finite probabilities")
 
     def infer(self, x: np.ndarray) -> np.ndarray:
         """(1, 3, S, S) float32 in [0, 1] to the (S, S) gate probability."""

@@ -1,0 +1,55 @@
+"""GateNet model files that lie: corrupted weights are caught by the checksum export writes and
+every load checks; a graph that declares one output shape and computes another is caught by the
+trial inference before anything flies. No torch: these build ONNX graphs directly."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from racer.vision.runtime import DEFAULT_MODEL, WEIGHTS_DIGEST_KEY, GateNetRuntime, ModelError, weights_digest
+
+
+def test_the_shipped_model_carries_and_passes_its_weights_checksum():
+    proto = onnx.load(str(DEFAULT_MODEL))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta[WEIGHTS_DIGEST_KEY] == weights_digest(proto)
+    GateNetRuntime(DEFAULT_MODEL, threads=1)
+
+
+def test_a_model_with_altered_weights_is_refused_at_load(tmp_path):
+    proto = onnx.load(str(DEFAULT_MODEL))
+    t = max(proto.graph.initializer, key=lambda t: np.prod(t.dims))
+    a = numpy_helper.to_array(t).copy()
+    a.flat[: 100] += 0.01  # 400 bytes changed: still a valid graph that would fly
+    t.CopyFrom(numpy_helper.from_array(a, t.name))
+    bad = tmp_path / "altered.onnx"
+    onnx.save(proto, str(bad))
+    with pytest.raises(ModelError, match="checksum"):
+        GateNetRuntime(bad, threads=1)
+
+
+def _lying_graph(path, real_size: int, declared: int) -> None:
+    """A graph that declares (1, 1, declared, declared) but pools its input to real_size."""
+    k = declared // real_size
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, declared, declared])
+    y = helper.make_tensor_value_info("gate_probability", TensorProto.FLOAT, [1, 1, declared, declared])
+    nodes = [helper.make_node("ReduceMean", ["image"], ["m"], axes=[1], keepdims=1),
+             helper.make_node("MaxPool", ["m"], ["gate_probability"], kernel_shape=[k, k], strides=[k, k])]
+    graph = helper.make_graph(nodes, "liar", [x], [y])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+
+
+def test_a_graph_whose_output_is_not_what_it_declares_is_refused(tmp_path):
+    path = tmp_path / "liar.onnx"
+    _lying_graph(path, 80, 160)
+    with pytest.raises(ModelError, match="trial inference"):
+        GateNetRuntime(path, threads=1)
+    honest = tmp_path / "honest.onnx"
+    _lying_graph(honest, 160, 160)
+    rt = GateNetRuntime(honest, threads=1)  # the same graph when it does what it says runs
+    assert rt.probabilities(np.zeros((720, 1200, 3), np.uint8)).shape == (160, 160)
