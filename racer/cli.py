@@ -85,9 +85,15 @@ def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str,
 
 
 def clean(x):  # noqa: ANN001, ANN201
-    from racer.flight.log import clean as _clean
+    from racer.outputs import clean as _clean
 
     return _clean(x)
+
+
+def echo_json(record: object) -> None:
+    from racer.outputs import json_text
+
+    click.echo(json_text(record))
 
 
 def _print_flight(summary: dict) -> None:
@@ -134,8 +140,8 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
     """Fit the linear drag d_x, d_y of the odometry from flight logs."""
     import yaml
 
-    from racer.errors import ConfigError
     from racer.estimation.analysis import fit_drag, read_flight
+    from racer.outputs import new_file
     from racer.estimation.params import EstimatorParams
     from racer.track import load_track
 
@@ -151,14 +157,13 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
     fit = fit_drag(flights, params, tracks, objective)
     result = fit.to_dict() | {"logs": [str(p) for p in logs]}
     if out is not None:
-        if out.exists():
-            raise ConfigError(str(out), "", "exists; choose a new file (fit-drag never overwrites)")
+        new_file(out, command="fit-drag")
         new = params.model_copy(update={"odometry": params.odometry.model_copy(update={"drag_x_per_s": round(fit.drag_x_per_s, 4), "drag_y_per_s": round(fit.drag_y_per_s, 4)})})
         body = new.model_dump(mode="json")
         out.write_text(f"# racer fit-drag ({objective}) on {len(logs)} log(s): {', '.join(p.name for p in logs)}\n" + yaml.safe_dump(body, sort_keys=False))
         result["out"] = str(out)
     if as_json:
-        click.echo(json.dumps(result))
+        echo_json(result)
         return
     click.echo(f"d_x = {fit.drag_x_per_s:.3f} 1/s, d_y = {fit.drag_y_per_s:.3f} 1/s  (objective {objective}, rms error {fit.rms_error_m:.2f} m over {fit.samples} passages)")
     if out is not None:
@@ -178,10 +183,12 @@ def odometry_cmd(logs: tuple[Path, ...], estimator: str, plot: Path | None, as_j
 
     report = compare_odometry([read_flight(p) for p in logs], EstimatorParams.load(estimator))
     if plot is not None:
-        plot_odometry(report, plot)
+        from racer.outputs import new_file
+
+        plot_odometry(report, new_file(plot, command="odometry"))
         report["plot"] = str(plot)
     if as_json:
-        click.echo(json.dumps(report))
+        echo_json(report)
         return
     click.echo(f"odometry on {report['flights']} flight(s): d_x {report['drag_x_per_s']:.3f}, d_y {report['drag_y_per_s']:.3f} 1/s, alpha {report['alpha']:.2f}")
     click.echo(f"{'model':10s} {'after ' + str(report['window_s']) + ' s (m)':>22s} {'podium to gate (m)':>22s}")
@@ -223,7 +230,7 @@ def log_info_cmd(path: Path, as_json: bool) -> None:
 
     info = log_info(path)
     if as_json:
-        click.echo(json.dumps(info.to_dict()))
+        echo_json(info.to_dict())
         return
     cut = " (truncated: the flight was cut off; `racer log recover` writes a complete copy)" if info.truncated else ""
     click.echo(f"{info.path}: {info.messages} messages over {info.duration_s:.2f} s{cut}")
@@ -243,9 +250,9 @@ def log_recover_cmd(path: Path, out: Path | None, as_json: bool) -> None:
     from racer.flight.logread import recover
 
     out = out or path.with_name(path.stem + "-recovered.mcap")
-    info = recover(path, out)
+    info = recover(path, out)  # never overwrites, never through a link
     if as_json:
-        click.echo(json.dumps(info.to_dict()))
+        echo_json(info.to_dict())
         return
     click.echo(f"{out}: {info.messages} messages over {info.duration_s:.2f} s recovered from {path}")
 
@@ -342,10 +349,11 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
 
 @main.command("export")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Checkpoint from `racer train` (best.pt).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("models/gatenet-lite.onnx"), show_default=True, help="ONNX file to write.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="ONNX file to write (models/gatenet-lite.onnx replaces the shipped model, with --force).")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also write the bare torch weights here.")
+@click.option("--force", is_flag=True, help="Overwrite --out and --weights when they are there.")
 @_fails_cleanly
-def export_cmd(checkpoint: Path, out: Path, weights: Path | None) -> None:
+def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -> None:
     """Export a GateNet checkpoint to ONNX, checked against torch.
 
     The ONNX file has a static input shape, passes the ONNX checker and matches torch to 1e-4."""
@@ -353,6 +361,10 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None) -> None:
         from racer.training.export import export_checkpoint
     except ImportError as exc:
         raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
+    from racer.outputs import new_file
+
+    out = new_file(out, force, "export")
+    weights = new_file(weights, force, "export") if weights is not None else None
     result = export_checkpoint(checkpoint, out, weights)
     click.echo(f"{result.onnx_path}: {result.input_size_px}x{result.input_size_px} input, onnxruntime vs torch max |diff| {result.max_abs_diff:.1e}")
 
@@ -377,7 +389,7 @@ def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_js
     runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
     result = evaluate(runtime, data, split)
     if as_json:
-        click.echo(json.dumps(result.to_dict()))
+        echo_json(result.to_dict())
         return
     click.echo(f"{result.data}: mean IoU {result.mean_iou:.3f} over {result.n_images} images ({Path(result.model).name} on {result.backend})")
 
@@ -402,6 +414,6 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
         click.echo(f"rendering {frames} frames ...", err=True)
     result = latency(str(model) if model else None, frames, seed, threads)
     if as_json:
-        click.echo(json.dumps(result))
+        echo_json(result)
     else:
         print_table(result, click.echo)

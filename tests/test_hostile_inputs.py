@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
@@ -324,3 +325,28 @@ def test_a_vehicle_too_heavy_to_fly_is_refused_at_load_not_flown(tmp_path):
     heavy = mutated(shipped("vehicles", "racer_ai"), "airframe.mass_kg.value", 100.0)
     code, err = fly("--vehicle", write(tmp_path, heavy))
     assert_clean_failure(code, err, "weight", "1.2")
+
+
+# ---- outputs ---------------------------------------------------------------------------------
+def test_nothing_is_overwritten_or_written_through_a_link(tmp_path):
+    there = tmp_path / "model.onnx"
+    there.write_bytes(b"mine")
+    ck = tmp_path / "best.pt"
+    ck.write_bytes(b"x")
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck), "--out", str(there)])
+    assert res.exit_code == 2 and "--force" in res.stderr and there.read_bytes() == b"mine", res.stderr
+    link = tmp_path / "link.onnx"
+    link.symlink_to(tmp_path / "elsewhere" / "target.onnx")  # dangling: a write would create the target
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck), "--out", str(link), "--force"])
+    assert res.exit_code == 2 and "symbolic link" in res.stderr and not (tmp_path / "elsewhere").exists(), res.stderr
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck)])
+    assert res.exit_code == 2 and "--out" in res.stderr  # no default target: the shipped model is never replaced by accident
+
+
+def test_json_is_strict_with_null_for_what_is_not_finite():
+    import json
+
+    from racer.outputs import json_text
+
+    text = json_text({"a": float("nan"), "b": [1.0, float("inf")], "c": np.float32(2.5), "d": np.array([np.nan, 1.0])})
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [1.0, None], "c": 2.5, "d": [None, 1.0]}

@@ -27,6 +27,7 @@ import numpy as np
 import orjson
 
 from racer.errors import LogError
+from racer.outputs import clean  # noqa: F401 - the log's records and the CLI share one rule
 from racer.flight import foxglove as fg
 from racer.flight.mcap_writer import McapWriter
 from racer.flight.onboard import OnboardRecorder
@@ -118,21 +119,6 @@ PENDING_ROWS_MAX = 4096  # rows of a topic held for encoding in one call at the 
 POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
 JPEG_QUALITY = 80
 
-
-
-def clean(x):  # noqa: ANN001, ANN201
-    """A record with NaN and inf as null (valid JSON), numpy values as Python ones."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return clean(x.tolist())
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return clean(x.item())
-    return x
 
 
 _ORJSON = orjson.OPT_SERIALIZE_NUMPY

@@ -36,6 +36,7 @@ import numpy as np
 from racer.camera import CameraSet, FisheyeCamera, load_camera_set
 from racer.errors import RacerError
 from racer.geometry import matrix_from_euler
+from racer.outputs import json_text
 from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import Environment, build_scene, environments, randomized
 from racer.track import Track, load_track, shipped_tracks
@@ -175,7 +176,7 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
     for s in SPLITS:
         for sub in ("images", "masks", "labels"):
             (root / s / sub).mkdir(parents=True, exist_ok=True)
-    _write_atomic(meta_path, json.dumps(meta, indent=1).encode())
+    _write_atomic(meta_path, json_text(meta, indent=1).encode())
     cameras = load_camera_set(calibration)
     tracks = [load_track(t) for t in shipped_tracks()]
     cache: dict = {}
@@ -192,7 +193,7 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
                 raise DatasetError(f"{img_p}: could not encode the sample")
             _write_atomic(img_p, jpg.tobytes())
             _write_atomic(mask_p, png.tobytes())
-            _write_atomic(label_p, json.dumps(s.label).encode())
+            _write_atomic(label_p, json_text(s.label).encode())  # a corner that is not finite is null, never a bare NaN
             made += 1
         if progress:
             progress(1)

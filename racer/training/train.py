@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 
 from racer.errors import RacerError
+from racer.outputs import json_text
 from racer.training.augment import AugmentParams, augment
 from racer.vision.config import CONFIGS, GateNetConfig
 from racer.training.dataset import list_pairs, read_pair
@@ -241,7 +242,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         if val_iou > best:
             best = val_iou
             _save(out_dir / "best.pt", payload)
-    (out_dir / "history.json").write_text(json.dumps(history, indent=1))
+    (out_dir / "history.json").write_text(json_text(history, indent=1))
     return {"history": history, "best_val_iou": best, "checkpoint": str(out_dir / "best.pt")}
 
 
