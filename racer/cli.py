@@ -318,7 +318,7 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
     try:
         from racer.training import train as training
     except ImportError as exc:
-        raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
+        raise RacerError(f"training needs torch ({exc}); `scripts/dev test` installs it, or from this checkout: pip install -e '.[train]'") from None
     opts = training.TrainOptions(config=config, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
                                  threads=threads, max_train=max_train, positive_weight=positive_weight, filters=filters,
                                  convs_per_level=convs)
@@ -360,7 +360,7 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
     try:
         from racer.training.export import export_checkpoint
     except ImportError as exc:
-        raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or pip install 'racer[train]'") from None
+        raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or from this checkout: pip install -e '.[train]'") from None
     from racer.outputs import new_file
 
     out = new_file(out, force, "export")
