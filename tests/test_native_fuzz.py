@@ -1,10 +1,11 @@
 """The bindings under hostile values (seeded random and adversarial): every call ends, quickly,
 with a finite result or one of racer's errors; never a panic, a hang or a NaN called a success.
-benches/fuzz_native.py runs the same generators for a million calls."""
+RACER_FUZZ_SCALE multiplies the number of calls (benches/fuzz_native.py: a million and more)."""
 
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -16,6 +17,7 @@ from racer.sim.vehicle import load_vehicle, native_params
 
 ODD = [0.0, -0.0, 1e-300, -1e-300, 1e300, -1e300, math.inf, -math.inf, math.nan, 1.0, -1.0, 0.5, 1e9, -1e9]
 LENS = (574.0, 574.0, 594.0, 310.0, (0.056, -0.016, 0.0, 0.0))
+SCALE = max(1, int(os.environ.get("RACER_FUZZ_SCALE", "1")))
 
 
 def odd(rng: np.random.Generator, shape: tuple[int, ...], scale: float = 1000.0) -> np.ndarray:
@@ -52,7 +54,7 @@ def test_gate_fix_never_calls_nonsense_a_fix():
     far = near + [0.2, 0.0, 0.0]
     bfc = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     fixes = 0
-    for k in range(1500):
+    for k in range(1500 * SCALE):
         corners = odd(rng, (8, 2)) if k % 3 else np.full((8, 2), rng.choice([0.0, 600.0, 1e9]))
         usable = rng.random(8) < 0.8
         t0 = time.perf_counter()
@@ -71,7 +73,7 @@ def test_gate_fix_never_calls_nonsense_a_fix():
 
 def test_mhe_fit_is_finite_or_refuses():
     rng = np.random.default_rng(2)
-    for k in range(1500):
+    for k in range(1500 * SCALE):
         m = int(rng.integers(0, 40))
         t = np.sort(odd(rng, (m,), 10.0)) if k % 4 else np.linspace(1e300, 2e300, m)
         v = odd(rng, (m,), 3.0)
@@ -85,7 +87,7 @@ def test_mhe_fit_is_finite_or_refuses():
 
 def test_snake_gate_and_the_prior_end_on_any_mask():
     rng = np.random.default_rng(3)
-    for k in range(300):
+    for k in range(300 * SCALE):
         h, w = int(rng.integers(1, 240)), int(rng.integers(1, 240))
         kind = k % 4
         mask = (rng.random((h, w)) < rng.random()).astype(np.uint8) * 255 if kind == 0 else np.full((h, w), 255 * (kind == 1), np.uint8)
@@ -106,7 +108,7 @@ def test_snake_gate_and_the_prior_end_on_any_mask():
 
 def test_projections_and_the_simulator_bound_their_inputs():
     rng = np.random.default_rng(4)
-    for _ in range(500):
+    for _ in range(500 * SCALE):
         pts = odd(rng, (int(rng.integers(0, 20)), 3), 10.0)
         uv, front = n.project_fisheye(pts, LENS)
         assert np.isfinite(uv[front]).all()

@@ -157,6 +157,31 @@ pub fn judge(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [b
 mod tests {
     use super::*;
 
+    #[test]
+    fn any_corners_give_finite_accepted_and_corrected_corners() {
+        let mut state = 0x1234_5678_9ABC_DEF1u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 0.0, 100.0, 150.0];
+        for case in 0..3000 {
+            let mut pick = |i: u64| if (next() % 6) == 0 { odd[(next() % odd.len() as u64) as usize] } else { (next() % 4000) as f64 / 10.0 - i as f64 };
+            let det: [Pt; 8] = std::array::from_fn(|i| [pick(i as u64), pick(0)]);
+            let prior: [Pt; 8] = if case % 2 == 0 { quad() } else { std::array::from_fn(|i| [pick(i as u64), pick(1)]) };
+            let valid: [bool; 8] = std::array::from_fn(|_| next() % 4 != 0);
+            let tolerance = [0.25, 0.0, -1.0, f64::NAN, 1e9][case % 5];
+            let j = judge(&det, &valid, &prior, [case % 3 != 0, case % 5 != 0], tolerance);
+            for k in 0..8 {
+                if j.accepted[k] || j.corrected[k] {
+                    assert!(j.corners[k].iter().all(|v| v.is_finite()), "case {case}: corner {k} {:?}", j.corners[k]);
+                }
+            }
+        }
+    }
+
     fn quad() -> [Pt; 8] {
         [[100.0, 100.0], [200.0, 100.0], [200.0, 200.0], [100.0, 200.0], [120.0, 120.0], [180.0, 120.0], [180.0, 180.0], [120.0, 180.0]]
     }

@@ -81,9 +81,10 @@ fn push_cut(poly: &[[f64; 3]], pieces: usize, lens: &Fisheye, points: &mut Vec<[
         for j in 0..pieces {
             let t = j as f64 / pieces as f64;
             let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])];
+            // a finite point can still overflow on its way to a pixel (1e300 m away)
             match lens.project(p, f64::NEG_INFINITY) {
-                Some(uv) => points.push(uv),
-                None => return false,
+                Some(uv) if uv[0].is_finite() && uv[1].is_finite() => points.push(uv),
+                _ => return false,
             }
         }
     }
@@ -156,6 +157,9 @@ mod tests {
         let behind = [[-1.0, -1.0, -2.0], [1.0, -1.0, -2.0], [1.0, 1.0, -2.0], [-1.0, 1.0, -2.0]];
         let aside = [[50.0, 0.0, 1.0], [51.0, 0.0, 1.0], [51.0, 1.0, 1.0], [50.0, 1.0, 1.0]];
         let nan = [[f64::NAN, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0]];
+        let huge = [[1e300, -1e300, 1.0], [1e300, 1e300, 1.0], [-1e300, 1e300, 2.0], [0.0, 1.0, 1e300]];
+        let (p_huge, e_huge) = run(&[huge]);
+        assert!(p_huge.iter().all(|uv| uv[0].is_finite() && uv[1].is_finite()) && e_huge[0] == p_huge.len());
         let through = [[-1.0, 0.5, -1.0], [1.0, 0.5, -1.0], [1.0, 0.5, 3.0], [-1.0, 0.5, 3.0]];
         let (p, e) = run(&[behind, aside, nan, through]);
         assert_eq!(&e[..3], &[0, 0, 0]);

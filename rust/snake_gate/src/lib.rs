@@ -460,6 +460,47 @@ pub fn detect<M: Mask>(mask: &M, roll_rad: f64, hint: Option<[f64; 2]>, p: &Para
 mod tests {
     use super::*;
 
+    /// xorshift64*: the property tests' seeded randomness.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n.max(1) as u64) as usize
+        }
+        fn unit(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn any_mask_any_setting_ends_with_corners_on_the_image_and_reads_bounded_pixels() {
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 0.0, 3.0];
+        for case in 0..400 {
+            let (w, h) = (1 + rng.below(160), 1 + rng.below(160));
+            let m: Vec<u8> = match case % 4 {
+                0 => (0..w * h).map(|_| if rng.unit() < 0.3 { 255 } else { 0 }).collect(),
+                1 => vec![255; w * h],
+                2 => vec![0; w * h],
+                _ => frame_mask(w, h, rng.unit() * w as f64, rng.unit() * h as f64, 5.0 + rng.unit() * 60.0, rng.unit() * 40.0, rng.unit() * 6.3),
+            };
+            let roll = if case % 5 == 0 { odd[rng.below(odd.len())] } else { rng.unit() * 6.3 - 3.15 };
+            let hint = (case % 3 == 0).then(|| [odd[rng.below(odd.len())], rng.unit() * w as f64]);
+            let p = Params { grid_stride: rng.below(40), step_px: rng.below(10), max_step_px: rng.below(20), gap_px: [0, 1, 3, 1 << 40][rng.below(4)], ..Params::default() };
+            let d = detect(&view(&m, w, h), roll, hint, &p);
+            assert!(d.pixels_read <= 64 * w * h + 4096, "case {case}: read {} of {}x{}", d.pixels_read, w, h);
+            for k in (0..8).filter(|&k| d.found && d.valid[k]) {
+                let [x, y] = d.corners[k];
+                assert!(x.is_finite() && y.is_finite() && x >= -1.0 && y >= -1.0 && x <= w as f64 + 1.0 && y <= h as f64 + 1.0, "case {case}: corner {k} at {x}, {y}");
+            }
+        }
+    }
+
     /// A square frame (outer o, inner i half-sizes) centred at (cx, cy), turned by `rot`.
     fn frame_mask(w: usize, h: usize, cx: f64, cy: f64, o: f64, i: f64, rot: f64) -> Vec<u8> {
         let mut m = vec![0u8; w * h];
