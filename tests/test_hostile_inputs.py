@@ -350,3 +350,79 @@ def test_json_is_strict_with_null_for_what_is_not_finite():
 
     text = json_text({"a": float("nan"), "b": [1.0, float("inf")], "c": np.float32(2.5), "d": np.array([np.nan, 1.0])})
     assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {"a": None, "b": [1.0, None], "c": 2.5, "d": [None, 1.0]}
+
+
+# ---- every command, with files that are not what they claim -----------------------------------
+def _hostile_files(tmp_path: Path) -> dict[str, Path]:
+    import pickle
+
+    files = {
+        "empty": b"",
+        "text": b"name: demo\n",
+        "random": bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8)),
+        "mcap-magic-only": b"\x89MCAP0\r\n",
+        "mcap-cut": b"\x89MCAP0\r\n\x01\x10\x00\x00\x00\x00\x00\x00\x00xx",
+        "pickle-with-code": pickle.dumps({"model": __import__("os").system}),
+    }
+    out = {}
+    for name, data in files.items():
+        p = tmp_path / f"{name}.bin"
+        p.write_bytes(data)
+        out[name] = p
+    (tmp_path / "a-folder").mkdir()
+    out["folder"] = tmp_path / "a-folder"
+    out["missing"] = tmp_path / "missing.bin"
+    return out
+
+
+COMMANDS = [
+    ("log info {f}", ["empty", "text", "random", "mcap-magic-only", "folder", "missing"]),
+    ("log recover {f} --out {tmp}/r-{name}.mcap", ["empty", "text", "random", "folder", "missing"]),
+    ("fit-drag {f}", ["empty", "text", "random", "mcap-magic-only", "mcap-cut", "folder", "missing"]),
+    ("odometry {f}", ["empty", "text", "random", "mcap-cut", "folder", "missing"]),
+    ("export --checkpoint {f} --out {tmp}/e-{name}.onnx", ["empty", "text", "random", "pickle-with-code", "folder", "missing"]),
+    ("train --data {tmp}/a-folder --out {tmp}/run-{name} --resume {f} --epochs 1", ["empty", "random", "pickle-with-code", "missing"]),
+    ("eval gatenet --data {tmp}/a-folder --model {f}", ["empty", "text", "random", "folder", "missing"]),
+    ("bench latency --frames 1 --model {f}", ["empty", "random", "missing"]),
+    ("fly --state truth --no-log --map {f}", ["empty", "random", "folder", "missing"]),
+    ("fly --state truth --no-log --believed-calibration {f}", ["empty", "text", "random", "missing"]),
+]
+COMMAND_CASES = [(cmd, name) for cmd, names in COMMANDS for name in names]
+
+
+@pytest.mark.parametrize(("command", "name"), COMMAND_CASES, ids=[f"{c.split(' {')[0]}<-{n}" for c, n in COMMAND_CASES])
+def test_every_command_refuses_a_file_that_is_not_what_it_claims(tmp_path, command, name):
+    files = _hostile_files(tmp_path)
+    args = command.format(f=files[name], tmp=tmp_path, name=name).split()
+    res = RUNNER.invoke(main, args)
+    assert res.exception is None or isinstance(res.exception, SystemExit), f"{type(res.exception).__name__}: {res.exception}"
+    assert res.exit_code == 2, (res.exit_code, res.stdout[-300:], res.stderr[-300:])
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert lines and "Traceback" not in res.stderr and max(len(ln) for ln in lines) <= MAX_LINE, res.stderr
+    assert not (tmp_path / "pwned").exists()
+
+
+DATASET_CASES = [
+    (["dataset", "make", "{tmp}/ds", "--n", "0"], "--n"),
+    (["dataset", "make", "{tmp}/ds", "--n", "-3"], "--n"),
+    (["dataset", "make", "{tmp}/file.bin", "--n", "1"], "file.bin"),
+    (["dataset", "make", "{tmp}/ds", "--n", "1", "--calibration", "nosuch"], "nosuch"),
+    (["train", "--data", "{tmp}/nothing", "--out", "{tmp}/r"], "nothing"),
+    (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--epochs", "1"], "empty-folder"),
+    (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--epochs", "0"], "--epochs"),
+    (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--lr", "0"], "--lr"),
+    (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--filters", "1,2"], "--filters"),
+    (["eval", "gatenet", "--data", "{tmp}/empty-folder"], "empty-folder"),
+    (["bench", "latency", "--frames", "0"], "--frames"),
+    (["log", "info", "{tmp}/missing.mcap"], "missing.mcap"),
+]
+
+
+@pytest.mark.parametrize(("args", "expected"), DATASET_CASES, ids=[" ".join(a[:3]) + f"[{i}]" for i, (a, _) in enumerate(DATASET_CASES)])
+def test_data_commands_refuse_bad_arguments_in_one_line(tmp_path, args, expected):
+    (tmp_path / "empty-folder").mkdir()
+    (tmp_path / "file.bin").write_bytes(b"x")
+    res = RUNNER.invoke(main, [a.format(tmp=tmp_path) for a in args])
+    assert res.exception is None or isinstance(res.exception, SystemExit), f"{type(res.exception).__name__}: {res.exception}"
+    assert res.exit_code == 2, (res.exit_code, res.stderr[-300:])
+    assert "Traceback" not in res.stderr and expected in res.stderr, res.stderr
