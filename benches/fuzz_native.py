@@ -1,5 +1,5 @@
 """The native bindings fuzzed at length: tests/test_native_fuzz.py's seeded hostile calls times
-a scale (default 300: about 1.1 million calls, 450 000 of them to gate_fix and mhe_fit each), with
+a scale (default 300: about 1.7 million calls, 450 000 of them to gate_fix and mhe_fit each), with
 the time it took. A table, not a timed test; any failure is printed by pytest and exits non-zero.
 
     .venv/bin/python benches/fuzz_native.py [--scale N]
@@ -14,7 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-CALLS_PER_SCALE = {"gate_fix": 1500, "mhe_fit": 1500, "snake_gate (+ judge_gate_corners)": 300, "project_fisheye + project_quads": 1000}
+CALLS_PER_SCALE = {"gate_fix": 1500, "mhe_fit": 1500, "snake_gate (+ judge_gate_corners)": 300, "project_fisheye + project_quads": 1000,
+                   "normalize_fisheye + frame_silhouette_px + pnp_inputs": 1500}
 
 
 def main() -> None:

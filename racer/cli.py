@@ -42,7 +42,7 @@ def main() -> None:
 @main.command()
 @click.option("--track", default="demo", show_default=True, help="Shipped track name (see `racer tracks`) or a track YAML path: the true track the simulator builds.")
 @click.option("--map", "map_track", default=None, help="The track the drone believes (a name or YAML path; default: the true track).")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of sensor noise, gusts and the podium placement.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of sensor noise, gusts and the podium placement.")
 @click.option("--tuning", default="s5", show_default=True, help="Controller tuning: s1 … s5 (the paper's S.1–S.5) or a YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
 @click.option("--state", "state_source", type=click.Choice(["vision", "truth"]), default="vision", show_default=True, help="State the controller flies on: the onboard estimator with the camera pipeline, or ground truth.")
@@ -265,7 +265,7 @@ def dataset() -> None:
 @dataset.command("make")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--n", "n", type=click.IntRange(min=1), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %).")
-@click.option("--seed", default=0, show_default=True, type=int, help="Seed of poses, environments and noise.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
@@ -296,7 +296,7 @@ def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | No
 @click.option("--epochs", default=20, show_default=True, type=click.IntRange(min=1))
 @click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1))
 @click.option("--lr", "learning_rate", default=2e-3, show_default=True, type=click.FloatRange(min=0, min_open=True))
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="torch CPU threads.")
 @click.option("--max-train", type=click.IntRange(min=1), default=None, help="Use only the first N training samples.")
 @click.option("--resume", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Continue from a checkpoint (last.pt).")
@@ -402,7 +402,7 @@ def bench_group() -> None:
 @bench_group.command("latency")
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
 @click.option("--frames", default=200, show_default=True, type=click.IntRange(min=1), help="Rendered frames to run.")
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="onnxruntime CPU threads.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: stages, rate_hz, pixels_read_pct, backend, baseline.")
 @_fails_cleanly

@@ -19,7 +19,7 @@ type OpenCvArgs<'py> = (PyReadonlyArray2<'py, f64>, PyReadonlyArray2<'py, f64>, 
 /// pnp_inputs(corners_px, usable, object_points, lens)
 ///
 /// What OpenCV's Levenberg-Marquardt PnP takes from one frame: of the usable corners (8, 2
-/// full-frame pixels) that are finite and that the lens model can undo, the object points
+/// full-frame pixels) that are finite, with a finite object point, and that the lens model can undo, the object points
 /// (n, 3) (rows of `object_points` (8, 3), one plane x = const) and the undistorted normalised
 /// points (n, 1, 2); which those are (8,) bool (rust/fisheye); and the camera-from-target
 /// start (rvec (3, 1), tvec (3, 1)) from their homography (rust/pnp planar_start), or None
@@ -39,7 +39,7 @@ pub fn pnp_inputs<'py>(
     let cam = fisheye(lens);
     let mut used = [false; 8];
     let mut pts = Vec::with_capacity(16);
-    for i in (0..8).filter(|&i| usable[i]) {
+    for i in (0..8).filter(|&i| usable[i] && object[i].iter().all(|v| v.is_finite())) {
         if let Some(n) = cam.normalized(corners[i]) {
             used[i] = true;
             pts.extend(n);

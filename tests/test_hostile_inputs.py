@@ -283,6 +283,7 @@ OPTION_CASES = [
     (["--seed", "-1"], "--seed"),
     (["--seed", "1.5"], "--seed"),
     (["--seed", "abc"], "--seed"),
+    (["--seed", str(2**64)], "--seed"),
     (["--track", "nosuch"], "not a shipped track"),
     (["--track", ""], "not a shipped track"),
     (["--tuning", "s9"], "not a shipped tuning"),
@@ -414,6 +415,10 @@ DATASET_CASES = [
     (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--filters", "1,2"], "--filters"),
     (["eval", "gatenet", "--data", "{tmp}/empty-folder"], "empty-folder"),
     (["bench", "latency", "--frames", "0"], "--frames"),
+    (["bench", "latency", "--frames", "1", "--seed", "-1"], "--seed"),
+    (["dataset", "make", "{tmp}/ds", "--n", "1", "--seed", "-1"], "--seed"),
+    (["dataset", "make", "{tmp}/ds", "--n", "1", "--seed", str(2**64)], "--seed"),
+    (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--seed", "-1"], "--seed"),
     (["log", "info", "{tmp}/missing.mcap"], "missing.mcap"),
 ]
 

@@ -121,3 +121,22 @@ def test_projections_and_the_simulator_bound_their_inputs():
             sim.advance_to(t)
     sim.advance_to(0.1)
     assert sim.time_s == pytest.approx(0.1)
+
+
+def test_the_small_geometry_bindings_are_finite_or_refuse():
+    rng = np.random.default_rng(5)
+    for _ in range(500 * SCALE):
+        px = odd(rng, (int(rng.integers(0, 12)), 2))
+        rays = n.normalize_fisheye(px, LENS)
+        assert rays.shape == px.shape
+        near, far = odd(rng, (8, 2)), odd(rng, (8, 2))
+        sil = call(n.frame_silhouette_px, near, far)
+        if sil is not None:
+            ok = np.isfinite(near).all() and np.isfinite(far).all() and (np.abs(near) < 1e6).all() and (np.abs(far) < 1e6).all()
+            assert not ok or np.isfinite(sil).all(), (near, far, sil)
+        obj = odd(rng, (8, 3), 2.0)
+        got = call(n.pnp_inputs, odd(rng, (8, 2)), rng.random(8) < 0.8, obj, LENS)
+        if got is not None:
+            o, pts, which, start = got
+            assert np.isfinite(o).all() and np.isfinite(pts).all() and len(o) == int(which.sum())
+            assert start is None or (np.isfinite(start[0]).all() and np.isfinite(start[1]).all())
