@@ -29,6 +29,7 @@ DEFAULT_CALIBRATION = "racer_ai"
 MAX_OFF_AXIS_RAD = math.radians(100.0)
 
 
+MIN_FOCAL_PX = 10.0  # ours: below, a pixel spans over 5 degrees: no camera a drone races with
 MAX_IMAGE_PX = 4096  # ours: a side; the renderer and GateNet hold a few full frames (16384^2 ran out of memory)
 
 
@@ -42,8 +43,8 @@ class CalibrationSpec(StrictModel):
     @field_validator("camera_matrix")
     @classmethod
     def _pinhole_matrix(cls, k: list[float]) -> list[float]:
-        if k[0] <= 0 or k[4] <= 0:
-            raise ValueError("fx (element 0) and fy (element 4) must be positive")
+        if k[0] < MIN_FOCAL_PX or k[4] < MIN_FOCAL_PX:
+            raise ValueError(f"fx (element 0) and fy (element 4) must be at least {MIN_FOCAL_PX} px, got {k[0]} and {k[4]}")
         if k[1] != 0 or k[3] != 0 or k[6] != 0 or k[7] != 0 or k[8] != 1:
             raise ValueError("expected [fx, 0, cx, 0, fy, cy, 0, 0, 1]")
         return k
@@ -58,14 +59,16 @@ class CalibrationSpec(StrictModel):
         k1, k2, k3, k4 = self.distortion_coefficients
         th = np.linspace(0.0, MAX_OFF_AXIS_RAD, 721)
         t2 = th * th
+        theta_d = th * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
         slope = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
-        if slope.min() <= 0:
-            bad = math.degrees(th[int(np.argmax(slope <= 0))])
-            raise ValueError(f"distortion_coefficients: the lens folds over {bad:.0f} deg off the axis (the distorted angle must grow up to {math.degrees(MAX_OFF_AXIS_RAD):.0f} deg)")
+        # the angles the image needs: up to where the distorted angle reaches its farthest
+        # corner (all of MAX_OFF_AXIS_RAD for a circular fisheye, whose corners are dark)
         corner = math.hypot(max(cx, self.image_width - cx) / fx, max(cy, self.image_height - cy) / fy)
-        reach = MAX_OFF_AXIS_RAD * (1 + MAX_OFF_AXIS_RAD**2 * (k1 + MAX_OFF_AXIS_RAD**2 * (k2 + MAX_OFF_AXIS_RAD**2 * (k3 + MAX_OFF_AXIS_RAD**2 * k4))))
-        if reach < corner:
-            raise ValueError(f"the lens reaches {reach:.2f} rad of distorted angle at {math.degrees(MAX_OFF_AXIS_RAD):.0f} deg; the image corners need {corner:.2f}")
+        reached = np.flatnonzero(theta_d >= corner)
+        needed = th <= (th[reached[0]] if len(reached) else MAX_OFF_AXIS_RAD)
+        if slope[needed].min() <= 0:
+            bad = math.degrees(th[int(np.argmax((slope <= 0) & needed))])
+            raise ValueError(f"distortion_coefficients: the lens folds over {bad:.0f} deg off the axis, inside the image (the distorted angle must grow with the angle)")
         return self
 
 

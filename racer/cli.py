@@ -342,6 +342,7 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
 
     from racer.training.dataset import list_pairs
 
+    training.check_run_folder(out, resume)
     steps = max(1, min(len(list_pairs(data, "train")), max_train or 10**9) // batch_size)
     result = training.train(data, out, opts, resume=resume, init=init, report=report, batch_progress=batch_progress)
     click.echo(f"best validation IoU {result['best_val_iou']:.3f}; checkpoint {result['checkpoint']}")
@@ -363,8 +364,8 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
         raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or from this checkout: pip install -e '.[train]'") from None
     from racer.outputs import new_file
 
-    out = new_file(out, force, "export")
-    weights = new_file(weights, force, "export") if weights is not None else None
+    out = new_file(out, force, "export", has_force=True)
+    weights = new_file(weights, force, "export", has_force=True) if weights is not None else None
     result = export_checkpoint(checkpoint, out, weights)
     click.echo(f"{result.onnx_path}: {result.input_size_px}x{result.input_size_px} input, onnxruntime vs torch max |diff| {result.max_abs_diff:.1e}")
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import re
+import reprlib
 import typing
 from pathlib import Path
 from typing import TypeVar
@@ -42,6 +43,8 @@ class _StrictLoader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):  # noqa: ANN001, ANN201, FBT002
         seen: set = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # `<<: *base` then an override of one of base's keys is not a repeat
             key = self.construct_object(key_node, deep=True)
             if isinstance(key, (str, int, float, bool)) and key in seen:
                 raise yaml.constructor.ConstructorError(None, None, f"key {str(key)[:40]!r} given twice", key_node.start_mark)
@@ -51,7 +54,7 @@ class _StrictLoader(yaml.SafeLoader):
 
 _StrictLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
 )
 
@@ -113,9 +116,14 @@ def _expected(err: dict) -> str:
     return f"{msg} (got {_short(err.get('input'))})" if "input" in err else msg
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 2, 4, 4, 4, 60, 60
+
+
 def _short(value: object, limit: int = 80) -> str:
-    """A value as an error shows it: its repr, cut to `limit` characters."""
-    text = repr(value)
+    """A value as an error shows it: a bounded repr (an alias-expanded list of 1e8 items is
+    never formatted whole), cut to `limit` characters."""
+    text = _REPR.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -130,6 +138,8 @@ def read_yaml(path: Path) -> object:
         raise ConfigError(str(path), "", f"cannot read file ({exc.__class__.__name__})") from None
     try:
         return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except ValueError as exc:  # a scalar PyYAML resolved as a number but cannot convert
+        raise ConfigError(str(path), "", f"unreadable YAML: {_short(str(exc))}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""

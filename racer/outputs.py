@@ -20,16 +20,17 @@ class OutputError(RacerError):
     """A file racer was asked to write cannot be written as asked."""
 
 
-def new_file(path: Path, force: bool = False, command: str = "racer") -> Path:
+def new_file(path: Path, force: bool = False, command: str = "racer", has_force: bool = False) -> Path:
     """`path` checked as a file about to be written: not a link, not a folder, and not there
-    unless `force`. Its folder is created."""
+    unless `force` (`has_force`: the command has a --force to suggest). Its folder is created."""
     path = Path(path)
     if path.is_symlink():
         raise OutputError(f"{path}: is a symbolic link; {command} writes only to the path named (give the link's target instead)")
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; expected a file path")
     if path.exists() and not force:
-        raise OutputError(f"{path}: a file is already there; choose another path or add --force ({command} never overwrites otherwise)")
+        how = "choose another path or add --force" if has_force else f"choose another path ({command} never overwrites)"
+        raise OutputError(f"{path}: a file is already there; {how}")
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
 

@@ -19,7 +19,7 @@ from pydantic import Field, field_validator, model_validator
 from racer.config import StrictModel, load_model, resolve, shipped_names
 from racer.geometry import matrix_from_euler
 
-PositiveM = Annotated[float, Field(gt=0, le=20)]  # ours: an AIRR gate is 1.3-2.1 m; 20 m is no gate a drone races
+PositiveM = Annotated[float, Field(gt=0, le=20)]  # ours: an AIRR gate is 2.4 m inside, 3.3 m outside; 20 m is no gate a drone races
 CoordM = Annotated[float, Field(ge=-1000, le=1000)]  # ours: a hall, not a country
 Vec3 = tuple[CoordM, CoordM, CoordM]
 AngleDeg = Annotated[float, Field(ge=-720, le=720)]
@@ -85,15 +85,18 @@ class TrackSpec(StrictModel):
         px, py, _ = self.podium.position_ned_m
         for g in self.gates:
             x, y, z = g.position_ned_m
-            if -z < half:
-                raise ValueError(f"gate {g.name}: its centre {-z:.2f} m up puts the frame's bottom under the floor (needs at least {half:.2f} m, half the outer size)")
+            rot = matrix_from_euler(math.radians(g.roll_deg), math.radians(g.pitch_deg), math.radians(g.yaw_deg))
+            drop = half * (abs(rot[2, 1]) + abs(rot[2, 2]))  # how far the turned frame reaches down from its centre
+            if -z < drop - 1e-9:
+                raise ValueError(f"gate {g.name}: its centre {-z:.2f} m up puts the frame's bottom under the floor (needs at least {drop:.2f} m)")
             if math.hypot(x - px, y - py) < half + PODIUM_CLEARANCE_M:
                 raise ValueError(f"gate {g.name}: {math.hypot(x - px, y - py):.2f} m from the podium; expected at least {half + PODIUM_CLEARANCE_M:.2f} m")
         for i, a in enumerate(self.gates):
             for b in self.gates[i + 1:]:
                 d = math.dist(a.position_ned_m, b.position_ned_m)
-                if d < MIN_GATE_SPACING_FACTOR * self.gate.outer_size_m:
-                    raise ValueError(f"gates {a.name} and {b.name}: centres {d:.2f} m apart; expected at least the outer size {self.gate.outer_size_m} m")
+                same = d < 1e-6 and (a.yaw_deg - b.yaw_deg) % 180 == 0 and a.pitch_deg == b.pitch_deg and a.roll_deg == b.roll_deg
+                if d < MIN_GATE_SPACING_FACTOR * self.gate.outer_size_m and not same:  # one gate listed twice (a figure eight) is fine
+                    raise ValueError(f"gates {a.name} and {b.name}: centres {d:.2f} m apart; expected at least the outer size {self.gate.outer_size_m} m (or the same place and plane: one gate flown twice)")
         return self
 
     @model_validator(mode="after")

@@ -249,7 +249,8 @@ CALIB_CASES = [
     ("cameras.0.calibration.camera_matrix", [574.0, 0.0, INF, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "camera_matrix"),
     ("cameras.0.calibration.camera_matrix", [574.0, 0.0, 5000.0, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "principal point"),
     ("cameras.0.calibration.camera_matrix", [-574.0, 0.0, 594.0, 0.0, 574.0, 310.0, 0.0, 0.0, 1.0], "fx"),
-    ("cameras.0.calibration.camera_matrix", [1.0, 0.0, 594.0, 0.0, 1.0, 310.0, 0.0, 0.0, 1.0], "image corners"),
+    ("cameras.0.calibration.camera_matrix", [1.0, 0.0, 594.0, 0.0, 1.0, 310.0, 0.0, 0.0, 1.0], "at least 10"),
+    ("cameras.0.calibration.distortion_coefficients", [0.05, -0.3, 0.0, 0.0], "inside the image"),
     ("cameras.0.calibration.image_width", 16384, "image_width"),
     ("cameras.0.calibration.image_width", 0, "image_width"),
     ("cameras.0.calibration.image_height", 720.5, "image_height"),
@@ -431,3 +432,43 @@ def test_data_commands_refuse_bad_arguments_in_one_line(tmp_path, args, expected
     assert res.exception is None or isinstance(res.exception, SystemExit), f"{type(res.exception).__name__}: {res.exception}"
     assert res.exit_code == 2, (res.exit_code, res.stderr[-300:])
     assert "Traceback" not in res.stderr and expected in res.stderr, res.stderr
+
+
+# ---- what is valid stays valid ------------------------------------------------------------------
+def test_yaml_merge_keys_with_overrides_and_yaml12_floats_load(tmp_path):
+    from racer.config import read_yaml
+
+    p = tmp_path / "m.yaml"
+    p.write_text("base: &b {fx: 1.0, fy: 2.0}\ncam: {<<: *b, fx: 3}\nsmall: 1e-3\nversion: 1.2.3\n")
+    assert read_yaml(p) == {"base": {"fx": 1.0, "fy": 2.0}, "cam": {"fx": 3, "fy": 2.0}, "small": 0.001, "version": "1.2.3"}
+    p.write_text("altitude_m: ._e5\n")  # a scalar that looks like a float but is none
+    assert read_yaml(p) == {"altitude_m": "._e5"}
+
+
+def test_one_gate_flown_twice_and_a_flat_gate_low_down_are_valid_tracks(tmp_path):
+    from racer.track import load_track
+
+    fig8 = shipped("tracks", "demo")
+    fig8["gates"].append({"name": "g1-again", "position_ned_m": fig8["gates"][0]["position_ned_m"], "yaw_deg": 180})
+    fig8["order"] = ["g1", "g2", "g3", "g1-again"]
+    assert len(load_track(write(tmp_path, fig8, "fig8.yaml")).gates) == 4
+    flat = mutated(shipped("tracks", "demo"), "gates.2", {"name": "g3", "position_ned_m": [33.0, 13.0, -0.5], "yaw_deg": 55, "pitch_deg": 90})
+    assert load_track(write(tmp_path, flat, "flat.yaml")).gates[2].center_ned_m[2] == -0.5
+
+
+def test_a_wide_lens_that_folds_only_outside_the_image_is_valid(tmp_path):
+    from racer.camera import load_camera_set
+
+    cal = mutated(calibration(), "cameras.0.calibration.distortion_coefficients", [0.05638, -0.01622, 0.004, -0.003])
+    assert load_camera_set(write(tmp_path, cal)).cameras[0].k[3] == -0.003
+
+
+def test_train_never_overwrites_another_run(tmp_path):
+    pytest.importorskip("torch")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.pt").write_bytes(b"precious")
+    for sub in ("images", "masks"):
+        (tmp_path / "data" / sub).mkdir(parents=True)
+    res = RUNNER.invoke(main, ["train", "--data", str(tmp_path / "data"), "--out", str(run), "--epochs", "1"])
+    assert res.exit_code == 2 and "another run" in res.stderr and (run / "best.pt").read_bytes() == b"precious", res.stderr

@@ -240,10 +240,14 @@ class McapFlightLog(OnboardRecorder):
         blocks = self._pending[topic]
         if not blocks:
             return
-        rows = np.ascontiguousarray(blocks[0] if len(blocks) == 1 else np.concatenate(blocks), dtype=np.float64)
         self._pending[topic], self._pending_n[topic] = [], 0
-        cid = self._channels[topic]
-        records, index = mcap_row_records(self._layouts[topic], rows, cid, self._writer.next_sequence)
+        try:
+            rows = np.ascontiguousarray(blocks[0] if len(blocks) == 1 else np.concatenate(blocks), dtype=np.float64)
+            cid = self._channels[topic]
+            records, index = mcap_row_records(self._layouts[topic], rows, cid, self._writer.next_sequence)
+        except Exception:  # noqa: BLE001 - rows that cannot be encoded are dropped (counted), never the others or the file
+            self.dropped += sum(len(b) for b in blocks)
+            return
         self._writer.add_records(cid, records, index)
         self.messages += len(index)
 

@@ -234,6 +234,10 @@ class SimProcess:
                             self.frames_torn += 1
                             continue
                         images[slot] = image
+                for m in items:  # into the log before the run's end can be seen (the sinks are let go at the end)
+                    sink = self.truth_sink if m[0] == "truth" else self.passage_sink if m[0] == "passage" else None
+                    if sink is not None:
+                        sink(TruthSamples(m[1]) if m[0] == "truth" else m[1])
                 with self.cond:
                     for m in items:
                         kind = m[0]
@@ -253,10 +257,6 @@ class SimProcess:
                         elif kind == "end":
                             self.end_info = (m[1], m[2], m[3])
                     self.cond.notify_all()
-                for m in items:
-                    sink = self.truth_sink if m[0] == "truth" else self.passage_sink if m[0] == "passage" else None
-                    if sink is not None:
-                        sink(TruthSamples(m[1]) if m[0] == "truth" else m[1])
                 if any(m[0] == "end" for m in items):
                     return
         except Exception as exc:  # noqa: BLE001 - the child died or its stream broke: the run ends, never hangs

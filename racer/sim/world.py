@@ -191,7 +191,9 @@ class SimWorld:
 
 
 def _sum(xs: list[float]) -> float:
-    """Left to right from the first term, as numpy sums a short row."""
+    """Left to right from the first term, as numpy sums a row of fewer than 8 (the shipped
+    200 Hz truth gives 4 a step; numpy sums 8 or more pairwise, so a faster truth rate differs
+    from the numpy sum in the last bits)."""
     total = xs[0]
     for x in xs[1:]:
         total += x

@@ -158,11 +158,25 @@ def network_config(opts: TrainOptions) -> GateNetConfig:
     return config
 
 
+def check_run_folder(out_dir: Path, resume: Path | None) -> Path:
+    """The run folder a training writes: never another run's checkpoints (unless resuming
+    from this very folder), never a link."""
+    out_dir = Path(out_dir)
+    if out_dir.is_symlink():
+        raise TrainError(f"{out_dir}: is a symbolic link; give the folder itself")
+    held = [n for n in ("last.pt", "best.pt", "history.json") if (out_dir / n).exists() or (out_dir / n).is_symlink()]
+    resuming_here = resume is not None and Path(resume).resolve().parent == out_dir.resolve()
+    if held and not resuming_here:
+        raise TrainError(f"{out_dir}: holds {', '.join(held)} of another run; choose a new --out, or --resume {out_dir / 'last.pt'} to continue it (racer never overwrites a run)")
+    return out_dir
+
+
 def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = None, init: Path | None = None,
           report: Callable[[str], None] = print, batch_progress: Callable[[int, float], None] | None = None) -> dict:
     """Trains and returns the history; checkpoints in out_dir (last.pt, best.pt)."""
     if opts.config not in CONFIGS:
         raise TrainError(f"unknown config {opts.config!r} (have: {', '.join(CONFIGS)})")
+    out_dir = check_run_folder(out_dir, resume)
     torch.set_num_threads(opts.threads)
     # Weight decay drives weights into float32 denormals, which the CPU computes many times
     # slower (our first 12-epoch run slowed from 80 s to 300 s an epoch); flush them to zero.
