@@ -21,6 +21,17 @@ EXIT_BAD_INPUT = 2
 EXIT_NOT_FINISHED = 3
 
 
+def flight_track(log: Path, name: str | None):  # noqa: ANN201 - a Track or None
+    """The track a log was flown on: its attached track.yaml, else the shipped track it names."""
+    from racer.flight.logread import attachment
+    from racer.track import load_track, shipped_tracks, track_from_text
+
+    data = attachment(log, "track.yaml")
+    if data is not None:
+        return track_from_text(data.decode("utf-8", "replace"), f"{log} (its track.yaml)")
+    return load_track(name) if name in shipped_tracks() else None
+
+
 def _fails_cleanly(fn):  # noqa: ANN001, ANN202
     @wraps(fn)
     def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
@@ -28,6 +39,12 @@ def _fails_cleanly(fn):  # noqa: ANN001, ANN202
             return fn(*args, **kwargs)
         except RacerError as exc:
             click.echo(f"racer: error: {exc}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        except OSError as exc:  # the output itself failed (a full disk, /dev/full, a closed pipe)
+            try:
+                click.echo(f"racer: error: cannot write the output ({exc.strerror or exc.__class__.__name__})", err=True)
+            except OSError:
+                pass
             sys.exit(EXIT_BAD_INPUT)
 
     return wrapper
@@ -140,20 +157,23 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
     """Fit the linear drag d_x, d_y of the odometry from flight logs."""
     import yaml
 
+    from racer.errors import ConfigError
     from racer.estimation.analysis import fit_drag, read_flight
-    from racer.outputs import new_file
     from racer.estimation.params import EstimatorParams
-    from racer.track import load_track
+    from racer.outputs import new_file
+    from racer.track import load_track, same_gates
 
     params = EstimatorParams.load(estimator)
     flights = [read_flight(p) for p in logs]
     tracks = {}
-    for f in flights:
-        name = track or f.track_name
-        if name is not None and name not in tracks:
-            tracks[name] = load_track(name)
-        if track:
-            f.track_name = track
+    given = load_track(track) if track else None
+    for p, f in zip(logs, flights):
+        trk = given or flight_track(p, f.track_name)
+        if given is not None and (own := flight_track(p, None)) is not None and not same_gates(given, own):
+            raise ConfigError(str(p), "", f"was flown on track {own.name} ({len(own.gates)} gates), not the --track given ({given.name}, {len(given.gates)} gates)")
+        if trk is not None:
+            f.track_name = f"{trk.name}@{p}"
+            tracks[f.track_name] = trk
     fit = fit_drag(flights, params, tracks, objective)
     result = fit.to_dict() | {"logs": [str(p) for p in logs]}
     if out is not None:
@@ -185,6 +205,8 @@ def odometry_cmd(logs: tuple[Path, ...], estimator: str, plot: Path | None, as_j
     if plot is not None:
         from racer.outputs import new_file
 
+        if plot.suffix.lower() != ".png":
+            raise RacerError(f"{plot}: --plot writes a PNG; give a path ending in .png")
         plot_odometry(report, new_file(plot, command="odometry"))
         report["plot"] = str(plot)
     if as_json:
@@ -264,7 +286,7 @@ def dataset() -> None:
 
 @dataset.command("make")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
-@click.option("--n", "n", type=click.IntRange(min=1), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %).")
+@click.option("--n", "n", type=click.IntRange(min=1, max=10_000_000), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %); at most 10 million.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
 @_fails_cleanly
@@ -284,8 +306,8 @@ def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | No
         counts = tuple(int(v) for v in value.split(","))
     except ValueError:
         counts = ()
-    if len(counts) != 4 or min(counts) < 1:
-        raise click.BadParameter(f"expected four positive integers like 8,16,48,64, got {value!r}", param_hint=option)
+    if len(counts) != 4 or min(counts) < 1 or max(counts) > 1024:
+        raise click.BadParameter(f"expected four integers from 1 to 1024 like 8,16,48,64, got {value[:60]!r}", param_hint=option)
     return counts  # type: ignore[return-value]
 
 
@@ -364,6 +386,9 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
         raise RacerError(f"export needs torch ({exc}); `scripts/dev test` installs it, or from this checkout: pip install -e '.[train]'") from None
     from racer.outputs import new_file
 
+    paths = [Path(checkpoint).resolve(), Path(out).resolve()] + ([Path(weights).resolve()] if weights is not None else [])
+    if len(set(paths)) < len(paths):
+        raise RacerError("export: --checkpoint, --out and --weights must be three different files (one would overwrite another)")
     out = new_file(out, force, "export", has_force=True)
     weights = new_file(weights, force, "export", has_force=True) if weights is not None else None
     result = export_checkpoint(checkpoint, out, weights)

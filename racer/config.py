@@ -21,7 +21,7 @@ Model = TypeVar("Model", bound=BaseModel)
 
 DATA_DIR = Path(__file__).parent / "data"
 MAX_FILE_BYTES = 1 << 20  # ours: racer's largest file is a few kB
-MAX_ALIASES = 64  # ours: racer's files need none; a few are harmless, thousands are a bomb
+MAX_ALIASES = 1000  # ours: PyYAML's own dump of a 100-camera file uses ~100; a bomb needs millions (and errors print a bounded repr)
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -52,6 +52,17 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+_StrictLoader.yaml_implicit_resolvers = {
+    k: [(tag, rx) for tag, rx in v if tag not in ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float")]
+    for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF"))
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:int", re.compile(r"^[-+]?[0-9]+$"), list("-+0123456789"))
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^(?:[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
+    list("-+0123456789."),
+)
 _StrictLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$"),
@@ -64,16 +75,25 @@ def bounded(default: float, lo: float, hi: float, doc: str):  # noqa: ANN201 - a
     return Field(default=default, ge=lo, le=hi, description=doc)
 
 
-def _takes_bool(annotation: object) -> bool:
-    if annotation is bool:
+def _takes(annotation: object, kind: type) -> bool:
+    """Whether a field's annotation accepts values of `kind` (through unions, lists, tuples,
+    Annotated and Literal)."""
+    if annotation is kind or (kind is str and annotation is typing.Any):
         return True
-    return any(_takes_bool(a) for a in typing.get_args(annotation))
+    if typing.get_origin(annotation) is typing.Literal:
+        return any(isinstance(a, kind) for a in typing.get_args(annotation))
+    return any(_takes(a, kind) for a in typing.get_args(annotation))
 
 
-def _has_bool(value: object) -> bool:
-    if isinstance(value, bool):
+def _only_bool(annotation: object) -> bool:
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    return annotation is bool or (typing.get_origin(annotation) in (typing.Union, getattr(__import__("types"), "UnionType", None)) and args == [bool])
+
+
+def _has(value: object, kind: type) -> bool:
+    if isinstance(value, kind):
         return True
-    return isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value)
+    return isinstance(value, (list, tuple)) and any(isinstance(v, kind) for v in value)
 
 
 class StrictModel(BaseModel):
@@ -84,11 +104,20 @@ class StrictModel(BaseModel):
 
     @field_validator("*", mode="before")
     @classmethod
-    def _no_bool_for_numbers(cls, value: object, info: ValidationInfo) -> object:
-        if _has_bool(value) and info.field_name is not None:
-            field = cls.model_fields.get(info.field_name)
-            if field is not None and not _takes_bool(field.annotation):
-                raise ValueError("expected a number or text, got a boolean (true/false)")
+    def _types_as_written(cls, value: object, info: ValidationInfo) -> object:
+        """No silent conversions of what a person wrote: `true` is not 1, "90" is not 90,
+        `no` or 0 is not false."""
+        field = cls.model_fields.get(info.field_name) if info.field_name is not None else None
+        if field is None:
+            return value
+        if _only_bool(field.annotation):
+            if value is not None and not isinstance(value, bool):
+                raise ValueError(f"expected true or false, got {_short(value, 40)}")
+            return value
+        if _has(value, bool) and not _takes(field.annotation, bool):
+            raise ValueError("expected a number or text, got a boolean (true/false)")
+        if _has(value, str) and not _takes(field.annotation, str):
+            raise ValueError(f"expected a number, got text {_short(value, 40)} (write numbers without quotes)")
         return value
 
 
@@ -129,9 +158,15 @@ def _short(value: object, limit: int = 80) -> str:
 
 def read_yaml(path: Path) -> object:
     try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigError(str(path), "", f"file of {path.stat().st_size} bytes; expected a racer file of at most {MAX_FILE_BYTES} bytes")
-        text = path.read_text(encoding="utf-8")
+        if path.is_dir():
+            raise ConfigError(str(path), "", "is a folder; expected a YAML file")
+        if path.exists() and not path.is_file():
+            raise ConfigError(str(path), "", "not a regular file (a pipe or a device would never end)")
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ConfigError(str(path), "", f"more than {MAX_FILE_BYTES} bytes; expected a racer file of at most that")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(str(path), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -145,6 +180,29 @@ def read_yaml(path: Path) -> object:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise ConfigError(str(path), where, f"unreadable YAML: {problem}") from None
+
+
+def parse_yaml(text: str, source: str) -> object:
+    """YAML text read as racer reads its files (strictly), errors naming `source`."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except ValueError as exc:
+        raise ConfigError(source, "", f"unreadable YAML: {_short(str(exc))}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(source, where, f"unreadable YAML: {getattr(exc, 'problem', None) or 'invalid YAML'}") from None
+
+
+def validate(data: object, model: type[Model], source: str) -> Model:
+    """Parsed YAML validated as `model`; raises ConfigError with one line."""
+    if not isinstance(data, dict):
+        raise ConfigError(source, "", f"expected a mapping of fields at the top, got {type(data).__name__}")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ConfigError(source, _field_path(tuple(err["loc"])), _expected(err)) from None
 
 
 def load_model(path: Path, model: type[Model]) -> Model:
@@ -174,7 +232,7 @@ def resolve(name_or_path: str, kind: str) -> Path:
     if name_or_path in shipped_names(kind):
         return shipped
     names = ", ".join(shipped_names(kind))
-    hint = f"; a file of that name is here: write ./{name_or_path} to use it" if Path(name_or_path).exists() else ""
+    hint = f"; a file of that name is here: write ./{name_or_path} to use it" if name_or_path and Path(name_or_path).is_file() else ""
     raise ConfigError(_short(name_or_path, 80).strip("'"), "", f"not a shipped {kind.rstrip('s')} (shipped: {names}){hint}; a file path ends in .yaml or holds a /")
 
 

@@ -74,16 +74,26 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     from racer.flight.faults import FaultPlan, parse_fault
     from racer.flight.log import McapFlightLog
     from racer.sim.scenery import ENVIRONMENTS, environment
-    from racer.sim.vehicle import load_vehicle
+    from racer.atmosphere import isa_air_density_kgpm3
+    from racer.sim.vehicle import MIN_THRUST_TO_WEIGHT, load_vehicle
     from racer.simflight import fly_sim
     from racer.track import load_track
 
     stop_signal[0] = 0
     trk = load_track(o.track)
-    believed = load_track(o.map_track) if o.map_track else trk
+    if o.no_log and o.log_path is not None:
+        raise ConfigError("--log", "", "given with --no-log; choose one")
+    believed = load_track(o.map_track) if o.map_track is not None else trk
     veh, tun = load_vehicle(o.vehicle), load_tuning(o.tuning)
     cams = load_camera_set(o.calibration)
-    believed_cams = load_camera_set(o.believed_calibration) if o.believed_calibration else cams
+    believed_cams = load_camera_set(o.believed_calibration) if o.believed_calibration is not None else cams
+    true_px = [(c.width_px, c.height_px) for c in cams.cameras]
+    if [(c.width_px, c.height_px) for c in believed_cams.cameras] != true_px:
+        raise ConfigError(believed_cams.source, "cameras", f"image sizes {[(c.width_px, c.height_px) for c in believed_cams.cameras]} differ from the true calibration's {true_px}: the drone's own images cannot change size")
+    density = isa_air_density_kgpm3(trk.density_altitude_m)
+    if veh.hover_throttle_frac(density) > 1 / MIN_THRUST_TO_WEIGHT:
+        raise ConfigError(trk.source, "density_altitude_m", f"at {trk.density_altitude_m:.0f} m the air is too thin for {veh.name} to hover with a margin "
+                          f"(hover {100 * veh.hover_throttle_frac(density):.0f} % throttle; at most {100 / MIN_THRUST_TO_WEIGHT:.0f} %)")
     params = EstimatorParams.load(o.estimator)
     plan = FaultPlan(tuple(parse_fault(s) for s in o.faults))
     latency = _latency(o.vision_latency)
@@ -97,6 +107,10 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
         env = environment(env_name)
         runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2)
+    elif o.model is not None:  # flying on truth uses no model, but a bad --model is still an error, never ignored
+        from racer.vision.runtime import GateNetRuntime
+
+        GateNetRuntime(o.model, threads=1)
     log = None
     if not o.no_log:
         log_path = o.log_path or default_log_path(trk.name, o.seed)

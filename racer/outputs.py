@@ -24,6 +24,13 @@ def new_file(path: Path, force: bool = False, command: str = "racer", has_force:
     """`path` checked as a file about to be written: not a link, not a folder, and not there
     unless `force` (`has_force`: the command has a --force to suggest). Its folder is created."""
     path = Path(path)
+    try:
+        return _check_new(path, force, command, has_force)
+    except OSError as exc:  # a name too long for the file system, a parent that is a file
+        raise OutputError(f"{str(path)[:160]}: cannot be written here ({exc.strerror or exc.__class__.__name__})") from None
+
+
+def _check_new(path: Path, force: bool, command: str, has_force: bool) -> Path:
     if path.is_symlink():
         raise OutputError(f"{path}: is a symbolic link; {command} writes only to the path named (give the link's target instead)")
     if path.is_dir():

@@ -16,7 +16,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from racer.config import StrictModel, load_model, resolve, shipped_names
+from racer.config import StrictModel, load_model, parse_yaml, resolve, shipped_names, validate
 from racer.geometry import matrix_from_euler
 
 PositiveM = Annotated[float, Field(gt=0, le=20)]  # ours: an AIRR gate is 2.4 m inside, 3.3 m outside; 20 m is no gate a drone races
@@ -26,6 +26,7 @@ AngleDeg = Annotated[float, Field(ge=-720, le=720)]
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"  # a track's and a gate's name: safe in a file name, a log, a topic
 MIN_GATE_SPACING_FACTOR = 1.0  # ours: gate centres at least one outer size apart (frames would overlap)
 PODIUM_CLEARANCE_M = 0.5  # ours: from the podium to any gate's frame, horizontally
+HALL_CEILING_M = 15.0  # ours: the simulated hall's height (the referee ends a run above it); every gate and the podium below
 
 
 class GateGeometry(StrictModel):
@@ -61,7 +62,7 @@ class TrackSpec(StrictModel):
     gates: Annotated[list[GateSpec], Field(min_length=1, max_length=200)]
     order: list[str] | None = None
     podium: PodiumSpec
-    altitude_m: Annotated[float, Field(gt=0, le=20)]
+    altitude_m: Annotated[float, Field(gt=0, le=12)]  # the failsafe lands a drone above 12 m
     density_altitude_m: Annotated[float, Field(ge=-500, le=5000)] = 0.0
     time_limit_s: Annotated[float, Field(gt=0, le=3600)] = 60.0  # every run ends: an hour at most
 
@@ -82,6 +83,8 @@ class TrackSpec(StrictModel):
         half = self.gate.outer_size_m / 2
         if self.podium.position_ned_m[2] > 0:
             raise ValueError(f"podium.position_ned_m: z {self.podium.position_ned_m[2]} m is under the floor (NED: z is 0 on the floor, negative above)")
+        if -self.podium.position_ned_m[2] > HALL_CEILING_M - 3.0:
+            raise ValueError(f"podium.position_ned_m: {-self.podium.position_ned_m[2]} m up leaves no room under the hall's {HALL_CEILING_M:.0f} m ceiling")
         px, py, _ = self.podium.position_ned_m
         for g in self.gates:
             x, y, z = g.position_ned_m
@@ -89,6 +92,8 @@ class TrackSpec(StrictModel):
             drop = half * (abs(rot[2, 1]) + abs(rot[2, 2]))  # how far the turned frame reaches down from its centre
             if -z < drop - 1e-9:
                 raise ValueError(f"gate {g.name}: its centre {-z:.2f} m up puts the frame's bottom under the floor (needs at least {drop:.2f} m)")
+            if -z + drop > HALL_CEILING_M - 1.0:
+                raise ValueError(f"gate {g.name}: its top {-z + drop:.2f} m up is within 1 m of the hall's {HALL_CEILING_M:.0f} m ceiling")
             if math.hypot(x - px, y - py) < half + PODIUM_CLEARANCE_M:
                 raise ValueError(f"gate {g.name}: {math.hypot(x - px, y - py):.2f} m from the podium; expected at least {half + PODIUM_CLEARANCE_M:.2f} m")
         for i, a in enumerate(self.gates):
@@ -264,6 +269,16 @@ def load_track(name_or_path: str | Path) -> Track:
     """A shipped track name ('austin') or a path; raises ConfigError on a bad file."""
     path = resolve(str(name_or_path), "tracks")
     return build_track(load_model(path, TrackSpec), str(path))
+
+
+def track_from_text(text: str, source: str) -> Track:
+    """A track from YAML text (a log's attached track.yaml), checked as a file is."""
+    return build_track(validate(parse_yaml(text, source), TrackSpec, source), source)
+
+
+def same_gates(a: Track, b: Track, tol_m: float = 0.01) -> bool:
+    """The same gates in the same order and places."""
+    return len(a.gates) == len(b.gates) and all(np.allclose(x.center_ned_m, y.center_ned_m, atol=tol_m) for x, y in zip(a.gates, b.gates))
 
 
 def shipped_tracks() -> list[str]:

@@ -9,6 +9,7 @@ milliseconds.
 from __future__ import annotations
 
 import copy
+import time
 from pathlib import Path
 
 import numpy as np
@@ -141,7 +142,7 @@ YAML_TEXTS = [
     ("a: {b: 1\n", "unreadable YAML"),
     ("\tname: demo\n", "unreadable YAML"),
     ("a: !!python/object/apply:os.system ['true']\n", "unreadable YAML"),
-    ("a: &x [1]\n" + "".join(f"b{k}: *x\n" for k in range(100)), "aliases"),
+    ("a: &x [1]\n" + "".join(f"b{k}: *x\n" for k in range(1100)), "aliases"),
     ("name: demo\n" + "#" * (2 << 20) + "\n", "bytes"),
 ]
 
@@ -156,8 +157,10 @@ def test_unreadable_yaml_is_one_line(tmp_path, text, expected):
 def test_a_yaml_alias_bomb_is_refused_quickly_with_a_short_message(tmp_path):
     lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"] + [f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 10) + "]" for k in range(1, 9)]
     path = write(tmp_path, "\n".join(lines) + "\n")
+    t0 = time.perf_counter()
     code, err = fly("--track", path)
-    assert_clean_failure(code, err, "aliases")
+    assert_clean_failure(code, err, path)  # a billion items by reference: refused in a moment, in one short line
+    assert time.perf_counter() - t0 < 2.0
 
 
 def test_bytes_that_are_not_text_are_one_line(tmp_path):
@@ -472,3 +475,87 @@ def test_train_never_overwrites_another_run(tmp_path):
         (tmp_path / "data" / sub).mkdir(parents=True)
     res = RUNNER.invoke(main, ["train", "--data", str(tmp_path / "data"), "--out", str(run), "--epochs", "1"])
     assert res.exit_code == 2 and "another run" in res.stderr and (run / "best.pt").read_bytes() == b"precious", res.stderr
+
+
+# ---- found by a hostile sweep -----------------------------------------------------------------
+SWEEP_TRACK_CASES = [
+    ("gates.0.yaw_deg", "90", "expected a number, got text"),
+    ("altitude_m", "1.75", "expected a number, got text"),
+    ("gates.0.position_ned_m", ["12", "0", "-1.75"], "expected a number, got text"),
+    ("density_altitude_m", 5000, "too thin"),
+    ("gates.0.position_ned_m", [12.0, 0.0, -14.0], "ceiling"),
+    ("podium.position_ned_m", [0.0, 0.0, -13.0], "ceiling"),
+    ("altitude_m", 16.0, "altitude_m"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), SWEEP_TRACK_CASES, ids=[f"{f}={v}" for f, v, _ in SWEEP_TRACK_CASES])
+def test_quoted_numbers_thin_air_and_the_ceiling_are_refused(tmp_path, field, value, expected):
+    path = write(tmp_path, mutated(shipped("tracks", "demo"), field, value))
+    assert_clean_failure(*fly("--track", path), expected)
+
+
+def test_yaml_11_forms_are_text_not_numbers_or_booleans(tmp_path):
+    text = (DATA_DIR / "tracks" / "demo.yaml").read_text().replace("time_limit_s: 30", "time_limit_s: 0:30")
+    assert_clean_failure(*fly("--track", write(tmp_path, text)), "time_limit_s", "text")
+    tun = shipped("tuning", "s5")
+    tun["additions"] = {**tun.get("additions", {}), "boost": "no"}
+    assert_clean_failure(*fly("--tuning", write(tmp_path, tun, "t.yaml")), "additions.boost", "true or false")
+
+
+def test_special_and_impossible_paths_are_one_line(tmp_path):
+    import os
+
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    assert_clean_failure(*fly("--track", str(fifo)), "not a regular file")  # a pipe with no writer would never end
+    long = "a" * 300
+    res = RUNNER.invoke(main, ["fly", "--state", "truth", "--log", str(tmp_path / f"{long}.mcap")])
+    assert res.exit_code == 2 and "cannot create the log" in res.stderr, res.stderr
+    (tmp_path / "afile").write_text("x")
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(tmp_path / "afile"), "--out", str(tmp_path / "afile" / "m.onnx")])
+    assert res.exit_code == 2 and "cannot be written here" in res.stderr, res.stderr
+
+
+def test_options_that_would_be_ignored_or_clobber_are_refused(tmp_path):
+    assert_clean_failure(*fly("--map", ""), "not a shipped track")
+    res = RUNNER.invoke(main, ["fly", "--state", "truth", "--no-log", "--log", str(tmp_path / "x.mcap")])
+    assert res.exit_code == 2 and "--no-log" in res.stderr
+    assert_clean_failure(*fly("--model", str(tmp_path / "none.onnx")), "no such model file")
+    ck = tmp_path / "ck.pt"
+    ck.write_bytes(b"x")
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck), "--out", str(ck), "--force"])
+    assert res.exit_code == 2 and "different files" in res.stderr and ck.read_bytes() == b"x"
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck), "--out", str(tmp_path / "s.onnx"), "--weights", str(tmp_path / "s.onnx")])
+    assert res.exit_code == 2 and "different files" in res.stderr
+
+
+def test_a_believed_camera_of_another_size_is_refused(tmp_path):
+    cal = calibration()
+    for cam in cal["cameras"]:
+        cam["calibration"]["image_width"], cam["calibration"]["image_height"] = 640, 480
+        cam["calibration"]["camera_matrix"][2], cam["calibration"]["camera_matrix"][5] = 320.0, 240.0
+    assert_clean_failure(*fly("--believed-calibration", write(tmp_path, cal)), "image sizes")
+
+
+def test_a_data_set_is_never_mixed_into_other_files_or_written_through_a_link(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    res = RUNNER.invoke(main, ["dataset", "make", str(mine), "--n", "1"])
+    assert res.exit_code == 2 and "other files" in res.stderr and sorted(p.name for p in mine.iterdir()) == ["thesis.tex"]
+    (tmp_path / "link").symlink_to(tmp_path / "elsewhere")
+    res = RUNNER.invoke(main, ["dataset", "make", str(tmp_path / "link"), "--n", "1"])
+    assert res.exit_code == 2 and "symbolic link" in res.stderr and not (tmp_path / "elsewhere").exists()
+
+
+def test_fit_drag_uses_the_log_own_track_and_refuses_another(tmp_path):
+    log = tmp_path / "demo.mcap"
+    assert RUNNER.invoke(main, ["fly", "--track", "demo", "--state", "truth", "--seed", "1", "--log", str(log)]).exit_code == 0
+    res = RUNNER.invoke(main, ["fit-drag", str(log), "--track", "austin"])
+    assert res.exit_code == 2 and "not the --track given" in res.stderr, res.stderr
+    short = mutated(shipped("tracks", "demo"), "time_limit_s", 1.0)
+    crashed = tmp_path / "short.mcap"
+    RUNNER.invoke(main, ["fly", "--track", write(tmp_path, short, "short.yaml"), "--state", "truth", "--log", str(crashed)])
+    res = RUNNER.invoke(main, ["fit-drag", str(crashed)])
+    assert res.exit_code == 2 and "passed no gate" in res.stderr, res.stderr

@@ -208,6 +208,18 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
     a coarse grid, then a fine one around its best."""
     if objective not in ("gates", "truth"):
         raise ValueError(objective)
+    for f in flights:  # what the fit needs, said once per log rather than as a numpy error mid-fit
+        if objective == "gates":
+            track = tracks.get(f.track_name) if f.track_name is not None else None
+            if track is None:
+                raise LogError(f"{f.source}: the log names no known track (use --track)")
+            if not f.passages:
+                raise LogError(f"{f.source}: the flight passed no gate; --objective gates needs passages (try --objective truth)")
+            bad = [i for i, _ in f.passages if not 0 <= i < len(track.gates)]
+            if bad:
+                raise LogError(f"{f.source}: passes gate {bad[0]}, but track {track.name} has {len(track.gates)} gates: the log is of another track")
+        elif f.has_truth and not any(t - PREDICTION_WINDOW_S >= f.imu[0, 0] for _, t in f.passages):
+            raise LogError(f"{f.source}: no gate passage with {PREDICTION_WINDOW_S} s of log before it, which --objective truth needs")
     rots = [attitude_track(f, params) for f in flights]
 
     def cost(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray, int]:

@@ -162,13 +162,15 @@ class McapFlightLog(OnboardRecorder):
             raise LogError(f"frame scale {frame_scale}: expected a fraction in [0.1, 1]")
         self.frame_scale = frame_scale
         self.path = Path(path)
-        if self.path.exists() or self.path.is_symlink():
-            raise LogError(f"{self.path}: a file is already there; choose another --log path (racer never overwrites a log)")
         try:
+            if self.path.is_symlink():
+                raise LogError(f"{self.path}: is a symbolic link; give the log's own path (racer writes only where it is told)")
+            if self.path.exists():
+                raise LogError(f"{self.path}: a file is already there; choose another --log path (racer never overwrites a log)")
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.path, "xb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
-            raise LogError(f"{self.path}: cannot create the log ({exc.strerror})") from None
+            raise LogError(f"{str(self.path)[:160]}: cannot create the log ({exc.strerror or exc.__class__.__name__})") from None
         self._writer = McapWriter(self._file, chunk_bytes=4 << 20)
         self._lock = threading.Lock()
         self._channels: dict[str, int] = {}

@@ -34,6 +34,8 @@ class LogInfo:
 
 def _open(path: Path):  # noqa: ANN202
     try:
+        if Path(path).exists() and not Path(path).is_file() and not Path(path).is_dir():
+            raise LogError(f"{path}: not a regular file (a pipe or a device would never end)")
         return open(path, "rb")  # noqa: SIM115 - the caller closes it
     except FileNotFoundError:
         raise LogError(f"{path}: no such log") from None
@@ -107,7 +109,11 @@ def recover(path: Path, out: Path) -> LogInfo:
     with _open(path) as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise LogError(f"{path}: not a readable MCAP log (its first bytes are not the MCAP magic)")
-    if out.exists() or out.is_symlink():
+    try:
+        taken = out.exists() or out.is_symlink()
+    except OSError as exc:  # a name too long for the file system, say
+        raise LogError(f"{str(out)[:120]}: cannot be a file here ({exc.strerror})") from None
+    if taken:
         raise LogError(f"{out}: a file is already there; choose another output (racer never overwrites a log)")
     try:
         fo = open(out, "xb")  # noqa: SIM115 - closed below
@@ -149,6 +155,16 @@ def recover(path: Path, out: Path) -> LogInfo:
         raise
     fo.close()
     return log_info(out)
+
+
+def attachment(path: Path, name: str) -> bytes | None:
+    """The data of the first attachment called `name` that the log (complete or cut) holds."""
+    for record, _ in _stream(Path(path)):
+        if record is None:
+            return None
+        if isinstance(record, Attachment) and record.name == name:
+            return record.data
+    return None
 
 
 def read_topics(path: Path, topics: list[str]) -> dict[str, list[dict]]:

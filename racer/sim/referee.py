@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from racer.track import Gate, Track
+from racer.track import HALL_CEILING_M, Gate, Track
 
 
 class RunEnd(str, enum.Enum):
@@ -47,7 +47,7 @@ class RefereeParams:
     airborne_height_m: float = 0.3  # above the podium before floor contact counts as a crash
     miss_window_m: float = 6.0  # a plane crossing this far from the centre is a miss, farther is not judged
     hall_margin_m: float = 20.0
-    ceiling_m: float = 15.0
+    ceiling_m: float = HALL_CEILING_M
 
 
 def _frame_boxes(gate: Gate) -> tuple[np.ndarray, np.ndarray]:

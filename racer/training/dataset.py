@@ -165,6 +165,10 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
     """Renders samples 0..n-1 into `root`, skipping those already complete. Returns counts."""
     root = Path(root)
     meta_path = root / "dataset.json"
+    if root.is_symlink():
+        raise DatasetError(f"{root}: is a symbolic link; give the folder itself")
+    if root.is_dir() and not meta_path.exists() and any(root.iterdir()):
+        raise DatasetError(f"{root}: a folder with other files and no dataset.json; choose an empty or new folder (racer mixes no data set into your files)")
     meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "n": n, "block": block,
             "splits": {s: [e.name for e in environments(s)] for s in SPLITS}}
     if meta_path.exists():
