@@ -40,6 +40,9 @@ def _fails_cleanly(fn):  # noqa: ANN001, ANN202
         except RacerError as exc:
             click.echo(f"racer: error: {exc}", err=True)
             sys.exit(EXIT_BAD_INPUT)
+        except KeyboardInterrupt:  # Ctrl-C before a flight's own handler is in place (it answers 128 + N itself)
+            click.echo("racer: stopped (Ctrl-C)", err=True)
+            sys.exit(128 + 2)
         except OSError as exc:  # the output itself failed (a full disk, /dev/full, a closed pipe)
             try:
                 click.echo(f"racer: error: cannot write the output ({exc.strerror or exc.__class__.__name__})", err=True)

@@ -90,6 +90,13 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     true_px = [(c.width_px, c.height_px) for c in cams.cameras]
     if [(c.width_px, c.height_px) for c in believed_cams.cameras] != true_px:
         raise ConfigError(believed_cams.source, "cameras", f"image sizes {[(c.width_px, c.height_px) for c in believed_cams.cameras]} differ from the true calibration's {true_px}: the drone's own images cannot change size")
+    if o.state == "vision":  # the camera the controller will open must be in both calibrations, before anything flies
+        from racer.control.planner import choose_camera_sign
+
+        side = "right" if choose_camera_sign(believed, tun.heading.camera) > 0 else "left"
+        for cs in (cams, believed_cams):
+            if f"{side}_centre" not in [c.name for c in cs.cameras]:
+                raise ConfigError(cs.source, "cameras", f"has no {side}_centre camera, which track {believed.name} flies with (have: {', '.join(c.name for c in cs.cameras)})")
     density = isa_air_density_kgpm3(trk.density_altitude_m)
     if veh.hover_throttle_frac(density) > 1 / MIN_THRUST_TO_WEIGHT:
         raise ConfigError(trk.source, "density_altitude_m", f"at {trk.density_altitude_m:.0f} m the air is too thin for {veh.name} to hover with a margin "

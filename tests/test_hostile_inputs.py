@@ -559,3 +559,11 @@ def test_fit_drag_uses_the_log_own_track_and_refuses_another(tmp_path):
     RUNNER.invoke(main, ["fly", "--track", write(tmp_path, short, "short.yaml"), "--state", "truth", "--log", str(crashed)])
     res = RUNNER.invoke(main, ["fit-drag", str(crashed)])
     assert res.exit_code == 2 and "passed no gate" in res.stderr, res.stderr
+
+
+def test_a_calibration_without_the_camera_the_track_needs_is_refused_before_flying(tmp_path):
+    cal = calibration()
+    cal["cameras"] = [c for c in cal["cameras"] if c["name"] != "right_centre"]
+    path = write(tmp_path, cal)
+    res = RUNNER.invoke(main, ["fly", "--track", "demo", "--no-log", "--calibration", path])
+    assert res.exit_code == 2 and "no right_centre camera" in res.stderr and "flying" not in res.stderr, res.stderr
