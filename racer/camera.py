@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from racer.config import StrictModel, is_path, load_model
+from racer.config import SafeName, StrictModel, is_path, load_model
 from racer.errors import ConfigError
 from racer.geometry import rot_y, rot_z
 
@@ -79,7 +79,7 @@ class MountSpec(StrictModel):
 
 
 class CameraSpec(StrictModel):
-    name: Annotated[str, Field(min_length=1)]
+    name: SafeName
     calibration: CalibrationSpec
     body_from_camera: MountSpec
 

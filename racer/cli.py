@@ -257,7 +257,7 @@ def log_info_cmd(path: Path, as_json: bool) -> None:
     if as_json:
         echo_json(info.to_dict())
         return
-    cut = " (truncated: the flight was cut off; `racer log recover` writes a complete copy)" if info.truncated else ""
+    cut = " (cut off or damaged: only what reads back whole is counted; `racer log recover` writes a complete copy of it)" if info.truncated else ""
     click.echo(f"{info.path}: {info.messages} messages over {info.duration_s:.2f} s{cut}")
     for topic, n in info.topics.items():
         click.echo(f"  {topic:24s} {n:7d}")

@@ -10,7 +10,7 @@ import re
 import reprlib
 import typing
 from pathlib import Path
-from typing import TypeVar
+from typing import Annotated, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
@@ -20,6 +20,10 @@ from racer.errors import ConfigError
 Model = TypeVar("Model", bound=BaseModel)
 
 DATA_DIR = Path(__file__).parent / "data"
+# A name in a file (a track's, a gate's, a camera's, a tuning's): safe in a file name, a log
+# topic, a frame id and one line of output.
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+SafeName = Annotated[str, Field(pattern=NAME_PATTERN)]
 MAX_FILE_BYTES = 1 << 20  # ours: racer's largest file is a few kB
 MAX_ALIASES = 1000  # ours: PyYAML's own dump of a 100-camera file uses ~100; a bomb needs millions (and errors print a bounded repr)
 

@@ -103,6 +103,9 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
                           f"(hover {100 * veh.hover_throttle_frac(density):.0f} % throttle; at most {100 / MIN_THRUST_TO_WEIGHT:.0f} %)")
     params = EstimatorParams.load(o.estimator)
     plan = FaultPlan(tuple(parse_fault(s) for s in o.faults))
+    for spec, f in zip(o.faults, plan.faults):
+        if f.t_s >= trk.time_limit_s:  # flight-clock seconds, like the time limit: it would never happen
+            raise ConfigError("--fault", "", f"{spec[:60]}: at {f.t_s:g} s, not before the track's time limit of {trk.time_limit_s:g} s")
     latency = _latency(o.vision_latency)
     env = runtime = None
     names = [e.name for e in ENVIRONMENTS]

@@ -16,14 +16,13 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from racer.config import StrictModel, load_model, parse_yaml, resolve, shipped_names, validate
+from racer.config import SafeName, StrictModel, load_model, parse_yaml, resolve, shipped_names, validate
 from racer.geometry import matrix_from_euler
 
 PositiveM = Annotated[float, Field(gt=0, le=20)]  # ours: an AIRR gate is 2.4 m inside, 3.3 m outside; 20 m is no gate a drone races
 CoordM = Annotated[float, Field(ge=-1000, le=1000)]  # ours: a hall, not a country
 Vec3 = tuple[CoordM, CoordM, CoordM]
 AngleDeg = Annotated[float, Field(ge=-720, le=720)]
-NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"  # a track's and a gate's name: safe in a file name, a log, a topic
 MIN_GATE_SPACING_FACTOR = 1.0  # ours: gate centres at least one outer size apart (frames would overlap)
 PODIUM_CLEARANCE_M = 0.5  # ours: from the podium to any gate's frame, horizontally
 HALL_CEILING_M = 15.0  # ours: the simulated hall's height (the referee ends a run above it); every gate and the podium below
@@ -43,7 +42,7 @@ class GateGeometry(StrictModel):
 
 
 class GateSpec(StrictModel):
-    name: Annotated[str, Field(pattern=NAME_PATTERN)]
+    name: SafeName
     position_ned_m: Vec3
     yaw_deg: AngleDeg
     pitch_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
@@ -56,7 +55,7 @@ class PodiumSpec(StrictModel):
 
 
 class TrackSpec(StrictModel):
-    name: Annotated[str, Field(pattern=NAME_PATTERN)]
+    name: SafeName
     description: Annotated[str, Field(max_length=2000)] = ""
     gate: GateGeometry
     gates: Annotated[list[GateSpec], Field(min_length=1, max_length=200)]

@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from racer.control.tuning import load_tuning
+from racer.errors import LogError
 from racer.flight.log import McapFlightLog
 from racer.flight.logread import log_info, read_topics, recover
 from racer.flight.mcap_writer import McapWriter
@@ -211,3 +212,22 @@ def test_sample_rows_read_back_exactly_with_null_for_non_finite_and_in_time_orde
     np.testing.assert_array_equal(back, expect)  # the shortest round-trip text: every bit back
     assert rows[7]["accel_body_mps2"][1] is None and rows[9]["gyro_body_radps"][1] is None
     assert len(got["/sensors/range"]) == 34 and got["/sensors/range"][0] == {"t_s": imu[0, 0], "range_m": 1.5, "valid": True}
+
+
+def test_log_info_is_not_fooled_by_a_damaged_chunk_and_recover_refuses_an_empty_cut(tmp_path):
+    log = tmp_path / "f.mcap"
+    r = fly_sim(load_track("demo"), load_vehicle(), load_tuning("s5"), 1, log=(rec := McapFlightLog(log)))
+    rec.close(r.summary())
+    whole = log_info(log)
+    assert not whole.truncated and whole.messages > 1000
+    data = bytearray(log.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one byte flipped inside the chunk: the summary still claims every message
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    info = log_info(bad)
+    assert info.truncated and info.messages < whole.messages
+    head = tmp_path / "head.mcap"
+    head.write_bytes(log.read_bytes()[:8])  # the magic and nothing else
+    with pytest.raises(LogError, match="no readable records"):
+        recover(head, tmp_path / "out.mcap")
+    assert not (tmp_path / "out.mcap").exists()

@@ -301,6 +301,7 @@ OPTION_CASES = [
     (["--fault", "imu-nan@nan"], "imu-nan@nan"),
     (["--fault", "imu-nan@inf"], "imu-nan@inf"),
     (["--fault", "imu-nan@3+-1"], "imu-nan@3+-1"),
+    (["--fault", "imu-nan@500"], "time limit"),
     (["--vision-latency", "-0.1"], "vision"),
     (["--vision-latency", "nan"], "vision"),
     (["--vision-latency", "soon"], "vision"),
@@ -567,3 +568,16 @@ def test_a_calibration_without_the_camera_the_track_needs_is_refused_before_flyi
     path = write(tmp_path, cal)
     res = RUNNER.invoke(main, ["fly", "--track", "demo", "--no-log", "--calibration", path])
     assert res.exit_code == 2 and "no right_centre camera" in res.stderr and "flying" not in res.stderr, res.stderr
+
+
+@pytest.mark.parametrize(("kind", "field"), [("tuning", "name"), ("estimators", "name")])
+def test_names_in_every_file_are_safe(tmp_path, kind, field):
+    base = shipped(kind, "s5" if kind == "tuning" else "racer_ai")
+    base[field] = "../../etc/x\n"
+    option = "--tuning" if kind == "tuning" else "--estimator"
+    assert_clean_failure(*fly(option, write(tmp_path, base)), "name", "safe as a file name")
+
+
+def test_a_camera_name_is_safe(tmp_path):
+    path = write(tmp_path, mutated(calibration(), "cameras.0.name", "../../x"))
+    assert_clean_failure(*fly("--calibration", path), "cameras[0].name", "safe as a file name")

@@ -11,7 +11,7 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
-from racer.config import StrictModel, bounded as _p, load_model, resolve, shipped_names
+from racer.config import SafeName, StrictModel, bounded as _p, load_model, resolve, shipped_names
 
 
 
@@ -127,7 +127,7 @@ class FinalDive(StrictModel):
 
 
 class Tuning(StrictModel):
-    name: str = "custom"
+    name: SafeName = "custom"
     control_rate_hz: float = _p(50.0, 10.0, 500.0, "paper: commands to Betaflight at 50 Hz")
     additions: Additions = Additions()
     planner: Planner = Planner()

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from racer.config import StrictModel, bounded as _p, load_model, resolve
+from racer.config import SafeName, StrictModel, bounded as _p, load_model, resolve
 
 
 
@@ -62,7 +62,7 @@ class Mhe(StrictModel):
 
 
 class EstimatorParams(StrictModel):
-    name: str = "racer_ai"
+    name: SafeName = "racer_ai"
     attitude: Attitude = Attitude()
     odometry: Odometry = Odometry()
     altitude: Altitude = Altitude()

@@ -70,12 +70,8 @@ def log_info(path: Path) -> LogInfo:
             summary = make_reader(f).get_summary()
         except Exception:  # noqa: BLE001 - mcap raises many kinds on a damaged file; read it as a stream below
             summary = None
-    if summary is not None and summary.statistics is not None:
-        stats = summary.statistics
-        topics = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
-        duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats.message_count else 0.0
-        names = [a.name for a in summary.attachment_indexes]
-        return LogInfo(str(path), dict(sorted(topics.items())), duration, stats.message_count, False, names)
+    # Every record is read with its CRC checked, also when the file has a summary: a summary
+    # says what was written, not that it is still there (a byte flipped in a chunk).
     channels: dict[int, str] = {}
     counts: dict[str, int] = {}
     t_min, t_max, n = None, None, 0
@@ -98,6 +94,11 @@ def log_info(path: Path) -> LogInfo:
             complete = True
     if n == 0 and not channels:
         raise LogError(f"{path}: no readable records (the flight was cut off before anything was written)")
+    if complete and summary is not None and summary.statistics is not None:
+        stats = summary.statistics  # every record read back: the summary's figures hold
+        topics = {summary.channels[cid].topic: c for cid, c in stats.channel_message_counts.items()}
+        duration = (stats.message_end_time - stats.message_start_time) / 1e9 if stats.message_count else 0.0
+        return LogInfo(str(path), dict(sorted(topics.items())), duration, stats.message_count, False, names)
     duration = (t_max - t_min) / 1e9 if n else 0.0
     return LogInfo(str(path), dict(sorted(counts.items())), duration, n, not complete, names)
 
@@ -147,6 +148,8 @@ def recover(path: Path, out: Path) -> LogInfo:
                 w.add_attachment(create_time=record.create_time, log_time=record.log_time, name=record.name, media_type=record.media_type, data=record.data)
             elif isinstance(record, Metadata):
                 w.add_metadata(record.name, dict(record.metadata))
+        if n == 0 and not channel_ids:
+            raise LogError(f"{path}: no readable records to recover (the flight was cut off before anything was written)")
         w.add_metadata("racer.recovered", {"from": str(path), "messages": str(n), "channels_without_schema": str(len(pending))})
         w.finish()
     except BaseException:

@@ -13,7 +13,7 @@ from typing import Annotated
 
 from pydantic import Field
 
-from racer.config import StrictModel, load_model, resolve
+from racer.config import SafeName, StrictModel, load_model, resolve
 from racer.errors import ConfigError
 
 G0_MPS2 = 9.80665
@@ -87,7 +87,7 @@ class Param(StrictModel):
 
 
 class VehicleSpec(StrictModel):
-    name: Annotated[str, Field(min_length=1)]
+    name: SafeName
     airframe: dict[str, Param]
     rate_controller: dict[str, Param]
     imu: dict[str, Param]
