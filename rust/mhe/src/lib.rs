@@ -339,6 +339,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn random_and_hostile_buffers_fit_finitely_or_refuse_in_bounded_time() {
+        let mut rng = Rng::new(7);
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 1e7, -1e7, 0.0];
+        for case in 0..2000 {
+            let n = rng.below(60);
+            let mut pick = |scale: f64, rng: &mut Rng| if rng.below(7) == 0 { odd[rng.below(odd.len())] } else { (rng.below(2_000_001) as f64 / 1e6 - 1.0) * scale };
+            let t: Vec<f64> = (0..n).map(|_| pick(20.0, &mut rng)).collect();
+            let v: Vec<f64> = (0..n).map(|_| pick(5.0, &mut rng)).collect();
+            let w: Vec<f64> = (0..n).map(|_| pick(1.0, &mut rng).abs()).collect();
+            let cfg = MheConfig {
+                iterations: 1 + rng.below(300),
+                hypothesis_samples: [0, 2, 3, 10][rng.below(4)],
+                subset_fraction: 0.1 + rng.below(90) as f64 / 100.0,
+                ridge_offset: 0.1,
+                ridge_velocity: 10.0,
+                inlier_threshold: 0.01 + rng.below(100) as f64 / 100.0,
+                min_samples: 1 + rng.below(10),
+            };
+            let t_ref = if case % 9 == 0 { odd[rng.below(odd.len())] } else { 3.0 };
+            let weights = (case % 2 == 0).then_some(w.as_slice());
+            if let Ok(f) = fit_axis_weighted(&t, &v, weights, t_ref, &cfg, &mut rng) {
+                assert!(f.offset.is_finite() && f.velocity.is_finite() && f.used <= n && f.inliers <= f.used, "case {case}: {f:?}");
+            }
+        }
+    }
+
+    #[test]
     fn huge_times_and_values_never_give_a_non_finite_fit() {
         let cfg = MheConfig { iterations: 50, hypothesis_samples: 2, subset_fraction: 0.8, ridge_offset: 0.1, ridge_velocity: 10.0, inlier_threshold: 0.5, min_samples: 5 };
         let mut rng = Rng::new(1);

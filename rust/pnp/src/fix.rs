@@ -268,6 +268,41 @@ mod tests {
     }
 
     #[test]
+    fn random_and_hostile_corners_give_a_finite_fix_or_an_error() {
+        let g = gate();
+        let mut state = 0x5DEE_CE66_D1CE_4E5Bu64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let odd = [f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300, -1e300, 0.0, 600.0];
+        let mut fixes = 0;
+        for case in 0..3000 {
+            let body = [(next() % 200) as f64 / 100.0 - 1.0, (next() % 200) as f64 / 100.0 - 1.0, -2.0 + (next() % 100) as f64 / 100.0];
+            let mut corners = seen(body, 0.05, -0.1, 0.02, &g.0);
+            for c in corners.iter_mut() {
+                match next() % 8 {
+                    0 => *c = [odd[(next() % 7) as usize], c[1]],
+                    1 => *c = [c[0] + (next() % 4000) as f64 / 10.0 - 200.0, c[1] + (next() % 4000) as f64 / 10.0 - 200.0],
+                    _ => {}
+                }
+            }
+            let usable: [bool; 8] = std::array::from_fn(|_| next() % 5 != 0);
+            let (roll, pitch) = if case % 11 == 0 { (odd[(next() % 7) as usize], 0.0) } else { (0.05, -0.1) };
+            let mut pb = problem(&corners, &usable, &g, roll, pitch, (next() % 3) as usize);
+            pb.max_iter = 1 + (next() % 80) as usize;
+            if let Ok(f) = gate_fix(&pb) {
+                fixes += 1;
+                assert!(f.body_world_m.iter().all(|v| v.is_finite()) && f.yaw_rad.is_finite() && f.distance_m <= crate::MAX_FIX_DISTANCE_M, "case {case}: {f:?}");
+                assert!(f.used.iter().filter(|&&u| u).count() >= 3);
+            }
+        }
+        assert!(fixes > 300, "only {fixes} fixes: the test no longer exercises the success path");
+    }
+
+    #[test]
     fn coincident_corners_and_bad_settings_give_no_fix() {
         let g = gate();
         let usable = [true; 8];
