@@ -7,7 +7,6 @@ flight stopped by signal N (its log closed)."""
 
 from __future__ import annotations
 
-import json
 import sys
 from functools import wraps
 from pathlib import Path
@@ -94,20 +93,14 @@ def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str,
     if summary.get("end") == "stopped":
         click.echo(f"racer: {summary['end_detail']}; log {summary.get('log') or '(none)'} closed", err=True)
         if as_json:
-            click.echo(json.dumps(clean(summary), allow_nan=False))
+            echo_json(summary)
         sys.exit(128 + (stop_signal[0] or 15))
     if as_json:
-        click.echo(json.dumps(clean(summary), allow_nan=False))
+        echo_json(summary)
     else:
         _print_flight(summary)
     if not summary.get("finished"):
         sys.exit(EXIT_NOT_FINISHED)
-
-
-def clean(x):  # noqa: ANN001, ANN201
-    from racer.outputs import clean as _clean
-
-    return _clean(x)
 
 
 def echo_json(record: object) -> None:

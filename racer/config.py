@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import re
 import reprlib
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, TypeVar
@@ -90,8 +91,9 @@ def _takes(annotation: object, kind: type) -> bool:
 
 
 def _only_bool(annotation: object) -> bool:
+    """bool, or bool | None."""
     args = [a for a in typing.get_args(annotation) if a is not type(None)]
-    return annotation is bool or (typing.get_origin(annotation) in (typing.Union, getattr(__import__("types"), "UnionType", None)) and args == [bool])
+    return annotation is bool or (typing.get_origin(annotation) in (typing.Union, types.UnionType) and args == [bool])
 
 
 def _has(value: object, kind: type) -> bool:
@@ -175,22 +177,14 @@ def read_yaml(path: Path) -> object:
         raise ConfigError(str(path), "", "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(str(path), "", f"cannot read file ({exc.__class__.__name__})") from None
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
-    except ValueError as exc:  # a scalar PyYAML resolved as a number but cannot convert
-        raise ConfigError(str(path), "", f"unreadable YAML: {_short(str(exc))}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ConfigError(str(path), where, f"unreadable YAML: {problem}") from None
+    return parse_yaml(text, str(path))
 
 
 def parse_yaml(text: str, source: str) -> object:
     """YAML text read as racer reads its files (strictly), errors naming `source`."""
     try:
         return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
-    except ValueError as exc:
+    except ValueError as exc:  # a scalar PyYAML resolved as a number but cannot convert
         raise ConfigError(source, "", f"unreadable YAML: {_short(str(exc))}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -211,14 +205,7 @@ def validate(data: object, model: type[Model], source: str) -> Model:
 
 def load_model(path: Path, model: type[Model]) -> Model:
     """Reads `path` and validates it as `model`; raises ConfigError with one line."""
-    data = read_yaml(path)
-    if not isinstance(data, dict):
-        raise ConfigError(str(path), "", f"expected a mapping of fields at the top, got {type(data).__name__}")
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise ConfigError(str(path), _field_path(tuple(err["loc"])), _expected(err)) from None
+    return validate(read_yaml(path), model, str(path))
 
 
 def is_path(name_or_path: str) -> bool:

@@ -73,3 +73,22 @@ def rendered_frames(demo_track):
     state = StateSample(0.0, demo_track.podium_ned_m + np.array([0.0, 0.0, -1.0]), np.zeros(3),
                         np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]), np.zeros(3))
     return [cam.render_at(state).image for _ in range(4)]
+
+
+DELETE = object()  # `mutated`'s value for "remove this key"
+
+
+def mutated(base: dict, path: str, value: object) -> dict:
+    """A copy of a parsed file with the value at a dotted path (list items by number) replaced,
+    or removed when `value` is DELETE: one broken field at a time, for the hostile-input tests."""
+    d = copy.deepcopy(base)
+    *head, last = path.split(".")
+    node = d
+    for k in head:
+        node = node[int(k)] if isinstance(node, list) else node[k]
+    key = int(last) if isinstance(node, list) else last
+    if value is DELETE:
+        del node[key]
+    else:
+        node[key] = value
+    return d

@@ -8,7 +8,6 @@ milliseconds.
 
 from __future__ import annotations
 
-import copy
 import time
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from click.testing import CliRunner
 from racer.camera import CALIB_DIR
 from racer.cli import main
 from racer.config import DATA_DIR
+from tests.conftest import DELETE, mutated
 
 RUNNER = CliRunner()
 MAX_LINE = 500
@@ -50,23 +50,6 @@ def write(tmp_path: Path, data: object, name: str = "f.yaml") -> str:
     return str(p)
 
 
-def mutated(base: dict, path: str, value: object) -> dict:
-    """`base` with the value at a dotted path (list items by number) replaced, or removed
-    when `value` is DELETE."""
-    d = copy.deepcopy(base)
-    *head, last = path.split(".")
-    node = d
-    for k in head:
-        node = node[int(k)] if isinstance(node, list) else node[k]
-    key = int(last) if isinstance(node, list) else last
-    if value is DELETE:
-        del node[key]
-    else:
-        node[key] = value
-    return d
-
-
-DELETE = object()
 NAN, INF = float("nan"), float("inf")
 
 # ---- tracks ---------------------------------------------------------------------------------
@@ -512,7 +495,7 @@ def test_special_and_impossible_paths_are_one_line(tmp_path):
     assert_clean_failure(*fly("--track", str(fifo)), "not a regular file")  # a pipe with no writer would never end
     long = "a" * 300
     res = RUNNER.invoke(main, ["fly", "--state", "truth", "--log", str(tmp_path / f"{long}.mcap")])
-    assert res.exit_code == 2 and "cannot create the log" in res.stderr, res.stderr
+    assert res.exit_code == 2 and "cannot be written here" in res.stderr, res.stderr
     (tmp_path / "afile").write_text("x")
     res = RUNNER.invoke(main, ["export", "--checkpoint", str(tmp_path / "afile"), "--out", str(tmp_path / "afile" / "m.onnx")])
     assert res.exit_code == 2 and "cannot be written here" in res.stderr, res.stderr

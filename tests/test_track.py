@@ -1,11 +1,14 @@
 """Track files: the shipped ones load; every kind of bad field is one clear ConfigError."""
 
+import copy
+
 import pytest
 import yaml
 
 from racer.config import DATA_DIR
 from racer.errors import ConfigError
 from racer.track import load_track, shipped_tracks
+from tests.conftest import DELETE, mutated
 
 GOOD = yaml.safe_load((DATA_DIR / "tracks" / "demo.yaml").read_text())
 
@@ -37,21 +40,10 @@ def write(tmp_path, data):
 
 
 def mutate(**changes):
-    data = yaml.safe_load(yaml.safe_dump(GOOD))
-    for path, value in changes.items():
-        node = data
-        keys = path.split("__")
-        for k in keys[:-1]:
-            node = node[int(k)] if k.isdigit() else node[k]
-        last = keys[-1]
-        if value is DELETE:
-            del node[last]
-        else:
-            node[last] = value
+    data = copy.deepcopy(GOOD)
+    for path, value in changes.items():  # keys as gates__0__name: `mutated`'s dotted paths
+        data = mutated(data, path.replace("__", "."), value)
     return data
-
-
-DELETE = object()
 
 
 @pytest.mark.parametrize(

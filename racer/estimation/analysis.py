@@ -218,7 +218,9 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
             bad = [i for i, _ in f.passages if not 0 <= i < len(track.gates)]
             if bad:
                 raise LogError(f"{f.source}: passes gate {bad[0]}, but track {track.name} has {len(track.gates)} gates: the log is of another track")
-        elif f.has_truth and not any(t - PREDICTION_WINDOW_S >= f.imu[0, 0] for _, t in f.passages):
+        elif not f.has_truth:
+            raise LogError(f"{f.source}: no /truth/state in this log; use --objective gates")
+        elif not any(t - PREDICTION_WINDOW_S >= f.imu[0, 0] for _, t in f.passages):
             raise LogError(f"{f.source}: no gate passage with {PREDICTION_WINDOW_S} s of log before it, which --objective truth needs")
     rots = [attitude_track(f, params) for f in flights]
 
@@ -227,12 +229,8 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
         errs = []
         for f, r in zip(flights, rots):
             if objective == "gates":
-                if f.track_name is None or f.track_name not in tracks:
-                    raise LogError(f"{f.source}: the log names no known track (use --track)")
                 errs.append(_gate_errors(f, r, lanes, tracks[f.track_name]))
             else:
-                if not f.has_truth:
-                    raise LogError(f"{f.source}: no /truth/state in this log; use --objective gates")
                 errs.append(_window_errors(f, r, lanes))
         e = np.vstack(errs)
         return np.sqrt(np.nanmean(e ** 2, axis=0)), e.shape[0]

@@ -27,7 +27,6 @@ import numpy as np
 import orjson
 
 from racer.errors import LogError
-from racer.outputs import clean  # noqa: F401 - the log's records and the CLI share one rule
 from racer.flight import foxglove as fg
 from racer.flight.mcap_writer import McapWriter
 from racer.flight.onboard import OnboardRecorder
@@ -52,6 +51,7 @@ from racer.messages import (
     StateSample,
     TruthSamples,
 )
+from racer.outputs import new_file
 from racer.vision.pipeline import PerceptionResult
 
 _NUM = {"type": "number"}
@@ -162,13 +162,9 @@ class McapFlightLog(OnboardRecorder):
             raise LogError(f"frame scale {frame_scale}: expected a fraction in [0.1, 1]")
         self.frame_scale = frame_scale
         self.path = Path(path)
+        new_file(self.path, command="racer")  # not a link, not there: the one rule for what racer writes
         try:
-            if self.path.is_symlink():
-                raise LogError(f"{self.path}: is a symbolic link; give the log's own path (racer writes only where it is told)")
-            if self.path.exists():
-                raise LogError(f"{self.path}: a file is already there; choose another --log path (racer never overwrites a log)")
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "xb")  # noqa: SIM115 - closed in close()
+            self._file = open(self.path, "xb")  # noqa: SIM115 - closed in close(); x: never over a file made meanwhile
         except OSError as exc:
             raise LogError(f"{str(self.path)[:160]}: cannot create the log ({exc.strerror or exc.__class__.__name__})") from None
         self._writer = McapWriter(self._file, chunk_bytes=4 << 20)

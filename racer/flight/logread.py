@@ -16,6 +16,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from racer.errors import LogError
+from racer.outputs import new_file
 
 
 @dataclass(frozen=True)
@@ -110,12 +111,7 @@ def recover(path: Path, out: Path) -> LogInfo:
     with _open(path) as f:
         if f.read(8) != b"\x89MCAP0\r\n":
             raise LogError(f"{path}: not a readable MCAP log (its first bytes are not the MCAP magic)")
-    try:
-        taken = out.exists() or out.is_symlink()
-    except OSError as exc:  # a name too long for the file system, say
-        raise LogError(f"{str(out)[:120]}: cannot be a file here ({exc.strerror})") from None
-    if taken:
-        raise LogError(f"{out}: a file is already there; choose another output (racer never overwrites a log)")
+    new_file(out, command="racer")
     try:
         fo = open(out, "xb")  # noqa: SIM115 - closed below
     except OSError as exc:

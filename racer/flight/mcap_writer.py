@@ -102,12 +102,7 @@ class McapWriter:
         buf += data
         self._seq += 1
         self._counts[channel_id] += 1
-        if self._chunk_t_min is None or log_time < self._chunk_t_min:
-            self._chunk_t_min = log_time
-        if log_time > self._chunk_t_max:
-            self._chunk_t_max = log_time
-        if len(buf) >= self.chunk_bytes:
-            self.close_chunk()
+        self._added(log_time, log_time)
 
     def add_records(self, channel_id: int, records: bytes, index) -> None:  # noqa: ANN001 - (N, 2) uint64 array
         """Message records made elsewhere (racer._native.mcap_row_records) for one channel:
@@ -123,12 +118,15 @@ class McapWriter:
         buf += records
         self._seq += n
         self._counts[channel_id] += n
-        t_lo, t_hi = int(index[:, 0].min()), int(index[:, 0].max())
+        self._added(int(index[:, 0].min()), int(index[:, 0].max()))
+
+    def _added(self, t_lo: int, t_hi: int) -> None:
+        """Messages from t_lo to t_hi ns went into the open chunk: its time span, and closed once full."""
         if self._chunk_t_min is None or t_lo < self._chunk_t_min:
             self._chunk_t_min = t_lo
         if t_hi > self._chunk_t_max:
             self._chunk_t_max = t_hi
-        if len(buf) >= self.chunk_bytes:
+        if len(self._buf) >= self.chunk_bytes:
             self.close_chunk()
 
     @property
