@@ -1,35 +1,38 @@
-"""The native bindings fuzzed at length: tests/test_native_fuzz.py's seeded hostile calls times
-a scale (default 300: about 1.7 million calls, 450 000 of them to gate_fix and mhe_fit each), with
+"""The native bindings fuzzed at length: tests/test_native_fuzz.py's seeded hostile calls, at
+least `--calls` to every binding (default a million), with the calls counted per binding and
 the time it took. A table, not a timed test; any failure is printed by pytest and exits non-zero.
 
-    .venv/bin/python benches/fuzz_native.py [--scale N]
+    .venv/bin/python benches/fuzz_native.py [--calls N]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
-
-CALLS_PER_SCALE = {"gate_fix": 1500, "mhe_fit": 1500, "snake_gate (+ judge_gate_corners)": 300, "project_fisheye + project_quads": 1000,
-                   "normalize_fisheye + frame_silhouette_px + pnp_inputs": 1500}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scale", type=int, default=300)
+    ap.add_argument("--calls", type=int, default=1_000_000, help="Calls to each binding, at least.")
     args = ap.parse_args()
     test = Path(__file__).resolve().parent.parent / "tests" / "test_native_fuzz.py"
-    t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(test)], env=os.environ | {"RACER_FUZZ_SCALE": str(args.scale)})
-    wall = time.perf_counter() - t0
-    print(f"native fuzz at scale {args.scale}: {'all passed' if res.returncode == 0 else 'FAILURES above'} in {wall:.0f} s")
-    print(f"{'binding':38s} {'calls':>10s}")
-    for name, n in CALLS_PER_SCALE.items():
-        print(f"{name:38s} {n * args.scale:10d}")
+    with tempfile.TemporaryDirectory() as d:
+        report = Path(d) / "calls.json"
+        t0 = time.perf_counter()
+        res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(test)],
+                             env=os.environ | {"RACER_FUZZ_CALLS": str(args.calls), "RACER_FUZZ_REPORT": str(report)})
+        wall = time.perf_counter() - t0
+        calls = json.loads(report.read_text()) if report.exists() else {}
+    print(f"native fuzz, at least {args.calls} calls a binding: {'all passed' if res.returncode == 0 else 'FAILURES above'} in {wall:.0f} s")
+    print(f"{'binding':24s} {'calls':>10s}")
+    for name, k in sorted(calls.items()):
+        print(f"{name:24s} {k:10d}")
     sys.exit(res.returncode)
 
 

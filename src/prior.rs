@@ -68,6 +68,15 @@ pub fn judge_gate_in_image<'py>(
     let world = fixed::<8, 3>(&corners_world, "corners_world")?;
     let wfc = fixed::<3, 3>(&world_from_camera, "world_from_camera")?;
     let [x0, y0, scale] = crop;
+    if !(x0.is_finite() && y0.is_finite() && scale.is_finite() && scale > 0.0) {
+        return Err(NativeError::Value(format!("crop must be finite (x0, y0, scale > 0), got {crop:?}")));
+    }
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        return Err(NativeError::Value(format!("tolerance must be finite and at least 0, got {tolerance}")));
+    }
+    if !(world.iter().flatten().chain(wfc.iter().flatten()).chain(camera_world.iter()).all(|v| v.is_finite())) {
+        return Err(NativeError::Value("corners_world, world_from_camera and camera_world must be finite".into()));
+    }
     let det: [[f64; 2]; 8] = std::array::from_fn(|i| [(det_mask[i][0] + 0.5) * scale - 0.5 + x0, (det_mask[i][1] + 0.5) * scale - 0.5 + y0]);
     let valid: [bool; 8] = std::array::from_fn(|i| flagged[i] && det[i][0].is_finite() && det[i][1].is_finite());
     let cam = fisheye(lens);
@@ -75,7 +84,8 @@ pub fn judge_gate_in_image<'py>(
     // a frame the prior agrees with ends a recovery (the caller's clock then restarts)
     let recovering = recovering && !j.accepted.iter().any(|&a| a);
     let (corners, accepted, corrected) = if recovering { (det, valid, [false; 8]) } else { (j.corners, j.accepted, j.corrected) };
-    let usable: Vec<bool> = (0..8).map(|i| accepted[i] || corrected[i]).collect();
+    // a corner is never usable at a pixel that is not a number (a degenerate pose's projection)
+    let usable: Vec<bool> = (0..8).map(|i| (accepted[i] || corrected[i]) && corners[i].iter().all(|v| v.is_finite())).collect();
     let corners = Array2::from_shape_fn((8, 2), |(i, c)| corners[i][c]).into_pyarray(py);
     Ok((corners, usable.into_pyarray(py), bits(&accepted), bits(&corrected), bits(&valid), bits(&j.accepted)))
 }
