@@ -19,7 +19,7 @@ from mcap.stream_reader import StreamReader
 
 from racer.control.tuning import load_tuning
 from racer.errors import LogError
-from racer.flight.log import McapFlightLog
+from racer.flight.log import CHUNK_SPAN_S, McapFlightLog
 from racer.flight.logread import log_info, read_topics, recover
 from racer.flight.mcap_writer import McapWriter
 from racer.sim.scenery import environment
@@ -231,3 +231,18 @@ def test_log_info_is_not_fooled_by_a_damaged_chunk_and_recover_refuses_an_empty_
     with pytest.raises(LogError, match="no readable records"):
         recover(head, tmp_path / "out.mcap")
     assert not (tmp_path / "out.mcap").exists()
+
+
+def test_a_lockstep_log_cut_in_half_keeps_about_half_the_flight(tmp_path):
+    """Chunks close every CHUNK_SPAN_S of flight time too: a fast lockstep run's log is not one
+    chunk that a cut anywhere loses whole."""
+    log = tmp_path / "f.mcap"
+    r = fly_sim(load_track("demo"), load_vehicle(), load_tuning("s5"), 2, log=(rec := McapFlightLog(log)))
+    rec.close(r.summary())
+    whole = log_info(log)
+    assert whole.duration_s > 5.0
+    half = tmp_path / "half.mcap"
+    half.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    info = log_info(half)
+    assert info.truncated
+    assert 0.5 * whole.duration_s - 2 * CHUNK_SPAN_S <= info.duration_s <= 0.5 * whole.duration_s + 2 * CHUNK_SPAN_S, (info.duration_s, whole.duration_s)

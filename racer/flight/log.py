@@ -3,7 +3,8 @@ well-known ones where one fits, racer's own describing every field otherwise), s
 their sample time in ns on the flight clock (t = 0 at the start).
 
 Crash-safe: the writer closes a chunk and flushes the file at least every `flush_s` (0.5 s
-of wall time), so after `kill -9` everything but about the last second reads back
+of wall time) and every CHUNK_SPAN_S of flight time, so after `kill -9` everything but about
+the last second reads back, and a cut or damaged file loses about a second of the flight
 (racer/flight/logread.py reads a truncated file and recovers it). In real time the writer is a
 thread of its own behind a bounded queue (never an unbounded one; what does not fit is
 counted as dropped); in lockstep it writes inline, which is cheaper than handing over. Camera
@@ -115,6 +116,7 @@ ROW_TOPICS: dict[str, tuple[int, list[tuple[str, int, str, int]]]] = {
                                    ("on_ground", ON_GROUND, "bool", 1)]),
 }
 WRITER_BATCH_S = 0.01  # the threaded writer's wake-up period: ~25 records a batch in flight
+CHUNK_SPAN_S = 1.0  # ours: a chunk holds at most about this much flight time, so a cut file (or a damaged chunk) loses about a second, also in lockstep's fast runs
 PENDING_ROWS_MAX = 4096  # rows of a topic held for encoding in one call at the most (else at each flush)
 POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
 JPEG_QUALITY = 80
@@ -186,6 +188,7 @@ class McapFlightLog(OnboardRecorder):
         self._last_flush = time.monotonic()
         self._n_since_check = 0
         self._last_t = 0.0
+        self._flushed_t = 0.0  # flight time of the last flush
         self._next_pose_t = 0.0
         self.dropped = 0
         self.images_dropped = 0
@@ -255,7 +258,7 @@ class McapFlightLog(OnboardRecorder):
         self._n_since_check += max(n_added, 1)
         if self._n_since_check >= 64:
             self._n_since_check = 0
-            if time.monotonic() - self._last_flush >= self.flush_s:
+            if time.monotonic() - self._last_flush >= self.flush_s or self._last_t - self._flushed_t >= CHUNK_SPAN_S:
                 self._flush_locked()
 
     def _flush_locked(self) -> None:
@@ -263,6 +266,7 @@ class McapFlightLog(OnboardRecorder):
             self._encode_locked(topic)
         self._writer.flush()  # closes the chunk in progress and flushes the file
         self._last_flush = time.monotonic()
+        self._flushed_t = self._last_t
 
     def _submit(self, fn: Callable[..., None], *args) -> None:  # noqa: ANN002
         """Inline (lockstep) or to the writer thread; a record that cannot be written or does
