@@ -84,6 +84,8 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     if o.no_log and o.log_path is not None:
         raise ConfigError("--log", "", "given with --no-log; choose one")
     believed = load_track(o.map_track) if o.map_track is not None else trk
+    if len(believed.gates) != len(trk.gates):  # a legitimate experiment (a gate left off the map), but never by accident
+        say(f"warning: the map {believed.source} has {len(believed.gates)} gates, the track {len(trk.gates)}: the drone flies the map's, the referee judges the track's")
     veh, tun = load_vehicle(o.vehicle), load_tuning(o.tuning)
     cams = load_camera_set(o.calibration)
     believed_cams = load_camera_set(o.believed_calibration) if o.believed_calibration is not None else cams

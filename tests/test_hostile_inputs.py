@@ -564,3 +564,14 @@ def test_names_in_every_file_are_safe(tmp_path, kind, field):
 def test_a_camera_name_is_safe(tmp_path):
     path = write(tmp_path, mutated(calibration(), "cameras.0.name", "../../x"))
     assert_clean_failure(*fly("--calibration", path), "cameras[0].name", "safe as a file name")
+
+
+def test_a_map_with_another_number_of_gates_flies_with_a_warning(tmp_path):
+    text = (Path(__file__).resolve().parent.parent / "racer" / "data" / "tracks" / "demo.yaml").read_text()
+    short = tmp_path / "short.yaml"
+    short.write_text(text.replace("  - {name: g3, position_ned_m: [33.0, 13.0, -1.75], yaw_deg: 55}\n", "").replace("order: [g1, g2, g3]", "order: [g1, g2]"))
+    code, err = fly("--track", "demo", "--map", str(short))
+    assert "warning: the map" in err and "has 2 gates, the track 3" in err and "Traceback" not in err, err
+    assert code in (0, 3), err
+    code, err = fly("--track", "demo")
+    assert code == 0 and "warning" not in err, err
