@@ -168,3 +168,34 @@ def test_nine_environments_split_train_val_test():
     assert splits.count("test") >= 2 and splits.count("val") >= 1
     assert len({e.name for e in ENVIRONMENTS}) == len(ENVIRONMENTS)
     assert all(e.distractors > 0 for e in ENVIRONMENTS)
+
+
+def test_line_blur_is_repeated_halving_with_the_uncovered_strips_kept():
+    """render._line_blur against its definition: each pass averages every pixel with the one
+    the shift brings onto it (rounded as OpenCV rounds, half to even); pixels the shift
+    uncovers stay as they are."""
+    import math
+
+    from racer.sim.render import _line_blur
+
+    def reference(img: np.ndarray, direction: np.ndarray, length_px: float) -> np.ndarray:
+        out = img.astype(np.int64)
+        passes = max(1, math.ceil(math.log2(length_px)))
+        h, w = img.shape[:2]
+        for k in range(passes):
+            dx, dy = (int(round(c * length_px / 2**passes * 2**k)) for c in direction)
+            shifted = out.copy()
+            if abs(dx) < w and abs(dy) < h:
+                shifted[max(dy, 0): h + min(dy, 0), max(dx, 0): w + min(dx, 0)] = out[max(-dy, 0): h - max(dy, 0), max(-dx, 0): w - max(dx, 0)]
+            out = np.round((out + shifted) / 2.0).astype(np.int64)  # numpy rounds half to even too
+        return out.astype(np.uint8)
+
+    rng = np.random.default_rng(7)
+    for k in range(60):
+        h, w = int(rng.integers(1, 40)), int(rng.integers(1, 40))
+        img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        ang = rng.uniform(0, 2 * np.pi)
+        d, length = np.array([np.cos(ang), np.sin(ang)]), float(rng.uniform(1.5, 60))
+        got = img.copy()
+        _line_blur(got, d, length)
+        np.testing.assert_array_equal(got, reference(img, d, length), err_msg=f"case {k}")

@@ -231,31 +231,17 @@ class Renderer:
 def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> None:
     """In place: averages the image along `direction` over `length_px` pixels, by repeated
     halving (average with a copy shifted by 1, 2, 4, ... steps), which builds a uniform line
-    kernel of 2^k taps in k passes instead of a dense n x n convolution."""
+    kernel of 2^k taps in k passes instead of a dense n x n convolution. The strips a shift
+    uncovers average with themselves, so they keep their pixels."""
     passes = max(1, math.ceil(math.log2(length_px)))
     step = length_px / 2**passes
-    shifted = np.empty_like(image)
+    h, w = image.shape[:2]
+    before = np.empty_like(image)
     for k in range(passes):
         dx, dy = (int(round(c * step * 2**k)) for c in direction)
-        _shift_into(shifted, image, dx, dy)
-        cv2.addWeighted(image, 0.5, shifted, 0.5, 0.0, dst=image)
-
-
-def _shift_into(dst: np.ndarray, src: np.ndarray, dx: int, dy: int) -> None:
-    """dst = src moved by (dx, dy) pixels, edges repeated from src."""
-    h, w = src.shape[:2]
-    if abs(dx) >= w or abs(dy) >= h:
-        dst[:] = src
-        return
-    # The strips the shift uncovers keep the source pixels there.
-    if dy > 0:
-        dst[:dy] = src[:dy]
-    elif dy < 0:
-        dst[h + dy :] = src[h + dy :]
-    if dx > 0:
-        dst[:, :dx] = src[:, :dx]
-    elif dx < 0:
-        dst[:, w + dx :] = src[:, w + dx :]
-    ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
-    xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-    dst[yd, xd] = src[ys, xs]
+        if (dx == 0 and dy == 0) or abs(dx) >= w or abs(dy) >= h:
+            continue  # every pixel would average with itself
+        np.copyto(before, image)
+        ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+        xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+        cv2.addWeighted(before[yd, xd], 0.5, before[ys, xs], 0.5, 0.0, dst=image[yd, xd])
