@@ -1,9 +1,11 @@
 """Data sets, augmentation, GateNet training, export and the runtime (on a tiny set)."""
 
+import io
 import json
 import logging
 import subprocess
 import sys
+import warnings
 
 import cv2
 import numpy as np
@@ -467,3 +469,46 @@ def test_bad_model_files_are_clear_errors(tmp_path, tiny_onnx):
         rt.infer(np.zeros((1, 3, 32, 32), np.float32))
     res = subprocess.run([sys.executable, "-m", "racer", "eval", "gatenet", "--data", str(tmp_path), "--model", str(corrupt)], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "corrupt.onnx" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_the_upsampling_fold_is_exact_and_leaves_no_upsampling():
+    """racer/training/onnx_fold.py: conv3x3(nearest_up2(x)) as one transposed convolution, the
+    same function to float rounding, for random weights and odd sizes, biased or not."""
+    import onnx
+    import onnxruntime as ort
+
+    from racer.training.onnx_fold import fold_upsampling_convs
+
+    class UpConv(torch.nn.Module):
+        def __init__(self, c_in: int, c_out: int, bias: bool) -> None:
+            super().__init__()
+            self.conv = torch.nn.Conv2d(c_in, c_out, 3, padding=1, bias=bias)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.relu(self.conv(torch.nn.functional.interpolate(x, scale_factor=2, mode="nearest")))
+
+    rng = np.random.default_rng(0)
+    for c_in, c_out, h, w, bias in ((3, 5, 7, 9, True), (16, 8, 20, 20, False), (1, 1, 1, 1, True)):
+        torch.manual_seed(c_in)
+        m = UpConv(c_in, c_out, bias).eval()
+        x = rng.normal(size=(1, c_in, h, w)).astype(np.float32)
+        buf = io.BytesIO()
+        with warnings.catch_warnings():  # the TorchScript exporter, as racer's export uses it
+            warnings.simplefilter("ignore")
+            torch.onnx.export(m, (torch.from_numpy(x),), buf, input_names=["x"], opset_version=17, dynamo=False)
+        proto = onnx.load_from_string(buf.getvalue())
+        assert fold_upsampling_convs(proto) == 1
+        onnx.checker.check_model(proto, full_check=True)
+        assert {n.op_type for n in proto.graph.node} == {"ConvTranspose", "Relu"}
+        out = ort.InferenceSession(proto.SerializeToString(), providers=["CPUExecutionProvider"]).run(None, {"x": x})[0]
+        with torch.no_grad():
+            ref = m(torch.from_numpy(x)).numpy()
+        assert out.shape == (1, c_out, 2 * h, 2 * w)
+        np.testing.assert_allclose(out, ref, atol=2e-5)
+
+
+def test_the_shipped_model_is_folded():
+    import onnx
+
+    ops = {n.op_type for n in onnx.load(str(Path(__file__).resolve().parent.parent / "models" / "gatenet-lite.onnx")).graph.node}
+    assert "ConvTranspose" in ops and "Resize" not in ops

@@ -1,6 +1,7 @@
 """`racer export`: a GateNet checkpoint to ONNX with a static input shape.
 
-The ONNX file carries its configuration in the metadata (`racer.gatenet.config`), so the runtime
+The decoder's upsample-and-convolve pairs become transposed convolutions (racer/training/onnx_fold.py,
+exact). The ONNX file carries its configuration in the metadata (`racer.gatenet.config`), so the runtime
 can check a model against what it is fed. The export is checked with the ONNX checker and run
 once through onnxruntime against torch: the largest difference must stay within 1e-4.
 """
@@ -19,6 +20,7 @@ import torch
 
 from racer.errors import RacerError
 from racer.training.gatenet import GateNet
+from racer.training.onnx_fold import fold_upsampling_convs
 from racer.training.train import load_checkpoint
 from racer.vision.runtime import WEIGHTS_DIGEST_KEY, weights_digest
 
@@ -69,6 +71,7 @@ def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = No
         torch.onnx.export(model, (example,), str(tmp), input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
                           opset_version=OPSET, dynamo=False, do_constant_folding=True)
     proto = onnx.load(str(tmp))
+    fold_upsampling_convs(proto)  # exact; the parity check below measures it
     state = model.state_dict()
     digest = hashlib.sha256(b"".join(state[k].detach().numpy().tobytes() for k in sorted(state))).hexdigest()
     meta = {"racer.gatenet.config": json.dumps(model.config.to_dict()),
