@@ -19,6 +19,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
     m.add_function(wrap_pyfunction!(raster::project_quads, m)?)?;
+    m.add_function(wrap_pyfunction!(raster::blur_passes, m)?)?;
+    m.add_function(wrap_pyfunction!(raster::vignette_and_noise, m)?)?;
     m.add_class::<logrows::PyRowLayout>()?;
     m.add_function(wrap_pyfunction!(logrows::mcap_row_records, m)?)?;
     m.add_function(wrap_pyfunction!(logrows::base64, m)?)?;

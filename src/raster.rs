@@ -1,7 +1,7 @@
 //! Bindings of the raster crate: quad projection and polygon filling for the renderer.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadwriteArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadonlyArrayDyn, PyReadwriteArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::arrays::{fisheye, Lens};
@@ -89,4 +89,60 @@ pub fn project_quads<'py>(
     let points = Array2::from_shape_vec((n, 2), flat_points).unwrap_or_else(|_| Array2::zeros((0, 2))).into_pyarray(py);
     let starts: Vec<i64> = std::iter::once(0).chain(ends.into_iter().map(|e| e as i64)).collect();
     Ok((points, starts.into_pyarray(py)))
+}
+
+/// blur_passes(image, shifts)
+///
+/// The renderer's motion blur ((H, W, C) or (H, W) uint8, C-contiguous, in place): for each
+/// (dx, dy) in `shifts`, every pixel becomes the average of itself and the pixel (dx, dy)
+/// before it, rounded half to even; the strips a shift uncovers keep their pixels (rust/raster's
+/// effects module). Byte for byte what shifting a copy and cv2.addWeighted(.5, .5) give.
+/// Releases the GIL.
+#[pyfunction]
+pub fn blur_passes(py: Python<'_>, mut image: PyReadwriteArrayDyn<'_, u8>, shifts: Vec<(i64, i64)>) -> Result<(), NativeError> {
+    let (h, w, c) = image_dims(image.shape())?;
+    if shifts.len() > 64 {
+        return Err(NativeError::Value(format!("at most 64 blur passes, got {}", shifts.len())));
+    }
+    let data = image.as_slice_mut().map_err(|_| NativeError::Value("image must be C-contiguous".into()))?;
+    py.detach(|| {
+        for (dx, dy) in shifts {
+            raster::blur_pass(data, w, h, c, dx, dy);
+        }
+    });
+    Ok(())
+}
+
+/// vignette_and_noise(image, gain, add, sub)
+///
+/// In place, byte by byte: image = saturate(saturate(round_half_even(image * gain / 255) + add)
+/// - sub), what cv2.multiply(scale=1/255), cv2.add and cv2.subtract give one after the other;
+/// all four arrays of one shape, uint8, C-contiguous. Releases the GIL.
+#[pyfunction]
+pub fn vignette_and_noise(
+    py: Python<'_>,
+    mut image: PyReadwriteArrayDyn<'_, u8>,
+    gain: PyReadonlyArrayDyn<'_, u8>,
+    add: PyReadonlyArrayDyn<'_, u8>,
+    sub: PyReadonlyArrayDyn<'_, u8>,
+) -> Result<(), NativeError> {
+    let shape = image.shape().to_vec();
+    for (name, s) in [("gain", gain.shape()), ("add", add.shape()), ("sub", sub.shape())] {
+        if s != shape.as_slice() {
+            return Err(NativeError::Value(format!("{name} must have the image's shape {shape:?}, got {s:?}")));
+        }
+    }
+    let contiguous = |what: &str| NativeError::Value(format!("{what} must be C-contiguous"));
+    let (g, a, s) = (gain.as_slice().map_err(|_| contiguous("gain"))?, add.as_slice().map_err(|_| contiguous("add"))?, sub.as_slice().map_err(|_| contiguous("sub"))?);
+    let data = image.as_slice_mut().map_err(|_| contiguous("image"))?;
+    py.detach(|| raster::vignette_and_noise(data, g, a, s));
+    Ok(())
+}
+
+fn image_dims(shape: &[usize]) -> Result<(usize, usize, usize), NativeError> {
+    match shape {
+        [h, w] => Ok((*h, *w, 1)),
+        [h, w, c] => Ok((*h, *w, *c)),
+        _ => Err(NativeError::Value("image must be (H, W) or (H, W, C) uint8".into())),
+    }
 }

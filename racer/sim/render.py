@@ -28,7 +28,7 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from racer._native import fill_polygons, frame_silhouette_px, project_quads
+from racer._native import blur_passes, fill_polygons, frame_silhouette_px, project_quads, vignette_and_noise
 from racer.camera import FisheyeCamera
 from racer.sim.scenery import QuadKind, Scene
 
@@ -109,6 +109,8 @@ class Renderer:
         r2 = ((xx - camera.cx_px) / (w / 2)) ** 2 + ((yy - camera.cy_px) / (w / 2)) ** 2
         vig = np.clip(1.0 - 0.25 * r2, 0.4, 1.0)
         self._vignette = np.repeat((vig * 255).astype(np.uint8)[:, :, None], 3, axis=2)
+        self._unit_gain = np.full((h, w, 3), 255, dtype=np.uint8)  # x * 255 / 255: unchanged
+        self._zeros = np.zeros((h, w, 3), dtype=np.uint8)
         self._corners_world = np.concatenate([g.corners_ned_m() for g in scene.gates]).reshape(-1, 3)
         self._corners_far_world = np.concatenate([g.corners_ned_m(+1) for g in scene.gates]).reshape(-1, 3)
         self._limit = (w - 0.5, h - 0.5)
@@ -168,12 +170,15 @@ class Renderer:
         blur_px = 0.0
         if effects.blur:
             blur_px = self._motion_blur(image, pose, effects.exposure_s)
-        if effects.vignette:
-            cv2.multiply(image, self._vignette, dst=image, scale=1.0 / 255.0)
-        if effects.noise:
-            r = int(self._rng.integers(0, self._noise_rows - h))
-            cv2.add(image, self._noise_pos[r : r + h], dst=image)
-            cv2.subtract(image, self._noise_neg[r : r + h], dst=image)
+        if effects.vignette or effects.noise:
+            # one native pass, byte for byte cv2.multiply(scale=1/255), cv2.add, cv2.subtract
+            gain = self._vignette if effects.vignette else self._unit_gain
+            if effects.noise:
+                r = int(self._rng.integers(0, self._noise_rows - h))
+                add, sub = self._noise_pos[r : r + h], self._noise_neg[r : r + h]
+            else:
+                add = sub = self._zeros
+            vignette_and_noise(image, gain, add, sub)
         return Frame(image, ids, corners_px, visible, in_front, blur_px, lambda: self._silhouette(rot, pos, corners_px, in_front))
 
     def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -232,16 +237,7 @@ def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> No
     """In place: averages the image along `direction` over `length_px` pixels, by repeated
     halving (average with a copy shifted by 1, 2, 4, ... steps), which builds a uniform line
     kernel of 2^k taps in k passes instead of a dense n x n convolution. The strips a shift
-    uncovers average with themselves, so they keep their pixels."""
+    uncovers average with themselves, so they keep their pixels (rust/raster's effects)."""
     passes = max(1, math.ceil(math.log2(length_px)))
     step = length_px / 2**passes
-    h, w = image.shape[:2]
-    before = np.empty_like(image)
-    for k in range(passes):
-        dx, dy = (int(round(c * step * 2**k)) for c in direction)
-        if (dx == 0 and dy == 0) or abs(dx) >= w or abs(dy) >= h:
-            continue  # every pixel would average with itself
-        np.copyto(before, image)
-        ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
-        xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-        cv2.addWeighted(before[yd, xd], 0.5, before[ys, xs], 0.5, 0.0, dst=image[yd, xd])
+    blur_passes(image, [tuple(int(round(c * step * 2**k)) for c in direction) for k in range(passes)])

@@ -9,7 +9,9 @@
 //! Nothing here panics on bad input: non-finite points skip their polygon, points far outside
 //! the image are clipped row by row, polygons with fewer than three points draw nothing.
 
+mod effects;
 mod project;
+pub use effects::{blur_pass, vignette_and_noise};
 pub use project::{project_quads, ProjectOptions};
 
 /// A mutable row-major image of `channels` bytes per pixel.
