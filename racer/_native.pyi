@@ -43,6 +43,15 @@ def fill_polygons(
     """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
     (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
 
+def blur_passes(image: npt.NDArray[np.uint8], shifts: list[tuple[int, int]]) -> None:
+    """In place ((H, W) or (H, W, C) uint8, C-contiguous): for each (dx, dy), every pixel
+    averaged with the one (dx, dy) before it, rounded half to even; uncovered strips kept
+    (rust/raster effects; at most 64 passes). Releases the GIL."""
+
+def vignette_and_noise(image: npt.NDArray[np.uint8], gain: npt.NDArray[np.uint8], add: npt.NDArray[np.uint8], sub: npt.NDArray[np.uint8]) -> None:
+    """In place: image = saturate(saturate(round(image * gain / 255) + add) - sub), all of one
+    shape, uint8, C-contiguous (rust/raster effects). Releases the GIL."""
+
 class RowLayout:
     """How sample rows of `width` numbers become JSON objects (rust/logrows): fields are
     (key, first column, kind "number" | "array" | "bool", count)."""

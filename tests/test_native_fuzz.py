@@ -193,10 +193,29 @@ def test_the_renderer_the_log_and_the_simulator_bindings_end_on_any_input():
         rows = odd(rng, (int(rng.integers(0, 8)), 5), 1e3)
         rec = call(n.mcap_row_records, layout, rows, int(rng.integers(0, 2**16)), int(rng.integers(0, 2**32)))
         if rec is not None:
-            assert len(rec[1]) == len(rows) and b"NaN" not in rec[0] and b"inf" not in rec[0].lower()
+            data, index = rec
+            assert len(index) == len(rows)
+            for (_t, off), end in zip(index.tolist(), index[1:, 1].tolist() + [len(data)]):
+                # a message record: opcode, length, channel, sequence, two times, then the JSON
+                json.loads(data[off + 31 : end], parse_constant=lambda c: pytest.fail(f"{c} in a log record"))
         data = rng.bytes(int(rng.integers(0, 300)))
         CALLS["base64"] += 1
         assert n.base64(data) == __import__("base64").b64encode(data)
+        shifts = [(int(a), int(b)) for a, b in rng.integers(-80, 80, size=(int(rng.integers(0, 8)), 2))] + ([(2**62, -(2**62))] if k % 7 == 0 else [])
+        before = image.copy()
+        call(n.blur_passes, image, shifts)
+        assert image.shape == before.shape
+        if not shifts or all(abs(dx) >= w or abs(dy) >= h for dx, dy in shifts):
+            assert np.array_equal(image, before)  # no pixel had another to average with
+        shape = image.shape if k % 5 else (h + 1,) + image.shape[1:]
+        gain, add, sub = (rng.integers(0, 256, size=shape, dtype=np.uint8) for _ in range(3))
+        CALLS["vignette_and_noise"] += 1
+        try:
+            n.vignette_and_noise(image, gain, add, sub)
+            took = True
+        except RacerError:
+            took = False
+        assert took == (shape == image.shape), (shape, image.shape)
         sim.set_command(*(float(v) for v in rng.choice(ODD, 4)))
         CALLS["QuadSimulator.set_command + advance_to"] += 1
         sim.advance_to(sim.time_s + 0.005)
