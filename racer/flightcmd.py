@@ -118,7 +118,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
 
         env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
         env = environment(env_name)
-        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2)
+        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2, yield_cpu=o.realtime)
     elif o.model is not None:  # flying on truth uses no model, but a bad --model is still an error, never ignored
         from racer.vision.runtime import GateNetRuntime
 

@@ -53,3 +53,23 @@ def test_a_graph_whose_output_is_not_what_it_declares_is_refused(tmp_path):
     _lying_graph(honest, 160, 160)
     rt = GateNetRuntime(honest, threads=1)  # the same graph when it does what it says runs
     assert rt.probabilities(np.zeros((720, 1200, 3), np.uint8)).shape == (160, 160)
+
+
+def test_a_runtime_that_yields_the_cpu_computes_the_same_at_idle_priority(tmp_path):
+    """yield_cpu (real-time flight): GateNet runs in a thread of its own at SCHED_IDLE where
+    the OS has it, with the same output; a bad model still fails at load in the caller."""
+    import os
+    import sys
+
+    plain, idle = GateNetRuntime(threads=2), GateNetRuntime(threads=2, yield_cpu=True)
+    x = np.random.default_rng(0).random((1, 3, plain.input_size_px, plain.input_size_px), dtype=np.float32)
+    np.testing.assert_array_equal(plain.infer(x), idle.infer(x))
+    if sys.platform.startswith("linux"):
+        assert idle._impl.priority == "idle"
+        assert os.sched_getscheduler(idle._impl._thread.native_id) == os.SCHED_IDLE
+    with pytest.raises(ModelError, match="fed"):
+        idle.infer(x[:, :, :8])
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelError):
+        GateNetRuntime(bad, yield_cpu=True)

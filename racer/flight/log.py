@@ -31,7 +31,7 @@ from racer.errors import LogError
 from racer.flight import foxglove as fg
 from racer.flight.mcap_writer import McapWriter
 from racer.flight.onboard import OnboardRecorder
-from racer.flight.priority import set_thread_priority
+from racer.priority import lower_thread_priority
 from racer._native import RowLayout, mcap_row_records
 from racer.messages import (
     MOTORS,
@@ -197,6 +197,7 @@ class McapFlightLog(OnboardRecorder):
         self._closed = False
         self._queue: queue.Queue | None = None
         self._writer_thread: threading.Thread | None = None
+        self._threaded = threaded  # real time: the log's threads run at idle priority (racer/priority.py)
         if threaded:
             self._queue = queue.Queue(maxsize=queue_size)
             self._writer_thread = threading.Thread(target=self._write_loop, name="log-writer", daemon=True)
@@ -293,7 +294,7 @@ class McapFlightLog(OnboardRecorder):
     def _write_loop(self) -> None:
         """Wakes every WRITER_BATCH_S and writes what came meanwhile: one wake-up (and one
         take of the GIL from the flight's threads) per batch, not per record."""
-        set_thread_priority("background")
+        lower_thread_priority(idle=self._threaded)
         q = self._queue
         assert q is not None
         while True:
@@ -396,7 +397,7 @@ class McapFlightLog(OnboardRecorder):
             self._drop(images=True)
 
     def _image_loop(self) -> None:
-        set_thread_priority("background")
+        lower_thread_priority(idle=self._threaded)
         while True:
             item = self._images.get()
             if item is None:

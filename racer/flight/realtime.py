@@ -13,6 +13,9 @@ onnxruntime's GateNet run (~4 ms), OpenCV's resize and JPEG/PNG encoding, PnP's 
 rust/pnp (0.1-0.3 ms, src/pnp.rs), the MHE fit (src/mhe.rs), the simulator's physics and the
 rasteriser (src/sim.rs, src/raster.rs; in the simulator's own process here anyway). Snake-gate
 (~20 us) and the gate-prior's judgement (~40 us) keep it: releasing costs about as much.
+Priorities (racer/priority.py): GateNet's compute, the log's encoding threads and the
+simulator's renderer run at the OS's idle priority, so a flight thread that wakes gets a core
+at once.
 The main thread watches the control thread (a control thread that stops answering is a
 failsafe the autopilot's own RX-loss failsafe answers) and the end of the race.
 

@@ -83,7 +83,7 @@ class SimWorld:
         self._truth_recent = np.zeros((0, 22))
         self._cameras: dict[str, SimCameraPort] = {}
         self.realtime = realtime
-        # real time: the render worker yields the CPU to the world's clock and the flight's threads (nice 10)
+        # real time: the render worker yields the CPU to the world's clock and the flight's threads (racer/priority.py)
         init = _background if realtime else None
         self._render_pool = ThreadPoolExecutor(1, thread_name_prefix="sim-render", initializer=init) if environment is not None else None
         self.sensors = SensorQueue(self.lock)  # the IMU and range finder
@@ -201,9 +201,9 @@ def _sum(xs: list[float]) -> float:
 
 
 def _background() -> None:
-    from racer.flight.priority import set_thread_priority
+    from racer.priority import lower_thread_priority
 
-    set_thread_priority("background")
+    lower_thread_priority()
 
 
 class SimCameraPort:

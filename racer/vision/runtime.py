@@ -15,11 +15,14 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import queue
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from racer.errors import RacerError
+from racer.priority import lower_thread_priority
 from racer.vision.config import GateNetConfig
 from racer.vision.preprocess import to_network
 
@@ -113,6 +116,59 @@ class _OrtBackend:
 
     def run(self, x: np.ndarray) -> np.ndarray:
         return self.session.run(None, {self.input_name: x})[0]
+
+
+class _IdleOrtBackend:
+    """onnxruntime on the CPU in a thread of its own at the OS's idle priority (Linux
+    SCHED_IDLE; any user may lower a thread to it), its intra-op threads too (they inherit it):
+    a flight thread that wakes takes a core from GateNet at once instead of after a time slice,
+    which is what held the real-time control thread's jitter near 4 ms on 2 cores. The
+    caller waits, the GIL released, for each run (racer/priority.py says why and what else
+    runs so)."""
+
+    def __init__(self, data: bytes, threads: int) -> None:
+        self._requests: queue.Queue = queue.Queue(maxsize=1)
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.priority = "unknown"
+        self._thread = threading.Thread(target=self._serve, args=(data, threads), name="gatenet", daemon=True)
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
+
+    def _serve(self, data: bytes, threads: int) -> None:
+        self.priority = lower_thread_priority()
+        try:
+            backend = _OrtBackend(data, ["CPUExecutionProvider"], threads)  # its pool threads inherit the priority
+        except BaseException as exc:  # noqa: BLE001 - handed to the constructor, which raises it
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        while True:
+            item = self._requests.get()
+            if item is None:
+                return
+            x, box, done = item
+            try:
+                box.append(backend.run(x))
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+                box.append(exc)
+            done.set()
+
+    def run(self, x: np.ndarray) -> np.ndarray:
+        box: list = []
+        done = threading.Event()
+        self._requests.put((x, box, done))
+        done.wait()
+        if isinstance(box[0], BaseException):
+            raise box[0]
+        return box[0]
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._requests.put(None)
 
 
 def _cudart():  # noqa: ANN202
@@ -231,7 +287,10 @@ class GateNetRuntime:
     """GateNet from an ONNX file on the best backend present; `backend` names it, `fallbacks`
     says why faster ones were not used."""
 
-    def __init__(self, model_path: str | Path = DEFAULT_MODEL, backend: str = "auto", threads: int = 2, cache_dir: Path | None = None) -> None:
+    def __init__(self, model_path: str | Path = DEFAULT_MODEL, backend: str = "auto", threads: int = 2, cache_dir: Path | None = None,
+                 yield_cpu: bool = False) -> None:
+        """`yield_cpu`: the CPU backend computes at the OS's idle priority (real-time flight:
+        every flight thread preempts it at once)."""
         if backend not in BACKENDS:
             raise ModelError(f"unknown backend {backend!r} (have: {', '.join(BACKENDS)})")
         self.path = Path(model_path)
@@ -251,6 +310,8 @@ class GateNetRuntime:
                     if "CUDAExecutionProvider" not in ort.get_available_providers():
                         raise BackendUnavailable("this onnxruntime has no CUDAExecutionProvider")
                     self._impl = _OrtBackend(data, ["CUDAExecutionProvider", "CPUExecutionProvider"], threads)
+                elif yield_cpu:
+                    self._impl = _IdleOrtBackend(data, threads)
                 else:
                     self._impl = _OrtBackend(data, ["CPUExecutionProvider"], threads)
                 self.backend = name
