@@ -7,6 +7,8 @@ flight stopped by signal N (its log closed)."""
 
 from __future__ import annotations
 
+import math
+import os
 import sys
 from functools import wraps
 from pathlib import Path
@@ -42,9 +44,10 @@ def _fails_cleanly(fn):  # noqa: ANN001, ANN202
         except KeyboardInterrupt:  # Ctrl-C before a flight's own handler is in place (it answers 128 + N itself)
             click.echo("racer: stopped (Ctrl-C)", err=True)
             sys.exit(128 + 2)
-        except OSError as exc:  # the output itself failed (a full disk, /dev/full, a closed pipe)
+        except OSError as exc:  # a file that cannot be read or written (permissions, a full disk, /dev/full, a closed pipe)
+            what = f"{exc.filename}: cannot read or write it" if exc.filename else "cannot write the output"
             try:
-                click.echo(f"racer: error: cannot write the output ({exc.strerror or exc.__class__.__name__})", err=True)
+                click.echo(f"racer: error: {str(what)[:300]} ({exc.strerror or exc.__class__.__name__})", err=True)
             except OSError:
                 pass
             sys.exit(EXIT_BAD_INPUT)
@@ -52,7 +55,34 @@ def _fails_cleanly(fn):  # noqa: ANN001, ANN202
     return wrapper
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _OneLineErrors(click.Group):
+    """Click's own usage errors (an unknown option, a value out of its range, an unreadable
+    path) as racer's one line and exit code 2, like every other bad input."""
+
+    def main(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN201
+        kwargs["standalone_mode"] = False
+        try:
+            code = super().main(*args, **kwargs)
+        except click.exceptions.Abort:
+            click.echo("racer: stopped (Ctrl-C)", err=True)
+            sys.exit(128 + 2)
+        except click.ClickException as exc:
+            click.echo(f"racer: error: {' '.join(exc.format_message().split())[:400]}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+class _FiniteFloat(click.FloatRange):
+    """A FloatRange that also refuses nan and inf (nan passes every comparison)."""
+
+    def convert(self, value, param, ctx):  # noqa: ANN001, ANN201
+        v = super().convert(value, param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return v
+
+
+@click.group(cls=_OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="racer")
 def main() -> None:
     """racer: the autonomous drone-racing AI of the AIRR 2019 winner, with its own simulator."""
@@ -75,7 +105,7 @@ def main() -> None:
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="MCAP log to write (default: racer-logs/<track>-seed<N>-<time>.mcap). Never overwritten.")
 @click.option("--no-log", is_flag=True, help="Fly without writing a log.")
-@click.option("--log-frame-scale", default=1.0, show_default=True, type=click.FloatRange(0.1, 1.0), help="Log camera frames at this fraction of their size (JPEG work falls with its square).")
+@click.option("--log-frame-scale", default=1.0, show_default=True, type=_FiniteFloat(0.1, 1.0), help="Log camera frames at this fraction of their size (JPEG work falls with its square).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")
 @_fails_cleanly
 def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, calibration: str,
@@ -313,14 +343,14 @@ def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | No
 @click.option("--config", default="lite", show_default=True, type=click.Choice(sorted(CONFIGS)), help="GateNet configuration.")
 @click.option("--epochs", default=20, show_default=True, type=click.IntRange(min=1))
 @click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1))
-@click.option("--lr", "learning_rate", default=2e-3, show_default=True, type=click.FloatRange(min=0, min_open=True))
+@click.option("--lr", "learning_rate", default=2e-3, show_default=True, type=_FiniteFloat(min=0, min_open=True))
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
-@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="torch CPU threads.")
+@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1, max=256), help="torch CPU threads.")
 @click.option("--max-train", type=click.IntRange(min=1), default=None, help="Use only the first N training samples.")
 @click.option("--resume", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Continue from a checkpoint (last.pt).")
 @click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Fine-tune from a checkpoint's weights (of this config, or a smaller one to grow from).")
-@click.option("--positive-weight", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
+@click.option("--positive-weight", default=1.0, show_default=True, type=_FiniteFloat(min=0, min_open=True),
               help="Weight of a gate pixel against a background pixel in the cross-entropy.")
 @click.option("--filters", default=None, metavar="A,B,C,D", callback=lambda c, p, v: _four_ints(v, "--filters"),
               help="Override the config's filters: four counts, full resolution first, taken as they are.")
@@ -383,7 +413,8 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
     from racer.outputs import new_file
 
     paths = [Path(checkpoint).resolve(), Path(out).resolve()] + ([Path(weights).resolve()] if weights is not None else [])
-    if len(set(paths)) < len(paths):
+    linked = any(a.exists() and b.exists() and os.path.samefile(a, b) for i, a in enumerate(paths) for b in paths[i + 1:])  # a hard link too
+    if len(set(paths)) < len(paths) or linked:
         raise RacerError("export: --checkpoint, --out and --weights must be three different files (one would overwrite another)")
     out = new_file(out, force, "export", has_force=True)
     weights = new_file(weights, force, "export", has_force=True) if weights is not None else None
@@ -425,7 +456,7 @@ def bench_group() -> None:
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
 @click.option("--frames", default=200, show_default=True, type=click.IntRange(min=1), help="Rendered frames to run.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
-@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1), help="onnxruntime CPU threads.")
+@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1, max=256), help="onnxruntime CPU threads.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: stages, rate_hz, pixels_read_pct, backend, baseline.")
 @_fails_cleanly
 def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_json: bool) -> None:

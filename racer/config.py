@@ -57,6 +57,12 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def _refuse_set(loader, node):  # noqa: ANN001, ANN202
+    raise yaml.constructor.ConstructorError(None, None, "!!set is not accepted (a set has no order; write a list)", node.start_mark)
+
+
+_StrictLoader.add_constructor("tag:yaml.org,2002:set", _refuse_set)
+
 _StrictLoader.yaml_implicit_resolvers = {
     k: [(tag, rx) for tag, rx in v if tag not in ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:int", "tag:yaml.org,2002:float")]
     for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()

@@ -71,7 +71,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     from racer.camera import load_camera_set
     from racer.control.tuning import load_tuning
     from racer.estimation.params import EstimatorParams
-    from racer.flight.faults import FaultPlan, parse_fault
+    from racer.flight.faults import TRUTH_FAULTS, FaultPlan, parse_fault
     from racer.flight.log import McapFlightLog
     from racer.sim.scenery import ENVIRONMENTS, environment
     from racer.atmosphere import isa_air_density_kgpm3
@@ -109,6 +109,12 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         if f.t_s >= trk.time_limit_s:  # flight-clock seconds, like the time limit: it would never happen
             raise ConfigError("--fault", "", f"{spec[:60]}: at {f.t_s:g} s, not before the track's time limit of {trk.time_limit_s:g} s")
     latency = _latency(o.vision_latency)
+    if o.realtime and o.vision_latency != FlyOptions.vision_latency:  # real time has the latency it has
+        raise ConfigError("--vision-latency", "", "is for lockstep; in real time the vision's latency is what the machine takes (drop --realtime or the option)")
+    if o.state == "truth":
+        idle = sorted({f.kind for f in plan.faults if f.kind not in TRUTH_FAULTS})
+        if idle:  # accepted (a script may fly both states), never silently
+            say(f"warning: --fault {', '.join(idle)} does nothing with --state truth (the drone flies on ground truth: no IMU, camera or GateNet in the loop)")
     env = runtime = None
     names = [e.name for e in ENVIRONMENTS]
     if o.environment is not None and o.environment not in names:  # checked on truth too: a typo is never ignored

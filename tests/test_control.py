@@ -148,3 +148,16 @@ def test_yaw_yields_to_thrust_while_it_saturates():
         yaw_rates[name] = cmd.yaw_rate_radps
     assert abs(yaw_rates["classic"]) > 0.1
     assert yaw_rates["yields"] == pytest.approx(0.2 * yaw_rates["classic"], rel=0.05)
+
+
+@pytest.mark.parametrize("rate_hz", [25.0, 200.0, 500.0])
+def test_the_controller_flies_at_any_allowed_control_rate(rate_hz, tmp_path):
+    """k_p is a rate per 20 ms step: a 200 or 500 Hz loop has the same feedback as 50 Hz (it
+    once had 4 or 10 times the gain and hit the first gate)."""
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+
+    path = tmp_path / "t.yaml"
+    path.write_text(f"name: r{int(rate_hz)}\ncontrol_rate_hz: {rate_hz}\n")
+    r = fly_sim(load_track("demo"), load_vehicle(), load_tuning(str(path)), 0)
+    assert r.finished, r.summary()

@@ -8,6 +8,7 @@ milliseconds.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -575,3 +576,86 @@ def test_a_map_with_another_number_of_gates_flies_with_a_warning(tmp_path):
     assert code in (0, 3), err
     code, err = fly("--track", "demo")
     assert code == 0 and "warning" not in err, err
+
+
+def test_click_own_errors_are_one_line_and_non_finite_options_are_refused():
+    for args, field in ((["fly", "--seed", "-5"], "--seed"), (["fly", "--no-log", "--log-frame-scale", "nan"], "--log-frame-scale"),
+                        (["train", "--data", ".", "--out", "x", "--lr", "nan"], "--lr"), (["train", "--data", ".", "--out", "x", "--lr", "inf"], "--lr"),
+                        (["train", "--data", ".", "--out", "x", "--positive-weight", "nan"], "--positive-weight"),
+                        (["bench", "latency", "--threads", "99999999999"], "--threads"), (["fly", "--bogus"], "--bogus")):
+        res = RUNNER.invoke(main, args)
+        assert_clean_failure(res.exit_code, res.stderr, field)
+        assert "Usage:" not in res.stderr
+
+
+def test_a_yaml_set_is_refused_where_order_matters(tmp_path):
+    text = (Path(__file__).resolve().parent.parent / "racer" / "data" / "tracks" / "demo.yaml").read_text()
+    bad = tmp_path / "set.yaml"
+    bad.write_text(text.replace("order: [g1, g2, g3]", "order: !!set {g1, g2, g3}"))
+    assert_clean_failure(*fly("--track", str(bad)), "!!set")
+
+
+def test_logs_that_are_pipes_damaged_or_hold_faults_give_one_line_or_a_result(tmp_path):
+    import json as _json
+
+    from racer.flight.log import McapFlightLog
+
+    fifo = tmp_path / "f.mcap"
+    os.mkfifo(fifo)
+    for cmd in ("fit-drag", "odometry"):
+        res = RUNNER.invoke(main, [cmd, str(fifo)])
+        assert_clean_failure(res.exit_code, res.stderr, "not a regular file")
+    log = tmp_path / "nan.mcap"  # IMU samples that are NaN for 0.5 s: skipped, as the estimator skips them
+    res = RUNNER.invoke(main, ["fly", "--track", "demo", "--state", "truth", "--fault", "imu-nan@0.5+0.5", "--log", str(log)])
+    assert res.exit_code == 0, res.stderr
+    for cmd in (["fit-drag", str(log)], ["fit-drag", str(log), "--objective", "truth"], ["odometry", str(log), "--json"]):
+        res = RUNNER.invoke(main, cmd)
+        assert res.exit_code == 0 and "Traceback" not in res.stderr, (cmd, res.stderr[-400:])
+    out = _json.loads(RUNNER.invoke(main, ["odometry", str(log), "--json"]).stdout)
+    assert "NaN" not in _json.dumps(out) and any(v is not None for v in _json.dumps(out).split(",")), out
+    odd = tmp_path / "odd.mcap"  # an IMU sample with four gyro values, in a log racer's own writer made
+    rec = McapFlightLog(odd)
+    rec.write("/sensors/imu", 0.0, {"t_s": 0.0, "accel_body_mps2": [0.0, 0.0, -9.8], "gyro_body_radps": [0.0, 0.0, 0.0, 1.0]})
+    rec.close()
+    res = RUNNER.invoke(main, ["odometry", str(odd)])
+    assert_clean_failure(res.exit_code, res.stderr, "/sensors/imu", "expected 3 numbers")
+
+
+def test_an_eval_folder_with_a_pipe_for_an_image_ends(tmp_path):
+    import cv2
+
+    (tmp_path / "images").mkdir()
+    (tmp_path / "masks").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "img_0.png"), np.zeros((32, 32, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "masks" / "mask_0.png"), np.zeros((32, 32), np.uint8))
+    os.mkfifo(tmp_path / "images" / "img_1.png")
+    cv2.imwrite(str(tmp_path / "masks" / "mask_1.png"), np.zeros((32, 32), np.uint8))
+    res = RUNNER.invoke(main, ["eval", "gatenet", "--data", str(tmp_path)])
+    assert_clean_failure(res.exit_code, res.stderr, "img_1.png", "not a readable image")
+
+
+def test_export_refuses_a_hard_link_between_its_files_and_a_model_that_is_not_a_number(tmp_path):
+    torch = pytest.importorskip("torch")
+    from racer.training.gatenet import GateNet
+    from racer.vision.config import GateNetConfig
+
+    cfg = GateNetConfig.from_dict({"name": "tiny", "input_size_px": 32, "filters": [4, 4, 4, 4], "width": 1.0, "convs_per_level": [1, 1, 1, 1]})
+    model = GateNet(cfg)
+    ck = tmp_path / "ck.pt"
+    torch.save({"config": cfg.to_dict(), "model": model.state_dict(), "epoch": 1}, ck)
+    os.link(ck, tmp_path / "hard.pt")
+    before = ck.read_bytes()
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(ck), "--out", str(tmp_path / "m.onnx"), "--weights", str(tmp_path / "hard.pt"), "--force"])
+    assert res.exit_code == 2 and "different files" in res.stderr and ck.read_bytes() == before, res.stderr
+    state = model.state_dict()
+    state["head.bias"][:] = float("nan")
+    torch.save({"config": cfg.to_dict(), "model": state, "epoch": 1}, tmp_path / "nan.pt")
+    res = RUNNER.invoke(main, ["export", "--checkpoint", str(tmp_path / "nan.pt"), "--out", str(tmp_path / "nan.onnx")])
+    assert_clean_failure(res.exit_code, res.stderr, "not all finite")
+    assert not (tmp_path / "nan.onnx").exists()
+
+
+def test_options_that_cannot_act_are_refused_or_warned_about():
+    assert_clean_failure(*fly("--realtime", "--vision-latency", "0.9"), "--vision-latency", "lockstep")
+    code, err = fly("--track", "demo", "--fault", "imu-nan@1+0.5", "--fault", "link-loss@2+0.1")
+    assert code == 0 and "warning: --fault imu-nan does nothing with --state truth" in err and "link-loss does" not in err, err

@@ -73,3 +73,15 @@ def test_a_runtime_that_yields_the_cpu_computes_the_same_at_idle_priority(tmp_pa
     bad.write_bytes(b"not a model")
     with pytest.raises(ModelError):
         GateNetRuntime(bad, yield_cpu=True)
+
+
+def test_a_graph_that_outputs_integers_is_refused(tmp_path):
+    path = tmp_path / "ints.onnx"
+    x = helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 64, 64])
+    y = helper.make_tensor_value_info("gate_probability", TensorProto.INT64, [1, 1, 64, 64])
+    nodes = [helper.make_node("ReduceMean", ["image"], ["m"], axes=[1], keepdims=1), helper.make_node("Cast", ["m"], ["gate_probability"], to=TensorProto.INT64)]
+    model = helper.make_model(helper.make_graph(nodes, "ints", [x], [y]), opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx.save(model, str(path))
+    with pytest.raises(ModelError, match="int64 probabilities, expected float32"):
+        GateNetRuntime(path, threads=1)

@@ -116,6 +116,9 @@ class ThrustLoop:
         return throttle
 
 
+KP_STEP_S = 0.02  # paper: the step k_p is defined on (commands at 50 Hz)
+
+
 def attitude_to_rates(
     euler_cmd: tuple[float, float, float],
     euler_cmd_prev: tuple[float, float, float] | None,
@@ -134,7 +137,9 @@ def attitude_to_rates(
     else:
         d_cmd = [wrap_angle(c - q) for c, q in zip(euler_cmd, euler_cmd_prev)]
     fb_max = p.max_feedback_radps
-    fb = [clamp(p.kp * e / dt_s, -fb_max, fb_max) for e in err]
+    # k_p is the fraction corrected per 20 ms step (the paper's rate): the same feedback rate at any
+    # control rate (divided by dt, a 200 Hz loop had four times the gain and shook itself apart)
+    fb = [clamp(p.kp * e / KP_STEP_S, -fb_max, fb_max) for e in err]
     phi_dot = d_cmd[0] / dt_s + fb[0]
     theta_dot = d_cmd[1] / dt_s + fb[1]
     psi_dot = (d_cmd[2] / dt_s if p.yaw_feedforward else 0.0) + fb[2]

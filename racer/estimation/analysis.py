@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from racer.errors import LogError
+from racer.inputs import special
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.odometry import OdometryModel
 from racer.estimation.params import EstimatorParams
@@ -56,34 +57,65 @@ def read_flight(path: Path) -> FlightData:
     from mcap.reader import make_reader
 
     imu, truth, passages, summary = [], [], [], {}
+    if special(path):
+        raise LogError(f"{path}: not a regular file (a pipe or a device would never end)")
+    topic = ""
     try:
         with open(path, "rb") as f:
             for _schema, channel, message in make_reader(f).iter_messages(topics=["/sensors/imu", "/truth/state", "/race/gate_passage", "/race/summary"]):
+                topic = channel.topic
                 rec = json.loads(message.data)
-                if channel.topic == "/sensors/imu":
-                    imu.append([rec["t_s"], *rec["accel_body_mps2"], *rec["gyro_body_radps"]])
-                elif channel.topic == "/truth/state":
-                    truth.append([rec["t_s"], *rec["position_ned_m"], *rec["velocity_ned_mps"], *rec["attitude_world_from_body"]])
-                elif channel.topic == "/race/gate_passage":
+                if topic == "/sensors/imu":
+                    imu.append([_number(rec["t_s"]), *_numbers(rec["accel_body_mps2"], 3), *_numbers(rec["gyro_body_radps"], 3)])
+                elif topic == "/truth/state":
+                    truth.append([_number(rec["t_s"]), *_numbers(rec["position_ned_m"], 3), *_numbers(rec["velocity_ned_mps"], 3),
+                                  *_numbers(rec["attitude_world_from_body"], 4)])
+                elif topic == "/race/gate_passage":
                     passages.append((int(rec["gate_index"]), float(rec["t_s"])))
+                elif not isinstance(rec, dict):
+                    raise ValueError(f"a summary must be an object, found {type(rec).__name__}")
                 else:
                     summary = rec
     except FileNotFoundError:
         raise LogError(f"{path}: no such log") from None
+    except IsADirectoryError:
+        raise LogError(f"{path}: is a folder, not a log") from None
     except (KeyError, TypeError, ValueError) as exc:
-        raise LogError(f"{path}: a message lacks an expected field ({exc})") from None
+        raise LogError(f"{path}: {topic}: a message is not what racer logs ({str(exc)[:120]})") from None
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read ({exc.strerror})") from None
     except Exception as exc:  # noqa: BLE001 - mcap raises many kinds on a damaged file
-        raise LogError(f"{path}: not a readable MCAP log ({exc.__class__.__name__})") from None
-    if len(imu) < 10:
-        raise LogError(f"{path}: /sensors/imu: expected IMU samples, found {len(imu)}")
-    imu_a = np.asarray(imu, dtype=float)
-    tr = np.asarray(truth, dtype=float) if truth else None
+        raise LogError(f"{path}: not a readable MCAP log ({exc.__class__.__name__}); if it was cut short, `racer log recover` writes a readable copy") from None
+    # samples that are not numbers (an IMU fault, a damaged row) are skipped, as the estimator skips them
+    imu_a = np.asarray(imu, dtype=float).reshape(-1, 7)
+    imu_a = imu_a[np.isfinite(imu_a).all(axis=1)]
+    if len(imu_a) < 10:
+        raise LogError(f"{path}: /sensors/imu: expected IMU samples, found {len(imu_a)} usable of {len(imu)}")
+    tr = np.asarray(truth, dtype=float).reshape(-1, 11) if truth else None
+    if tr is not None:
+        tr = tr[np.isfinite(tr).all(axis=1)]
+        tr = tr if len(tr) else None
     if tr is not None:
         start, yaw = tr[0, 1:4], euler_from_quat(tr[0, 7:11])[2]
     else:
         start, yaw = np.zeros(3), 0.0
     return FlightData(str(path), summary.get("track"), imu_a, None if tr is None else tr[:, 0], None if tr is None else tr[:, 1:4],
                       None if tr is None else tr[:, 4:7], None if tr is None else tr[:, 7:11], passages, start, yaw)
+
+
+def _number(v: object) -> float:
+    """A logged number (null is how the log writes a non-finite one)."""
+    if v is None:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(f"expected a number, found {type(v).__name__}")
+    return float(v)
+
+
+def _numbers(v: object, n: int) -> list[float]:
+    if not isinstance(v, list) or len(v) != n:
+        raise ValueError(f"expected {n} numbers, found {str(v)[:40]}")
+    return [_number(x) for x in v]
 
 
 def attitude_track(data: FlightData, params: EstimatorParams) -> np.ndarray:
@@ -238,6 +270,8 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
     def grid(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float, float, int]:
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         c, n = cost(gx.ravel(), gy.ravel())
+        if not np.isfinite(c).any():
+            raise LogError(f"{', '.join(f.path for f in flights)[:200]}: no drag coefficients give a finite error (the logs hold too few usable samples)")
         k = int(np.nanargmin(c))
         return float(gx.ravel()[k]), float(gy.ravel()[k]), float(c[k]), n
 

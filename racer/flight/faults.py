@@ -27,6 +27,7 @@ KINDS = {
     "vision-stall": "the vision thread stops answering",
     "gatenet-nan": "GateNet's output becomes NaN",
 }
+TRUTH_FAULTS = ("link-loss",)  # the kinds that act when the drone flies on ground truth (no IMU, camera or GateNet in its loop)
 _SPEC = re.compile(r"^(?P<kind>[a-z-]+)@(?P<t>[0-9.]+)(\+(?P<d>[0-9.]+))?$")
 
 

@@ -16,6 +16,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from racer.errors import LogError
+from racer.inputs import special
 from racer.outputs import new_file
 
 
@@ -35,7 +36,7 @@ class LogInfo:
 
 def _open(path: Path):  # noqa: ANN202
     try:
-        if Path(path).exists() and not Path(path).is_file() and not Path(path).is_dir():
+        if special(path):
             raise LogError(f"{path}: not a regular file (a pipe or a device would never end)")
         return open(path, "rb")  # noqa: SIM115 - the caller closes it
     except FileNotFoundError:

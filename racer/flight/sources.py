@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from racer.errors import LogError, RacerError
+from racer.inputs import imread
 from racer.messages import EMPTY_IMU, EMPTY_RANGE, CameraFrame, ImuSamples, LinkStatus, RangeSamples, RateCommand, SensorPacket
 
 
@@ -229,7 +230,7 @@ def frames_from_folder(folder: Path, rate_hz: float, delay_s: float, t0_s: float
 
     def reader(p: Path) -> Callable[[], np.ndarray]:
         def read() -> np.ndarray:
-            bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+            bgr = imread(p, cv2.IMREAD_COLOR)
             if bgr is None:
                 raise RacerError(f"{p}: not a readable image")
             return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

@@ -35,6 +35,7 @@ import numpy as np
 
 from racer.camera import CameraSet, FisheyeCamera, load_camera_set
 from racer.errors import RacerError
+from racer.inputs import imread
 from racer.geometry import matrix_from_euler
 from racer.outputs import json_text
 from racer.sim.render import CameraPose, Effects, Renderer
@@ -238,10 +239,10 @@ def list_pairs(root: Path, split: str | None = None) -> list[ImageMaskPair]:
 
 def read_pair(pair: ImageMaskPair) -> tuple[np.ndarray, np.ndarray]:
     """(RGB uint8 image, uint8 mask), or DatasetError naming the file."""
-    img = cv2.imread(str(pair.image_path), cv2.IMREAD_COLOR)
+    img = imread(pair.image_path, cv2.IMREAD_COLOR)
     if img is None:
         raise DatasetError(f"{pair.image_path}: not a readable image")
-    mask = cv2.imread(str(pair.mask_path), cv2.IMREAD_GRAYSCALE)
+    mask = imread(pair.mask_path, cv2.IMREAD_GRAYSCALE)
     if mask is None:
         raise DatasetError(f"{pair.mask_path}: not a readable mask")
     if mask.shape != img.shape[:2]:

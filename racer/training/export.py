@@ -58,6 +58,9 @@ def flush_denormals(model: torch.nn.Module) -> int:
 
 def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = None, seed: int = 0) -> ExportResult:
     model = model.eval().to(memory_format=torch.contiguous_format)
+    bad = [name for name, p in model.state_dict().items() if p.is_floating_point() and not bool(torch.isfinite(p).all())]
+    if bad:
+        raise ExportError(f"{onnx_path}: the checkpoint's weights are not all finite ({', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''})")
     flush_denormals(model)
     size = model.config.input_size_px
     example = torch.rand(1, 3, size, size, generator=torch.Generator().manual_seed(seed))
@@ -84,7 +87,7 @@ def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = No
     onnx.checker.check_model(proto, full_check=True)
     onnx.save(proto, str(tmp))
     diff = parity(model, tmp, example.numpy())
-    if diff > PARITY_TOLERANCE:
+    if not diff <= PARITY_TOLERANCE:  # NaN too: a model whose output is not a number matches nothing
         tmp.unlink(missing_ok=True)
         raise ExportError(f"{onnx_path}: onnxruntime differs from torch by {diff:.2e} (> {PARITY_TOLERANCE:g})")
     tmp.replace(onnx_path)

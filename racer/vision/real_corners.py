@@ -18,6 +18,7 @@ import numpy as np
 
 from racer._native import snake_gate
 from racer.errors import RacerError
+from racer.inputs import imread
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ def evaluate_real_corners(root: Path | str) -> RealCornerResult:
     errors: list[float] = []
     found = matched = images = 0
     for name, gates in sorted(labels.items()):
-        mask = cv2.imread(str(root / "masks" / name.replace("img_", "mask_")), cv2.IMREAD_GRAYSCALE)
+        mask = imread(root / "masks" / name.replace("img_", "mask_"), cv2.IMREAD_GRAYSCALE)
         if mask is None:
             continue
         images += 1

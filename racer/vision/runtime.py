@@ -333,6 +333,8 @@ class GateNetRuntime:
             out = self._impl.run(np.full((1, 3, size, size), 0.5, dtype=np.float32))
         except Exception as exc:  # noqa: BLE001 - a graph that cannot run is a bad model file
             raise ModelError(f"{self.path}: the trial inference failed ({exc.__class__.__name__}: {str(exc)[:120]})") from None
+        if getattr(out, "dtype", None) != np.float32:
+            raise ModelError(f"{self.path}: the trial inference gave {getattr(out, 'dtype', type(out).__name__)} probabilities, expected float32")
         if tuple(np.shape(out)) != (1, 1, size, size):
             raise ModelError(f"{self.path}: the trial inference gave shape {tuple(np.shape(out))}, expected (1, 1, {size}, {size})")
         if not np.isfinite(out).all():
