@@ -17,10 +17,11 @@ fn average(a: u8, b: u8) -> u8 {
 }
 
 /// x * g / 255 rounded to the nearest integer: never a tie (255 is odd), so half-up equals
-/// OpenCV's half-to-even; integer-only, so it vectorises.
+/// OpenCV's half-to-even. The exact division-free form in 16 bits, so it vectorises widely.
 #[inline]
 fn scale_255(x: u8, g: u8) -> u8 {
-    ((2 * (x as u32) * (g as u32) + 255) / 510) as u8
+    let p = x as u16 * g as u16 + 128;
+    ((p + (p >> 8)) >> 8) as u8
 }
 
 /// One blur pass on a row-major image of `channels` bytes per pixel: pixel (x, y) becomes the
