@@ -332,8 +332,9 @@ def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | No
         counts = tuple(int(v) for v in value.split(","))
     except ValueError:
         counts = ()
-    if len(counts) != 4 or min(counts) < 1 or max(counts) > 1024:
-        raise click.BadParameter(f"expected four integers from 1 to 1024 like 8,16,48,64, got {value[:60]!r}", param_hint=option)
+    low = 4 if option == "--filters" else 1  # GateNet builds at least 4 channels a level (racer/vision/config.py)
+    if len(counts) != 4 or min(counts) < low or max(counts) > 1024:
+        raise click.BadParameter(f"expected four integers from {low} to 1024 like 8,16,48,64, got {value[:60]!r}", param_hint=option)
     return counts  # type: ignore[return-value]
 
 

@@ -112,6 +112,10 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     if o.realtime and o.vision_latency != FlyOptions.vision_latency:  # real time has the latency it has
         raise ConfigError("--vision-latency", "", "is for lockstep; in real time the vision's latency is what the machine takes (drop --realtime or the option)")
     if o.state == "truth":
+        unused = [name for name, given in (("--environment", o.environment is not None), ("--believed-calibration", o.believed_calibration is not None),
+                                           ("--vision-latency", o.vision_latency != FlyOptions.vision_latency)) if given]
+        if unused:
+            say(f"warning: {', '.join(unused)} does nothing with --state truth (no camera in the loop)")
         idle = sorted({f.kind for f in plan.faults if f.kind not in TRUTH_FAULTS})
         if idle:  # accepted (a script may fly both states), never silently
             say(f"warning: --fault {', '.join(idle)} does nothing with --state truth (the drone flies on ground truth: no IMU, camera or GateNet in the loop)")

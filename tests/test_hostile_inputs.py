@@ -659,3 +659,27 @@ def test_options_that_cannot_act_are_refused_or_warned_about():
     assert_clean_failure(*fly("--realtime", "--vision-latency", "0.9"), "--vision-latency", "lockstep")
     code, err = fly("--track", "demo", "--fault", "imu-nan@1+0.5", "--fault", "link-loss@2+0.1")
     assert code == 0 and "warning: --fault imu-nan does nothing with --state truth" in err and "link-loss does" not in err, err
+    code, err = fly("--track", "demo", "--environment", "warehouse", "--vision-latency", "0.03")
+    assert code == 0 and "warning: --environment, --vision-latency does nothing with --state truth" in err, err
+
+
+def test_data_sets_and_training_runs_refuse_what_they_cannot_mean(tmp_path):
+    """A resumed data set is known by its calibration's contents, not its name; an empty split
+    gives no mean; filters below GateNet's 4 channels a level are refused; a resume names
+    what differs."""
+    pytest.importorskip("torch")
+    from racer.training.dataset import DatasetError, make_dataset
+
+    calib = (Path(__file__).resolve().parent.parent / "calib" / "racer_ai.yaml").read_text()
+    cal = tmp_path / "cal.yaml"
+    cal.write_text(calib)
+    ds = tmp_path / "ds"
+    make_dataset(ds, 1, 0, calibration=str(cal))
+    make_dataset(ds, 2, 0, calibration=f"{tmp_path}/./cal.yaml")  # the same contents under another name resume
+    cal.write_text(calib.replace("image_width: 1200", "image_width: 1201", 1))
+    with pytest.raises(DatasetError, match="other contents"):
+        make_dataset(ds, 3, 0, calibration=str(cal))
+    res = RUNNER.invoke(main, ["eval", "gatenet", "--data", str(ds), "--split", "val"])
+    assert_clean_failure(res.exit_code, res.stderr, "holds no images")
+    res = RUNNER.invoke(main, ["train", "--data", str(ds), "--out", str(tmp_path / "run"), "--filters", "1,1,1,1"])
+    assert_clean_failure(res.exit_code, res.stderr, "--filters", "from 4 to 1024")

@@ -175,7 +175,7 @@ def test_filters_and_convolutions_override_the_named_config(tiny_set):
     for bad in ("8,16,32", "8,16,x,32", "8,16,32,0"):
         res = subprocess.run([sys.executable, "-m", "racer", "train", "--data", str(tiny_set), "--out", "unused", "--filters", bad],
                              capture_output=True, text=True, timeout=120)
-        assert res.returncode == 2 and "--filters" in res.stderr and "four integers from 1 to 1024" in res.stderr
+        assert res.returncode == 2 and "--filters" in res.stderr and "four integers from 4 to 1024" in res.stderr
         assert "Traceback" not in res.stderr
 
 

@@ -23,6 +23,7 @@ and turning (motion blur); one sample in ten is a random pose anywhere in the ha
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -170,19 +171,22 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
         raise DatasetError(f"{root}: is a symbolic link; give the folder itself")
     if root.is_dir() and not meta_path.exists() and any(root.iterdir()):
         raise DatasetError(f"{root}: a folder with other files and no dataset.json; choose an empty or new folder (racer mixes no data set into your files)")
-    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "n": n, "block": block,
+    cameras = load_camera_set(calibration)
+    # the calibration is known by its content: the same file under another name resumes, an edited one does not
+    cal_sha = hashlib.sha256(Path(cameras.source).read_bytes()).hexdigest()
+    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "calibration_sha256": cal_sha, "n": n, "block": block,
             "splits": {s: [e.name for e in environments(s)] for s in SPLITS}}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
-        if old.get("seed") != seed or old.get("format") != FORMAT or old.get("calibration") != calibration or old.get("block", BLOCK) != block:
-            raise DatasetError(f"{meta_path}: made with seed {old.get('seed')} and calibration {old.get('calibration')!r}; "
-                               f"resuming needs the same (asked seed {seed}, {calibration!r}); choose another folder")
+        same_cal = old.get("calibration_sha256") == cal_sha if "calibration_sha256" in old else old.get("calibration") == calibration
+        if old.get("seed") != seed or old.get("format") != FORMAT or not same_cal or old.get("block", BLOCK) != block:
+            raise DatasetError(f"{meta_path}: made with seed {old.get('seed')} and calibration {old.get('calibration')!r}"
+                               f"{'' if same_cal else ' (other contents)'}; resuming needs the same (asked seed {seed}, {calibration!r}); choose another folder")
         meta["n"] = max(n, int(old.get("n", 0)))
     for s in SPLITS:
         for sub in ("images", "masks", "labels"):
             (root / s / sub).mkdir(parents=True, exist_ok=True)
     _write_atomic(meta_path, json_text(meta, indent=1).encode())
-    cameras = load_camera_set(calibration)
     tracks = [load_track(t) for t in shipped_tracks()]
     cache: dict = {}
     made = skipped = 0

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from racer.training.dataset import list_pairs, read_pair
+from racer.training.dataset import DatasetError, list_pairs, read_pair
 from racer.vision.preprocess import centre_crop_square, iou
 from racer.vision.runtime import GateNetRuntime
 
@@ -56,6 +56,8 @@ def evaluate(runtime: GateNetRuntime, data: Path, split: str = "test") -> EvalRe
     data = Path(data)
     racer_format = (data / "dataset.json").exists()
     pairs = list_pairs(data, split if racer_format else None)
+    if not pairs:  # a mean over nothing is no result
+        raise DatasetError(f"{data}: the {split} split holds no images (a small data set has none there; see dataset.json)")
     per_image = []
     for pair in pairs:
         image, mask = read_pair(pair)

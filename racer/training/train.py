@@ -200,7 +200,9 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     if resume is not None:
         ck = load_checkpoint(resume)
         if ck["config"] != config.to_dict():
-            raise TrainError(f"{resume}: checkpoint is of config {ck['config']['name']!r}, asked {config.name!r}")
+            asked = config.to_dict()
+            diff = "; ".join(f"{k} {ck['config'].get(k)!r} in it, {v!r} asked" for k, v in asked.items() if ck["config"].get(k) != v)
+            raise TrainError(f"{resume}: resuming needs the checkpoint's own network ({diff[:240]})")
         model.load_state_dict(ck["model"])
         optim.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
