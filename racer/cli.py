@@ -69,6 +69,9 @@ class _OneLineErrors(click.Group):
         except click.ClickException as exc:
             click.echo(f"racer: error: {' '.join(exc.format_message().split())[:400]}", err=True)
             sys.exit(EXIT_BAD_INPUT)
+        except RacerError as exc:  # from an option's own check, before a command's handler is in place
+            click.echo(f"racer: error: {exc}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
         sys.exit(code if isinstance(code, int) else 0)
 
 
@@ -172,7 +175,7 @@ def _print_flight(summary: dict) -> None:
 
 
 @main.command("fit-drag")
-@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path), callback=lambda c, p, v: _distinct(v))
 @click.option("--objective", type=click.Choice(["gates", "truth"]), default="gates", show_default=True, help="Match the integrated path to the gate positions at each passage (as the paper did), or to ground truth over 1.8 s windows.")
 @click.option("--track", default=None, help="Track of the logs, when they do not name a shipped one.")
 @click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters to start from (shipped name or YAML path).")
@@ -217,7 +220,7 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
 
 
 @main.command("odometry")
-@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path), callback=lambda c, p, v: _distinct(v))
 @click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters (drag, alpha): shipped name or YAML path.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the comparison as a PNG here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as one JSON object.")
@@ -323,6 +326,17 @@ def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
     with click.progressbar(length=n, label=f"rendering into {out}", file=sys.stderr) as bar:
         counts = make_dataset(out, n, seed, calibration, progress=bar.update)
     click.echo(f"{out}: {counts['made']} rendered, {counts['skipped']} already there, {counts['n']} in all")
+
+
+def _distinct(logs: tuple[Path, ...]) -> tuple[Path, ...]:
+    """The logs a command averages over, each once: the same file twice would count double."""
+    seen: dict = {}
+    for p in logs:
+        key = p.resolve()
+        if key in seen:
+            raise click.BadParameter(f"{p} given twice (as {seen[key]}); each log counts once", param_hint="LOGS")
+        seen[key] = p
+    return logs
 
 
 def _four_ints(value: str | None, option: str) -> tuple[int, int, int, int] | None:

@@ -683,3 +683,16 @@ def test_data_sets_and_training_runs_refuse_what_they_cannot_mean(tmp_path):
     assert_clean_failure(res.exit_code, res.stderr, "holds no images")
     res = RUNNER.invoke(main, ["train", "--data", str(ds), "--out", str(tmp_path / "run"), "--filters", "1,1,1,1"])
     assert_clean_failure(res.exit_code, res.stderr, "--filters", "from 4 to 1024")
+
+
+def test_a_log_given_twice_is_refused_and_training_options_that_contradict_are_refused(tmp_path):
+    log = tmp_path / "a.mcap"
+    log.write_bytes(b"x")
+    for cmd in ("fit-drag", "odometry"):
+        res = RUNNER.invoke(main, [cmd, str(log), str(tmp_path / "." / "a.mcap")])
+        assert_clean_failure(res.exit_code, res.stderr, "given twice")
+    pytest.importorskip("torch")
+    from racer.training.train import TrainError, TrainOptions, train
+
+    with pytest.raises(TrainError, match="give one"):
+        train(tmp_path, tmp_path / "run", TrainOptions(config="lite", epochs=1), resume=log, init=log)

@@ -210,6 +210,9 @@ def test_train_cli_checkpoints_resume_and_export(tiny_set, tmp_path):
     assert "resumed" in res.stderr and "epoch 2/2" in res.stderr and "epoch 1/2" not in res.stderr
     history = json.loads((out / "history.json").read_text())
     assert [h["epoch"] for h in history] == [1, 2]
+    res = subprocess.run([*racer, "train", "--data", str(tiny_set), "--out", str(out), "--epochs", "2", "--batch-size", "8", "--resume", str(out / "last.pt")], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "already trained 2 epochs" in res.stderr, res.stderr  # nothing left to run: said, and last.pt kept
+    assert [h["epoch"] for h in json.loads((out / "history.json").read_text())] == [1, 2]
     onnx_path = tmp_path / "m.onnx"
     res = subprocess.run([*racer, "export", "--checkpoint", str(out / "best.pt"), "--out", str(onnx_path), "--weights", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr

@@ -176,6 +176,8 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     """Trains and returns the history; checkpoints in out_dir (last.pt, best.pt)."""
     if opts.config not in CONFIGS:
         raise TrainError(f"unknown config {opts.config!r} (have: {', '.join(CONFIGS)})")
+    if resume is not None and init is not None:
+        raise TrainError("--resume continues a run and --init starts a new one from other weights: give one")
     out_dir = check_run_folder(out_dir, resume)
     torch.set_num_threads(opts.threads)
     # Weight decay drives weights into float32 denormals, which the CPU computes many times
@@ -209,6 +211,8 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
         start_epoch, history, best = ck["epoch"], ck["history"], ck["best_val_iou"]
+        if start_epoch >= opts.epochs:
+            raise TrainError(f"{resume}: already trained {start_epoch} epochs; --epochs {opts.epochs} leaves none to run (ask for more)")
         report(f"resumed from {resume} after epoch {start_epoch}")
     elif init is not None:
         ck = load_checkpoint(init)
