@@ -33,17 +33,24 @@ def flight_track(log: Path, name: str | None):  # noqa: ANN201 - a Track or None
     return load_track(name) if name in shipped_tracks() else None
 
 
+def _exit_for(exc: BaseException) -> None:
+    """Racer's one line and exit code for a bad input or a Ctrl-C (the command's own errors
+    and click's), never a traceback."""
+    if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
+        click.echo("racer: stopped (Ctrl-C)", err=True)
+        sys.exit(128 + 2)
+    text = " ".join(exc.format_message().split())[:400] if isinstance(exc, click.ClickException) else str(exc)  # racer's own are bounded where made
+    click.echo(f"racer: error: {text}", err=True)
+    sys.exit(EXIT_BAD_INPUT)
+
+
 def _fails_cleanly(fn):  # noqa: ANN001, ANN202
     @wraps(fn)
     def wrapper(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         try:
             return fn(*args, **kwargs)
-        except RacerError as exc:
-            click.echo(f"racer: error: {exc}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
-        except KeyboardInterrupt:  # Ctrl-C before a flight's own handler is in place (it answers 128 + N itself)
-            click.echo("racer: stopped (Ctrl-C)", err=True)
-            sys.exit(128 + 2)
+        except (RacerError, KeyboardInterrupt) as exc:  # Ctrl-C before a flight's own handler is in place (it answers 128 + N itself)
+            _exit_for(exc)
         except OSError as exc:  # a file that cannot be read or written (permissions, a full disk, /dev/full, a closed pipe)
             what = f"{exc.filename}: cannot read or write it" if exc.filename else "cannot write the output"
             try:
@@ -63,15 +70,8 @@ class _OneLineErrors(click.Group):
         kwargs["standalone_mode"] = False
         try:
             code = super().main(*args, **kwargs)
-        except click.exceptions.Abort:
-            click.echo("racer: stopped (Ctrl-C)", err=True)
-            sys.exit(128 + 2)
-        except click.ClickException as exc:
-            click.echo(f"racer: error: {' '.join(exc.format_message().split())[:400]}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
-        except RacerError as exc:  # from an option's own check, before a command's handler is in place
-            click.echo(f"racer: error: {exc}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
+        except (click.exceptions.Abort, click.ClickException, RacerError) as exc:  # RacerError: an option's own check, before a command's handler
+            _exit_for(exc)
         sys.exit(code if isinstance(code, int) else 0)
 
 

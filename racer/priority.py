@@ -6,8 +6,7 @@ simulator's renderer, the log's encoding threads and GateNet's compute
 (racer/vision/runtime.py's yield_cpu). A flight thread that wakes then takes a core from them
 at once, instead of after the running thread's time slice, and a thread holding the GIL is
 not left waiting behind them. On 2 cores this took the control thread's p99 period jitter
-from about 4.7 ms to about 1.8 ms with every frame still logged (the commit says how it was
-measured). SCHED_FIFO for the control thread was tried and dropped: a FIFO thread waiting
+from about 4.7 ms to about 1.5 ms with every frame still logged (benches/bench_realtime.py). SCHED_FIFO for the control thread was tried and dropped: a FIFO thread waiting
 for the GIL starves the thread that holds it (vision fell from ~50 to ~25 Hz on 2 cores).
 """
 

@@ -21,12 +21,7 @@ pub fn fill_polygons(
     starts: PyReadonlyArray1<'_, i64>,
     values: PyReadonlyArray2<'_, u8>,
 ) -> Result<(), NativeError> {
-    let shape = image.shape().to_vec();
-    let (h, w, c) = match shape.as_slice() {
-        [h, w] => (*h, *w, 1),
-        [h, w, c] => (*h, *w, *c),
-        _ => return Err(NativeError::Value("image must be (H, W) or (H, W, C) uint8".into())),
-    };
+    let (h, w, c) = image_dims(image.shape())?;
     let pts_shape = points.shape().to_vec();
     if pts_shape.len() != 2 || pts_shape[1] != 2 {
         return Err(NativeError::Value("points must be (N, 2) float64".into()));

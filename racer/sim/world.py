@@ -35,6 +35,7 @@ from racer.messages import (
 )
 from racer.geometry import euler_from_quat
 from racer.ports import SensorQueue
+from racer.priority import lower_thread_priority
 from racer.sim.camera_feed import SimulatedCamera
 from racer.sim.drone import SimulatedRacer
 from racer.sim.referee import GatePassage, Referee, RunEnd
@@ -84,7 +85,7 @@ class SimWorld:
         self._cameras: dict[str, SimCameraPort] = {}
         self.realtime = realtime
         # real time: the render worker yields the CPU to the world's clock and the flight's threads (racer/priority.py)
-        init = _background if realtime else None
+        init = lower_thread_priority if realtime else None
         self._render_pool = ThreadPoolExecutor(1, thread_name_prefix="sim-render", initializer=init) if environment is not None else None
         self.sensors = SensorQueue(self.lock)  # the IMU and range finder
         self.autopilot = SimAutopilot(self)
@@ -198,12 +199,6 @@ def _sum(xs: list[float]) -> float:
     for x in xs[1:]:
         total += x
     return total
-
-
-def _background() -> None:
-    from racer.priority import lower_thread_priority
-
-    lower_thread_priority()
 
 
 class SimCameraPort:

@@ -147,10 +147,7 @@ class _IdleOrtBackend:
             return
         self._ready.set()
         while True:
-            item = self._requests.get()
-            if item is None:
-                return
-            x, box, done = item
+            x, box, done = self._requests.get()
             try:
                 box.append(backend.run(x))
             except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
@@ -165,10 +162,6 @@ class _IdleOrtBackend:
         if isinstance(box[0], BaseException):
             raise box[0]
         return box[0]
-
-    def close(self) -> None:
-        if self._thread.is_alive():
-            self._requests.put(None)
 
 
 def _cudart():  # noqa: ANN202
