@@ -447,11 +447,12 @@ def eval_group() -> None:
 @click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
 @click.option("--split", default="test", show_default=True, type=click.Choice(["train", "val", "test"]), help="Split of a racer data set.")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
-@click.option("--json", "as_json", is_flag=True, help="One JSON object: mean_iou, n_images, per_image.")
+@click.option("--by", "by", type=click.Choice(["scale"]), default=None, help="Also the mean IoU by the largest gate's height in the 360 px frame.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: mean_iou, n_images, by_scale, per_image.")
 @_fails_cleanly
-def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_json: bool) -> None:
+def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, by: str | None, as_json: bool) -> None:
     """Mean IoU of GateNet's masks on a data set."""
-    from racer.training.evaluate import evaluate
+    from racer.training.evaluate import by_scale, evaluate
     from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
 
     runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
@@ -460,6 +461,36 @@ def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, as_js
         echo_json(result.to_dict())
         return
     click.echo(f"{result.data}: mean IoU {result.mean_iou:.3f} over {result.n_images} images ({Path(result.model).name} on {result.backend})")
+    if by == "scale":
+        click.echo(f"{'largest gate':>14}  {'images':>6}  {'mean IoU':>8}")
+        for row in by_scale(result.per_image):
+            click.echo(f"{row['scale']:>14}  {row['n_images']:>6}  {row['mean_iou']:>8.3f}")
+
+
+@eval_group.command("pipeline")
+@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="A real-gate folder: images/img_N.png, masks/mask_N.png and corners.csv (inner corners).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: the figures on GateNet's masks (gatenet) and on the hand-made ones (hand_masks).")
+@_fails_cleanly
+def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -> None:
+    """GateNet then snake-gate on every labelled image, inner corners scored against corners.csv."""
+    from racer.vision.real_corners import evaluate_pipeline
+    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+    runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
+    result = evaluate_pipeline(data, runtime)
+    if as_json:
+        echo_json(result)
+        return
+    click.echo(f"{data}: snake-gate's inner corners ({Path(result['model']).name} on {result['backend']})")
+    click.echo(f"{'masks':>10}  {'images':>6}  {'found':>5}  {'matched':>7}  {'valid %':>7}  {'median px':>9}  {'<=5 px %':>8}")
+    for name in ("gatenet", "hand_masks"):
+        r = result[name]
+        fmt = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
+        click.echo(f"{name:>10}  {r['images']:>6}  {r['found']:>5}  {r['matched']:>7}  {fmt(r['corners_valid_pct'], '.1f'):>7}  "
+                   f"{fmt(r['median_px'], '.1f'):>9}  {fmt(r['within_5px_pct'], '.1f'):>8}")
 
 
 @main.group("bench")

@@ -403,6 +403,7 @@ DATASET_CASES = [
     (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--lr", "0"], "--lr"),
     (["train", "--data", "{tmp}/empty-folder", "--out", "{tmp}/r", "--filters", "1,2"], "--filters"),
     (["eval", "gatenet", "--data", "{tmp}/empty-folder"], "empty-folder"),
+    (["eval", "pipeline", "--data", "{tmp}/empty-folder"], "empty-folder"),
     (["bench", "latency", "--frames", "0"], "--frames"),
     (["bench", "latency", "--frames", "1", "--seed", "-1"], "--seed"),
     (["dataset", "make", "{tmp}/ds", "--n", "1", "--seed", "-1"], "--seed"),

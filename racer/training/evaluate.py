@@ -18,10 +18,44 @@ import cv2
 import numpy as np
 
 from racer.training.dataset import DatasetError, list_pairs, read_pair
-from racer.vision.preprocess import centre_crop_square, iou
+from racer.vision.preprocess import centre_crop_square, iou, pad_to_square
 from racer.vision.runtime import GateNetRuntime
 
 EVAL_PX = 360
+# `--by scale` bins: the largest gate's height in the 360 px evaluation frame (ours: octaves
+# from 1/8 of the frame, about where a gate stops being a few pixels wide).
+SCALE_BINS_PX = (45, 90, 180)
+
+
+def gate_height_px(truth: np.ndarray) -> int:
+    """Height of the largest gate (connected component) of a bool mask's gate pixels; 0 for none."""
+    n, _, stats, _ = cv2.connectedComponentsWithStats(truth.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return 0
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return int(stats[largest, cv2.CC_STAT_HEIGHT])
+
+
+def scale_bin(height_px: int) -> str:
+    if height_px == 0:
+        return "no gate"
+    lo = 0
+    for hi in SCALE_BINS_PX:
+        if height_px < hi:
+            return f"{lo}-{hi} px"
+        lo = hi
+    return f">={lo} px"
+
+
+def by_scale(per_image: list[dict]) -> list[dict]:
+    """Mean IoU per gate-size bin, smallest first (bins with no image left out)."""
+    order = ["no gate"] + [scale_bin(b - 1) for b in SCALE_BINS_PX] + [scale_bin(SCALE_BINS_PX[-1])]
+    out = []
+    for name in order:
+        scores = [p["iou"] for p in per_image if scale_bin(p["gate_px"]) == name]
+        if scores:
+            out.append({"scale": name, "n_images": len(scores), "mean_iou": float(np.mean(scores))})
+    return out
 
 
 @dataclass(frozen=True)
@@ -31,20 +65,19 @@ class EvalResult:
     backend: str
     mean_iou: float
     n_images: int
-    per_image: list[dict]
+    per_image: list[dict]  # image, iou, gate_px (the largest gate's height at EVAL_PX)
 
     def to_dict(self) -> dict:
         return {"data": self.data, "model": self.model, "backend": self.backend, "mean_iou": self.mean_iou,
-                "n_images": self.n_images, "per_image": self.per_image}
+                "n_images": self.n_images, "by_scale": by_scale(self.per_image), "per_image": self.per_image}
 
 
 def predict_mask(runtime: GateNetRuntime, image_rgb: np.ndarray, mask_shape: tuple[int, int]) -> np.ndarray:
     """Bool mask of `mask_shape` for a square-ish image: the image is padded to a square (if
     narrower than tall), run, and the prediction cropped back."""
     h, w = image_rgb.shape[:2]
-    s = max(h, w)
-    pad_x, pad_y = (s - w) // 2, (s - h) // 2
-    square = cv2.copyMakeBorder(image_rgb, pad_y, s - h - pad_y, pad_x, s - w - pad_x, cv2.BORDER_CONSTANT, value=(0, 0, 0))
+    square, pad_x, pad_y = pad_to_square(image_rgb)
+    s = square.shape[0]
     small = cv2.resize(square, (runtime.input_size_px, runtime.input_size_px), interpolation=cv2.INTER_AREA)
     x = np.ascontiguousarray(small.transpose(2, 0, 1)[None], dtype=np.float32) / 255.0
     prob = runtime.infer(x)
@@ -68,6 +101,6 @@ def evaluate(runtime: GateNetRuntime, data: Path, split: str = "test") -> EvalRe
         else:
             truth = mask >= 128
         pred = predict_mask(runtime, image, truth.shape)
-        per_image.append({"image": pair.image_path.name, "iou": iou(pred, truth)})
+        per_image.append({"image": pair.image_path.name, "iou": iou(pred, truth), "gate_px": gate_height_px(truth)})
     scores = [p["iou"] for p in per_image]
     return EvalResult(str(data), str(runtime.path), runtime.backend, float(np.mean(scores)) if scores else float("nan"), len(scores), per_image)

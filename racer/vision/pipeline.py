@@ -74,6 +74,26 @@ class PerceptionResult:
     gatenet_finite: bool = True  # False: the network's output had NaN or inf, and nothing after it ran
 
 
+def gate_mask(runtime: GateNetRuntime, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """GateNet's mask of a frame's centre crop at MASK_PX, uint8 (the probability times 255),
+    and the pre-processing and network times (ms).
+
+    uint8 rather than float32: the probability is only ever compared with a threshold, and
+    a quarter of the bytes keeps the whole mask in the cache for the corner finder, which
+    reads it scattered (snake-gate after GateNet: 0.024 -> 0.019 ms). The 160 px output is
+    quantised before it is resized, so the resize works on bytes too. A non-finite output
+    gives an empty mask: the frame must not be used."""
+    t0 = time.perf_counter()
+    x = to_network(frame_rgb, runtime.input_size_px)
+    t1 = time.perf_counter()
+    prob = runtime.infer(x)
+    if not np.isfinite(prob).all():
+        return np.zeros((0, 0), np.uint8), (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
+    mask = cv2.resize(cv2.convertScaleAbs(prob, alpha=255.0), (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
+    t2 = time.perf_counter()
+    return mask, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+
+
 @dataclass
 class PerceptionPipeline:
     runtime: GateNetRuntime
@@ -85,23 +105,8 @@ class PerceptionPipeline:
         self.crop = CropMap.for_camera(self.camera)
 
     def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """GateNet's mask of a frame at MASK_PX, uint8 (the probability times 255), and the
-        pre-processing and network times (ms).
-
-        uint8 rather than float32: the probability is only ever compared with a threshold, and
-        a quarter of the bytes keeps the whole mask in the cache for the corner finder, which
-        reads it scattered (snake-gate after GateNet: 0.024 -> 0.019 ms). The 160 px output is
-        quantised before it is resized, so the resize works on bytes too. A non-finite output
-        gives an empty mask: the frame must not be used."""
-        t0 = time.perf_counter()
-        x = to_network(frame_rgb, self.runtime.input_size_px)
-        t1 = time.perf_counter()
-        prob = self.runtime.infer(x)
-        if not np.isfinite(prob).all():
-            return np.zeros((0, 0), np.uint8), (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
-        mask = cv2.resize(cv2.convertScaleAbs(prob, alpha=255.0), (MASK_PX, MASK_PX), interpolation=cv2.INTER_LINEAR)
-        t2 = time.perf_counter()
-        return mask, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+        """GateNet's mask of a frame (see `gate_mask`)."""
+        return gate_mask(self.runtime, frame_rgb)
 
     def process(self, frame_rgb: np.ndarray, t_frame_s: float, gate: Gate, attitude_rad: tuple[float, float, float],
                 predicted_ned_m: np.ndarray) -> PerceptionResult:

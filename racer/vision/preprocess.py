@@ -15,6 +15,18 @@ def centre_crop_square(image: np.ndarray) -> np.ndarray:
     return image[y0 : y0 + s, x0 : x0 + s]
 
 
+def pad_to_square(image: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """An image narrower (or shorter) than square, centred on black to a square; and the
+    padding added on the left and on the top (the real-gate set's 315-360 px wide images)."""
+    h, w = image.shape[:2]
+    s = max(h, w)
+    pad_x, pad_y = (s - w) // 2, (s - h) // 2
+    if pad_x == 0 and pad_y == 0 and h == w:
+        return image, 0, 0
+    border = (0,) * (image.shape[2] if image.ndim == 3 else 1)
+    return cv2.copyMakeBorder(image, pad_y, s - h - pad_y, pad_x, s - w - pad_x, cv2.BORDER_CONSTANT, value=border), pad_x, pad_y
+
+
 def to_network(image_rgb: np.ndarray, size_px: int) -> np.ndarray:
     """uint8 RGB frame (H, W, 3) to the network input (1, 3, size, size) float32 in [0, 1]."""
     crop = centre_crop_square(image_rgb)
