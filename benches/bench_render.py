@@ -1,8 +1,9 @@
 """Rendering speed: milliseconds per 1200x720 frame of the active camera, on one core.
 
 Poses are drawn as for the data sets (approaches to austin's gates at 1-20 m, banked, moving);
-three environments from sparse to cluttered; with all camera effects (exposure, motion blur,
-vignetting, noise) and with none. A table, not a timed test.
+three environments from sparse to cluttered; the flat look and the textured "real" look (AIRR
+artwork, textured floor and walls); with all camera effects (exposure, motion blur, vignetting,
+noise) and with none. A table, not a timed test.
 
     .venv/bin/python benches/bench_render.py [--frames N]
 """
@@ -33,9 +34,9 @@ def main() -> None:
     cam = load_camera_set().active("right")
     track = load_track("austin")
     print(f"rendering 1200x720 frames on one core, {args.frames} poses each (target: 10 ms or less)")
-    print(f"{'environment':18s} {'effects':8s} {'median ms':>10s} {'p90 ms':>8s} {'max ms':>8s} {'quads':>6s}")
-    for name in ("littleton_dome", "washington_hall", "night_expo"):
-        scene = build_scene(track, environment(name), seed=1)
+    print(f"{'environment':18s} {'look':5s} {'effects':8s} {'median ms':>10s} {'p90 ms':>8s} {'max ms':>8s} {'quads':>6s}")
+    for name, look in [(n, k) for n in ("littleton_dome", "washington_hall", "night_expo") for k in ("flat", "real")]:
+        scene = build_scene(track, environment(name), seed=1, look=look)
         r = Renderer(cam, scene, seed=2)
         rng = np.random.default_rng(0)
         poses = []
@@ -50,7 +51,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 r.render(p, eff)
                 ts.append((time.perf_counter() - t0) * 1e3)
-            print(f"{name:18s} {label:8s} {np.median(ts):10.2f} {np.percentile(ts, 90):8.2f} {max(ts):8.2f} {len(r._verts):6d}")
+            print(f"{name:18s} {look:5s} {label:8s} {np.median(ts):10.2f} {np.percentile(ts, 90):8.2f} {max(ts):8.2f} {len(r._verts):6d}")
 
 
 if __name__ == "__main__":

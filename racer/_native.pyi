@@ -43,6 +43,24 @@ def fill_polygons(
     """Fills polygons into image ((H, W) or (H, W, C) uint8) in order by the pixel-centre rule
     (rust/raster); polygon k is points[starts[k]:starts[k + 1]], filled with values[k]."""
 
+def fill_textured(
+    image: npt.NDArray[np.uint8],
+    points: npt.NDArray[np.float64],
+    starts: npt.NDArray[np.int64],
+    texture: npt.NDArray[np.int64],
+    homography: npt.NDArray[np.float32],
+    tint: npt.NDArray[np.float32],
+    repeat: npt.NDArray[np.bool_],
+    flat: npt.NDArray[np.uint8],
+    textures: list[list[npt.NDArray[np.uint8]]],
+    rays: npt.NDArray[np.float32],
+) -> None:
+    """fill_polygons for an (H, W, 3) image whose polygons may be textured: polygon k flat
+    flat[k] when texture[k] is -1, else the texel of textures[texture[k]] (pyramid levels,
+    finest first) where the pixel's ray (rays, camera frame) meets the quad, through
+    homography[k] ((s w, t w, w) = H ray), times tint[k]; the same pixels as fill_polygons.
+    Releases the GIL."""
+
 def blur_passes(image: npt.NDArray[np.uint8], shifts: list[tuple[int, int]]) -> None:
     """In place ((H, W) or (H, W, C) uint8, C-contiguous): for each (dx, dy), every pixel
     averaged with the one (dx, dy) before it, rounded half to even; uncovered strips kept

@@ -18,6 +18,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PyQuadSimulator>()?;
     m.add("TRUTH_COLUMNS", sim::TRUTH_COLUMNS)?;
     m.add_function(wrap_pyfunction!(raster::fill_polygons, m)?)?;
+    m.add_function(wrap_pyfunction!(raster::fill_textured, m)?)?;
     m.add_function(wrap_pyfunction!(raster::project_quads, m)?)?;
     m.add_function(wrap_pyfunction!(raster::blur_passes, m)?)?;
     m.add_function(wrap_pyfunction!(raster::vignette_and_noise, m)?)?;

@@ -1,7 +1,7 @@
 //! Bindings of the raster crate: quad projection and polygon filling for the renderer.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadonlyArrayDyn, PyReadwriteArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3, PyReadonlyArrayDyn, PyReadwriteArray3, PyReadwriteArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::arrays::{fisheye, Lens};
@@ -40,6 +40,89 @@ pub fn fill_polygons(
     let data = image.as_slice_mut().map_err(|_| NativeError::Value("image must be C-contiguous".into()))?;
     let mut canvas = raster::Canvas::new(data, w, h, c).map_err(NativeError::Raster)?;
     py.detach(|| raster::fill_polygons(&mut canvas, &pts, &starts, &values)).map_err(NativeError::Raster)
+}
+
+/// fill_textured(image, points, starts, texture, homography, tint, repeat, flat, textures, rays)
+///
+/// fill_polygons for a (H, W, 3) uint8 image whose polygons may be textured (rust/raster's
+/// texture module): polygon k (`points[starts[k]:starts[k + 1]]`) is flat `flat[k]` ((P, 3)
+/// uint8) when `texture[k]` ((P,) int64) is -1, else textured by `textures[texture[k]]` (a list
+/// of pyramid levels, each (h, w, 3) uint8, finest first) through `homography[k]` ((P, 9)
+/// float32, row-major, (s w, t w, w) = H ray), times `tint[k]` ((P, 3) float32), repeating
+/// when `repeat[k]` ((P,) bool). `rays`: (H, W, 3) float32, each pixel centre's camera-frame
+/// ray. The pixels covered are exactly those fill_polygons covers. Releases the GIL.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn fill_textured(
+    py: Python<'_>,
+    mut image: PyReadwriteArray3<'_, u8>,
+    points: PyReadonlyArray2<'_, f64>,
+    starts: PyReadonlyArray1<'_, i64>,
+    texture: PyReadonlyArray1<'_, i64>,
+    homography: PyReadonlyArray2<'_, f32>,
+    tint: PyReadonlyArray2<'_, f32>,
+    repeat: PyReadonlyArray1<'_, bool>,
+    flat: PyReadonlyArray2<'_, u8>,
+    textures: Vec<Vec<PyReadonlyArray3<'_, u8>>>,
+    rays: PyReadonlyArray3<'_, f32>,
+) -> Result<(), NativeError> {
+    let (h, w, c) = image_dims(image.shape())?;
+    if c != 3 {
+        return Err(NativeError::Value("fill_textured: image must be (H, W, 3) uint8".into()));
+    }
+    if points.shape()[1] != 2 {
+        return Err(NativeError::Value("points must be (N, 2) float64".into()));
+    }
+    let p = texture.shape()[0];
+    for (name, shape, cols) in [("homography", homography.shape(), 9), ("tint", tint.shape(), 3), ("flat", flat.shape(), 3)] {
+        if shape != [p, cols] {
+            return Err(NativeError::Value(format!("{name} must be ({p}, {cols}), one row a polygon, got {shape:?}")));
+        }
+    }
+    if repeat.shape()[0] != p {
+        return Err(NativeError::Value(format!("repeat must be ({p},), got {:?}", repeat.shape())));
+    }
+    if rays.shape() != [h, w, 3] {
+        return Err(NativeError::Value(format!("rays must be ({h}, {w}, 3) float32, got {:?}", rays.shape())));
+    }
+    let contiguous = |what: &str| NativeError::Value(format!("{what} must be C-contiguous"));
+    let pts: Vec<[f64; 2]> = points.as_slice().map_err(|_| contiguous("points"))?.chunks_exact(2).map(|q| [q[0], q[1]]).collect();
+    let starts: Vec<usize> = starts
+        .as_array()
+        .iter()
+        .map(|&s| usize::try_from(s).map_err(|_| NativeError::Value("starts must not be negative".into())))
+        .collect::<Result<_, _>>()?;
+    let (hm, ti, fl) = (homography.as_slice().map_err(|_| contiguous("homography"))?, tint.as_slice().map_err(|_| contiguous("tint"))?, flat.as_slice().map_err(|_| contiguous("flat"))?);
+    let rp = repeat.as_array();
+    let mut polys = Vec::with_capacity(p);
+    for (k, &t) in texture.as_array().iter().enumerate() {
+        let mut homography = [0f32; 9];
+        homography.copy_from_slice(&hm[k * 9..k * 9 + 9]);
+        polys.push(::raster::TexturedPolygon {
+            texture: if t < 0 { None } else { Some(t as usize) },
+            homography,
+            tint: [ti[k * 3], ti[k * 3 + 1], ti[k * 3 + 2]],
+            repeat: rp[k],
+            flat: [fl[k * 3], fl[k * 3 + 1], fl[k * 3 + 2]],
+        });
+    }
+    let mut levels: Vec<Vec<::raster::TextureLevel<'_>>> = Vec::with_capacity(textures.len());
+    for (k, tex) in textures.iter().enumerate() {
+        let mut out = Vec::with_capacity(tex.len());
+        for (l, level) in tex.iter().enumerate() {
+            let shape = level.shape();
+            if shape[2] != 3 {
+                return Err(NativeError::Value(format!("texture {k} level {l} must be (h, w, 3) uint8, got {shape:?}")));
+            }
+            let data = level.as_slice().map_err(|_| contiguous(&format!("texture {k} level {l}")))?;
+            out.push(::raster::TextureLevel { data, width: shape[1], height: shape[0] });
+        }
+        levels.push(out);
+    }
+    let rays = rays.as_slice().map_err(|_| contiguous("rays"))?;
+    let data = image.as_slice_mut().map_err(|_| contiguous("image"))?;
+    let mut canvas = raster::Canvas::new(data, w, h, 3).map_err(NativeError::Raster)?;
+    py.detach(|| ::raster::fill_textured(&mut canvas, &pts, &starts, &polys, &levels, rays)).map_err(NativeError::Raster)
 }
 
 /// project_quads(quads_camera, lens, near_m, max_segment_px, near_pieces, limit_px)

@@ -26,6 +26,12 @@ def austin_scene():
     return build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0)
 
 
+@pytest.fixture(scope="module")
+def real_scene():
+    """The textured look: the AIRR artwork on the faces, number signs, textured floor and walls."""
+    return build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0, look="real")
+
+
 def raycast_mask(cam, scene, rot_wc, pos):
     """Ground truth by ray casting every pixel against every gate-frame and occluder quad:
     a pixel is gate if the nearest solid it sees is a gate frame."""
@@ -91,13 +97,56 @@ def pose_before(gate, distance, side=0.0, up=0.0, roll_deg=0.0, yaw_off_deg=0.0,
         (12.0, -4.0, -0.5, -30.0, -20.0),  # far, shallow angle, several gates in view
     ],
 )
-def test_mask_matches_ray_casting(cam, austin_scene, distance, side, up, roll, yaw_off):
-    gate = austin_scene.gates[2]
+@pytest.mark.parametrize("look", ["flat", "real"])
+def test_mask_matches_ray_casting(cam, austin_scene, real_scene, distance, side, up, roll, yaw_off, look):
+    scene = austin_scene if look == "flat" else real_scene  # textures and number signs: the mask stays exact
+    gate = scene.gates[2]
     rot, pos = pose_before(gate, distance, side, up, roll, yaw_off, cam)
-    frame = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
-    truth = raycast_mask(cam, austin_scene, rot, pos)
+    frame = Renderer(cam, scene).render(CameraPose(rot, pos), Effects(exposure=1.8))
+    truth = raycast_mask(cam, scene, rot, pos)
     assert truth.sum() > 2000
     assert iou(frame.mask > 0, truth) >= 0.995
+
+
+def test_textured_faces_show_the_artwork_where_the_model_puts_it(cam, real_scene, austin_scene):
+    gate = real_scene.gates[2]
+    rot, pos = pose_before(gate, 4.0, 0.0, 0.0, 0.0, 0.0, cam)
+    frame = Renderer(cam, real_scene).render(CameraPose(rot, pos), BARE)
+    flat = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
+    assert np.array_equal(frame.gate_ids == 3, flat.gate_ids == 3)  # this gate's pixels: the same under either look
+    o, i = gate.outer_size_m / 2, gate.inner_size_m / 2
+    cell = (o - i) / 3
+
+    def pixel(y_m, z_m):
+        p_gate = np.array([-gate.depth_m / 2, y_m, z_m])
+        uv, _ = cam.project((p_gate @ gate.world_from_gate.T + gate.center_ned_m - pos) @ rot)
+        u, v = np.round(uv[0]).astype(int)
+        return frame.image[v, u].astype(int)
+
+    # the outermost top-left checker square is printed white, the one beside it is board blue
+    white, blue = pixel(-o + cell / 2, -o + cell / 2), pixel(-o + 1.5 * cell, -o + cell / 2)
+    assert white.min() > 150 and blue[2] > blue[0] + 40 and blue[0] < 100
+    # the middle of the left bar, between the panels' marks, is blue too
+    side = pixel(-(o + i) / 2 + cell, 0.05)
+    assert side[2] > side[0] + 40
+
+
+def test_textured_fill_refuses_bad_tables(cam):
+    from racer._native import fill_textured
+
+    img = np.zeros((4, 4, 3), np.uint8)
+    pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0]])
+    starts = np.array([0, 3], np.int64)
+    args = dict(texture=np.array([0], np.int64), homography=np.zeros((1, 9), np.float32), tint=np.ones((1, 3), np.float32),
+                repeat=np.array([False]), flat=np.zeros((1, 3), np.uint8), textures=[[np.zeros((2, 2, 3), np.uint8)]],
+                rays=np.zeros((4, 4, 3), np.float32))
+    fill_textured(img, pts, starts, *args.values())
+    with pytest.raises(ParameterError, match="names texture 0, there are 0"):
+        fill_textured(img, pts, starts, *{**args, "textures": []}.values())
+    with pytest.raises(ParameterError, match="rays must be"):
+        fill_textured(img, pts, starts, *{**args, "rays": np.zeros((2, 2, 3), np.float32)}.values())
+    with pytest.raises(ParameterError, match="homography must be"):
+        fill_textured(img, pts, starts, *{**args, "homography": np.zeros((1, 8), np.float32)}.values())
 
 
 def test_gate_behind_camera_is_not_drawn(cam, austin_scene):

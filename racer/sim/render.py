@@ -28,7 +28,7 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from racer._native import blur_passes, fill_polygons, frame_silhouette_px, project_quads, vignette_and_noise
+from racer._native import blur_passes, fill_polygons, fill_textured, frame_silhouette_px, project_quads, vignette_and_noise
 from racer.camera import FisheyeCamera
 from racer.sim.scenery import QuadKind, Scene
 
@@ -122,6 +122,12 @@ class Renderer:
         self._normal = np.concatenate([o.normal for o in objs])
         self._one_sided = np.concatenate([o.one_sided for o in objs])
         self._min_px = np.concatenate([o.min_px for o in objs])
+        self._texture = np.concatenate([o.texture for o in objs])
+        self._tex_frame = np.concatenate([o.tex_frame for o in objs])
+        self._repeat = np.concatenate([o.repeat for o in objs])
+        self._textures = [list(levels) for levels in scene.textures]
+        # a textured quad seen edge-on has no texture map: it is drawn in its texture's mean colour
+        self._tex_mean = np.array([lv[-1].reshape(-1, 3).mean(axis=0) for lv in self._textures]).reshape(-1, 3)
         ids = []
         for o in objs:
             gate_id = o.gate_index + 1 if 0 <= o.gate_index < OCCLUDER_ID - 1 else OCCLUDER_ID
@@ -161,8 +167,12 @@ class Renderer:
         points, starts = project_quads(np.ascontiguousarray((self._verts[idx] - pos) @ rot), cam.lens, NEAR_M, MAX_SEGMENT_PX, NEAR_PIECES, self._limit)
         lengths = np.diff(starts)
         drawn = lengths >= 3  # the others are empty: behind, off the image
-        colours = np.clip(self._colour[idx[drawn]] * gain + 0.5, 0, 255).astype(np.uint8)
-        _fill(image, points, lengths[drawn], colours)
+        sel = idx[drawn]
+        if self._textures and (self._texture[sel] >= 0).any():
+            self._fill_textured(image, points, lengths[drawn], sel, rot, pos, gain)
+        else:
+            colours = np.clip(self._colour[sel] * gain + 0.5, 0, 255).astype(np.uint8)
+            _fill(image, points, lengths[drawn], colours)
         solid = drawn & (self._id_value[idx] != 0)
         _fill(ids, points[np.repeat(solid, lengths)], lengths[solid], self._id_value[idx[solid]].astype(np.uint8)[:, None])
 
@@ -180,6 +190,33 @@ class Renderer:
                 add = sub = self._zeros
             vignette_and_noise(image, gain, add, sub)
         return Frame(image, ids, corners_px, visible, in_front, blur_px, lambda: self._silhouette(rot, pos, corners_px, in_front))
+
+    def _fill_textured(self, image: np.ndarray, points: np.ndarray, lengths: np.ndarray, sel: np.ndarray, rot: np.ndarray, pos: np.ndarray,
+                       gain: float) -> None:
+        """The quads `sel` (drawn in this order), textured ones through their texture: each
+        one's homography maps a pixel's camera ray to its texture coordinates (rust/raster)."""
+        tex = self._texture[sel].copy()
+        frame = self._tex_frame[sel]
+        m = np.empty((len(sel), 3, 3))
+        m[:, :, 0] = frame[:, 1] @ rot  # s axis, camera frame
+        m[:, :, 1] = frame[:, 2] @ rot  # t axis
+        m[:, :, 2] = (frame[:, 0] - pos) @ rot  # origin
+        textured = tex >= 0
+        scale = np.linalg.norm(m, axis=1).prod(axis=1)
+        det = np.linalg.det(m)
+        usable = textured & np.isfinite(det) & (np.abs(det) > 1e-9 * np.maximum(scale, 1e-300))
+        homography = np.zeros((len(sel), 9), np.float32)
+        if usable.any():
+            homography[usable] = np.linalg.inv(m[usable]).reshape(-1, 9)
+        colour = self._colour[sel] * gain
+        tint = (colour / 255.0).astype(np.float32)
+        flat = colour.copy()
+        flat[textured] = self._tex_mean[tex[textured]] * tint[textured]
+        tex[textured & ~usable] = -1
+        starts = np.zeros(len(lengths) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=starts[1:])
+        fill_textured(image, np.ascontiguousarray(points), starts, tex, homography, tint, np.ascontiguousarray(self._repeat[sel]),
+                      np.clip(flat + 0.5, 0, 255).astype(np.uint8), self._textures, self.camera.pixel_rays)
 
     def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels of every gate's 8 corners; a corner is visible when it is in front, inside

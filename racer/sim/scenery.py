@@ -21,6 +21,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from racer.sim.artwork import GateArt, floor_tile, gate_face, number_sign, pyramid, wall_panel
 from racer.track import Gate, Track
 
 Rgb = tuple[int, int, int]
@@ -51,6 +52,7 @@ class Environment:
     crowd: bool
     noise_std: float
     lamp_rows: int = 3
+    art: GateArt = GateArt()  # the gates' print for the "real" look (its board colour is gate_blue)
 
 
 # Seven environments for training and validation would be the paper's count; we add two test
@@ -135,13 +137,23 @@ class QuadList:
     kind: list[int] = field(default_factory=list)
     one_sided: list[bool] = field(default_factory=list)
     min_px: list[float] = field(default_factory=list)
+    texture: list[int] = field(default_factory=list)  # index into the scene's textures, -1 flat
+    tex_frame: list[np.ndarray] = field(default_factory=list)  # (3, 3): o, a, b with the texture on o + s a + t b
+    repeat: list[bool] = field(default_factory=list)
 
-    def add(self, verts: np.ndarray, colour: Rgb, kind: QuadKind, one_sided: bool, min_px: float = 0.0) -> None:
-        self.verts.append(np.asarray(verts, dtype=float))
+    def add(self, verts: np.ndarray, colour: Rgb, kind: QuadKind, one_sided: bool, min_px: float = 0.0, texture: int = -1,
+            tex_frame: np.ndarray | None = None, repeat: bool = False) -> None:
+        """A textured quad's colour multiplies its texture (255: as drawn); its texture lies on
+        `tex_frame` (default: the quad itself, s from vertex 0 to 1, t from vertex 0 to 3)."""
+        v = np.asarray(verts, dtype=float)
+        self.verts.append(v)
         self.colour.append(tuple(float(c) for c in colour))  # type: ignore[arg-type]
         self.kind.append(int(kind))
         self.one_sided.append(one_sided)
         self.min_px.append(min_px)
+        self.texture.append(int(texture))
+        self.tex_frame.append(np.asarray(tex_frame, dtype=float) if tex_frame is not None else np.array([v[0], v[1] - v[0], v[3] - v[0]]))
+        self.repeat.append(bool(repeat))
 
 
 @dataclass(frozen=True)
@@ -157,6 +169,9 @@ class SceneObject:
     one_sided: np.ndarray  # (N,)
     normal: np.ndarray  # (N, 3)
     min_px: np.ndarray  # (N,)
+    texture: np.ndarray  # (N,) int, -1 flat
+    tex_frame: np.ndarray  # (N, 3, 3): origin, s axis, t axis of the texture, world
+    repeat: np.ndarray  # (N,) bool
 
 
 def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, light_dir: np.ndarray, ambient: float) -> SceneObject:
@@ -168,8 +183,10 @@ def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, lig
     lambert = np.abs(normal @ light_dir)
     shade = ambient + (1.0 - ambient) * lambert
     colour = np.asarray(q.colour, dtype=float).reshape(-1, 3) * shade[:, None]
+    tex_frame = np.stack(q.tex_frame) if q.tex_frame else np.zeros((0, 3, 3))
     return SceneObject(center, radius, gate_index, verts, colour, np.asarray(q.kind, dtype=np.int8),
-                       np.asarray(q.one_sided, dtype=bool), normal, np.asarray(q.min_px, dtype=float))
+                       np.asarray(q.one_sided, dtype=bool), normal, np.asarray(q.min_px, dtype=float),
+                       np.asarray(q.texture, dtype=np.int64), tex_frame, np.asarray(q.repeat, dtype=bool))
 
 
 def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -177,8 +194,10 @@ def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.array([origin, origin + u, origin + u + v, origin + v])
 
 
-def _gate_quads(gate: Gate, env: Environment) -> QuadList:
-    """Gate frame in its own frame (x through the opening, y right, z down)."""
+def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_texture: int = -1) -> QuadList:
+    """Gate frame in its own frame (x through the opening, y right, z down). With a face
+    texture the faces carry it (the artwork of racer.sim.artwork) instead of the flat prints,
+    and `sign_texture` puts the number sign on the top right corner."""
     q = QuadList()
     o, i, d = gate.outer_size_m / 2, gate.inner_size_m / 2, gate.depth_m / 2
     blue = env.gate_blue
@@ -203,12 +222,30 @@ def _gate_quads(gate: Gate, env: Environment) -> QuadList:
     for x, facing in ((-d, -ex), (d, ex)):
         outer = [p(x, -o, -o), p(x, o, -o), p(x, o, o), p(x, -o, o)]
         inner = [p(x, -i, -i), p(x, i, -i), p(x, i, i), p(x, -i, i)]
+        # the texture as read from the side it faces: left to right, top to bottom
+        left = -o if x < 0 else o
+        frame = np.array([p(x, left, -o), p(0.0, -2 * left, 0.0), p(0.0, 0.0, 2 * o)])
         for k in range(4):
             v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
             n = np.cross(v[1] - v[0], v[3] - v[0])
-            q.add(v if n @ facing > 0 else v[::-1], blue, QuadKind.GATE_FRAME, True)
-        xe = x + (-0.002 if x < 0 else 0.002)  # printed a hair in front of the face
-        _gate_print(q, xe, facing, o, i)
+            if face_texture >= 0:
+                q.add(v if n @ facing > 0 else v[::-1], (255, 255, 255), QuadKind.GATE_FRAME, True, texture=face_texture, tex_frame=frame)
+            else:
+                q.add(v if n @ facing > 0 else v[::-1], blue, QuadKind.GATE_FRAME, True)
+        if face_texture < 0:
+            xe = x + (-0.002 if x < 0 else 0.002)  # printed a hair in front of the face
+            _gate_print(q, xe, facing, o, i)
+    if sign_texture >= 0:
+        # the number sign: a square board standing on the top right corner, both faces
+        a = (o - i) * 1.1
+        for x, facing in ((-d - 0.01, -ex), (d + 0.01, ex)):
+            right = o if x < 0 else -o
+            side_sign = 1.0 if x < 0 else -1.0
+            y0 = right - side_sign * a * 0.6
+            v = np.array([p(x, y0, -o - a), p(x, y0 + side_sign * a, -o - a), p(x, y0 + side_sign * a, -o), p(x, y0, -o)])  # on the frame, not over it
+            n = np.cross(v[1] - v[0], v[3] - v[0])
+            q.add(v if n @ facing > 0 else v[::-1], (255, 255, 255), QuadKind.OCCLUDER, True, 20.0, texture=sign_texture,
+                  tex_frame=np.array([v[0], v[1] - v[0], v[3] - v[0]]))
     # Feet: two small boxes under the frame (only the faces, as occluders).
     foot_h = max(0.0, -gate.center_ned_m[2] - o)  # frame bottom above the floor, if any
     for y0 in (-o + 0.1, o - 0.1 - gate.leg_width_m):
@@ -276,10 +313,13 @@ def _gate_print(q: QuadList, x: float, facing: np.ndarray, o: float, i: float) -
         add(yc - 0.015, -i * 0.6, 0.03, i * 1.2, white, 40.0)
 
 
-def gate_object(gate: Gate, env: Environment, light_dir: np.ndarray) -> SceneObject:
-    q = _gate_quads(gate, env)
+def gate_object(gate: Gate, env: Environment, light_dir: np.ndarray, face_texture: int = -1, sign_texture: int = -1) -> SceneObject:
+    q = _gate_quads(gate, env, face_texture, sign_texture)
+    rot = gate.world_from_gate
     for n, v in enumerate(q.verts):
-        q.verts[n] = v @ gate.world_from_gate.T + gate.center_ned_m
+        q.verts[n] = v @ rot.T + gate.center_ned_m
+        f = q.tex_frame[n]
+        q.tex_frame[n] = np.array([rot @ f[0] + gate.center_ned_m, rot @ f[1], rot @ f[2]])
     return _freeze(q, gate.center_ned_m, gate.outer_size_m, gate.index, light_dir, env.ambient)
 
 
@@ -298,16 +338,24 @@ def hall_around(track: Track, margin_m: float = 8.0, height_m: float = 9.0) -> H
                 (float(pts[:, 1].min() - margin_m), float(pts[:, 1].max() + margin_m)), height_m)
 
 
-def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator) -> QuadList:
+FLOOR_TILE_M = 3.0  # the "real" look's floor texture repeats every this many metres
+
+
+def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator, floor_texture: int = -1, wall_texture: int = -1) -> QuadList:
     q = QuadList()
     (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
     ex, ey, ez = np.eye(3)
     # Floor in tiles so that near-plane clipping stays local; then patches and lamp reflections.
     nx, ny = 6, 6
     xs, ys = np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)
+    floor_frame = np.array([[x0, y0, 0.0], FLOOR_TILE_M * ex, FLOOR_TILE_M * ey])
     for a in range(nx):
         for b in range(ny):
-            q.add(_rect(np.array([xs[a], ys[b], 0.0]), (xs[a + 1] - xs[a]) * ex, (ys[b + 1] - ys[b]) * ey), env.floor, QuadKind.BACKGROUND, False)
+            v = _rect(np.array([xs[a], ys[b], 0.0]), (xs[a + 1] - xs[a]) * ex, (ys[b + 1] - ys[b]) * ey)
+            if floor_texture >= 0:
+                q.add(v, (255, 255, 255), QuadKind.BACKGROUND, False, texture=floor_texture, tex_frame=floor_frame, repeat=True)
+            else:
+                q.add(v, env.floor, QuadKind.BACKGROUND, False)
     for _ in range(10):
         w, l = rng.uniform(1.0, 6.0, size=2)
         cx, cy = rng.uniform(x0, x1 - w), rng.uniform(y0, y1 - l)
@@ -318,9 +366,15 @@ def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator) -> QuadL
     wall_h = np.array([0.0, 0.0, -h])
     for a, b in (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0))):
         pa, pb = np.array([a[0], a[1], 0.0]), np.array([b[0], b[1], 0.0])
+        along = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-9)
+        wall_frame = np.array([pa + wall_h, along * h, -wall_h])  # one square of texture a wall height high, top down
         for s in range(4):  # split along the wall so that clipping stays local
             qa, qb = pa + (pb - pa) * s / 4, pa + (pb - pa) * (s + 1) / 4
-            q.add(np.array([qa, qb, qb + wall_h, qa + wall_h]), env.wall, QuadKind.BACKGROUND, False)
+            v = np.array([qa, qb, qb + wall_h, qa + wall_h])
+            if wall_texture >= 0:
+                q.add(v, (255, 255, 255), QuadKind.BACKGROUND, False, texture=wall_texture, tex_frame=wall_frame, repeat=True)
+            else:
+                q.add(v, env.wall, QuadKind.BACKGROUND, False)
     # Crowd along two walls: a band of person-sized blocks in random clothes.
     if env.crowd:
         for a, b, inward in (((x0, y0), (x1, y0), ey), ((x0, y1), (x1, y1), -ey)):
@@ -385,20 +439,48 @@ class Scene:
     hall: Hall
     background: SceneObject
     objects: tuple[SceneObject, ...]
+    textures: tuple[list[np.ndarray], ...] = ()  # pyramids (racer.sim.artwork.pyramid) the quads' texture indices name
 
     @property
     def gates(self) -> tuple[Gate, ...]:
         return self.track.gates
 
 
-def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3) -> Scene:
-    """The hall around `track` dressed as `env`; the seed places patches, banners and pillars."""
+LOOKS = ("flat", "real")
+
+
+def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str = "flat") -> Scene:
+    """The hall around `track` dressed as `env`; the seed places patches, banners and pillars.
+    `look` "flat": every quad one colour; "real": the gates carry the AIRR artwork and their
+    number signs, the floor and walls textures (racer.sim.artwork)."""
+    if look not in LOOKS:
+        raise ValueError(f"look must be one of {', '.join(LOOKS)}, got {look!r}")
     rng = np.random.default_rng(seed)
     hall = hall_around(track)
     light_dir = np.array([0.3, 0.2, -1.0])
     light_dir /= np.linalg.norm(light_dir)
-    background = _freeze(_hall_quads(hall, env, rng), np.zeros(3), 0.0, -1, light_dir, env.ambient)
-    objects = [gate_object(g, env, light_dir) for g in track.gates]
+    textures: list[list[np.ndarray]] = []
+
+    def texture(image: np.ndarray) -> int:
+        textures.append(pyramid(image))
+        return len(textures) - 1
+
+    if look == "real":
+        tex_rng = np.random.default_rng([seed, 1])  # its own stream: the flat look's placements stay as they were
+        floor_tex, wall_tex = texture(floor_tile(env.floor, tex_rng)), texture(wall_panel(env.wall, tex_rng))
+        art = replace(env.art, board=env.gate_blue)
+        faces: dict[float, int] = {}  # one face texture per opening-to-frame ratio
+        for g in track.gates:
+            ratio = round(g.inner_size_m / g.outer_size_m, 4)
+            if ratio not in faces:
+                faces[ratio] = texture(gate_face(art, ratio))
+        face_of = {g.index: faces[round(g.inner_size_m / g.outer_size_m, 4)] for g in track.gates}
+        signs = {g.index: texture(number_sign(g.index + 1)) for g in track.gates}
+    else:
+        floor_tex = wall_tex = -1
+        face_of, signs = {}, {}
+    background = _freeze(_hall_quads(hall, env, rng, floor_tex, wall_tex), np.zeros(3), 0.0, -1, light_dir, env.ambient)
+    objects = [gate_object(g, env, light_dir, face_of.get(g.index, -1), signs.get(g.index, -1)) for g in track.gates]
     gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
     for _ in range(pillars):
         # A square pillar at least 4 m from any gate and from the podium.
@@ -421,4 +503,4 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3)
             outward = (a + b) / 2 - np.array([c[0], c[1], 0.0])
             q.add(v if n @ outward > 0 else v[::-1], (150, 155, 165), QuadKind.OCCLUDER, True)
         objects.append(_freeze(q, np.array([c[0], c[1], -hall.height_m / 2]), w * 1.5, -1, light_dir, env.ambient))
-    return Scene(track, env, hall, background, tuple(objects))
+    return Scene(track, env, hall, background, tuple(objects), tuple(textures))

@@ -11,8 +11,10 @@
 
 mod effects;
 mod project;
+mod texture;
 pub use effects::{blur_pass, vignette_and_noise};
 pub use project::{project_quads, ProjectOptions};
+pub use texture::{fill_textured, TextureLevel, TexturedPolygon};
 
 /// A mutable row-major image of `channels` bytes per pixel.
 pub struct Canvas<'a> {
@@ -30,6 +32,10 @@ pub enum RasterError {
     BadStarts,
     /// One value of `channels` bytes per polygon is needed.
     BadValues { polygons: usize, values: usize, channels: usize },
+    /// A textured polygon names a texture that is not there, or a texture level is malformed.
+    BadTexture(String),
+    /// The ray table is not one ray (3 floats) per pixel.
+    BadRays { expected: usize, got: usize },
 }
 
 impl std::fmt::Display for RasterError {
@@ -45,6 +51,10 @@ impl std::fmt::Display for RasterError {
                 f,
                 "{polygons} polygons need {polygons} values of {channels} bytes, got {values} bytes"
             ),
+            RasterError::BadTexture(msg) => write!(f, "{msg}"),
+            RasterError::BadRays { expected, got } => {
+                write!(f, "the ray table holds {got} floats, expected {expected} (3 a pixel)")
+            }
         }
     }
 }
@@ -64,21 +74,21 @@ impl<'a> Canvas<'a> {
     }
 }
 
-/// Fills one polygon with `value` (`channels` bytes). `scratch` is reused between calls.
-pub fn fill_polygon(
-    canvas: &mut Canvas<'_>,
+/// Calls `span(row, c0, c1)` for every run of pixels `c0..=c1` of `row` whose centres are
+/// inside the polygon (the rule above), clipped to a `width` x `height` image. `scratch` is
+/// reused between calls. Nothing for fewer than three points or a non-finite one.
+pub fn for_each_span(
     pts: &[[f64; 2]],
-    value: &[u8],
+    width: usize,
+    height: usize,
     scratch: &mut Vec<(i32, f64)>,
+    mut span: impl FnMut(usize, usize, usize),
 ) {
-    if pts.len() < 3 || value.len() != canvas.channels {
+    if pts.len() < 3 || pts.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
         return;
     }
-    if pts.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
-        return;
-    }
-    let h = canvas.height as i64;
-    let w = canvas.width as i64;
+    let h = height as i64;
+    let w = width as i64;
     scratch.clear();
     let n = pts.len();
     for k in 0..n {
@@ -100,9 +110,6 @@ pub fn fill_polygon(
         }
     }
     scratch.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let c = canvas.channels;
-    // One row of the value, so that each span is a single memcpy.
-    let template: Vec<u8> = if c == 1 { Vec::new() } else { value.repeat(canvas.width) };
     let mut i = 0;
     while i + 1 < scratch.len() {
         let (ra, xa) = scratch[i];
@@ -114,17 +121,36 @@ pub fn fill_polygon(
         let c0 = (xa.ceil() as i64).max(0);
         let c1 = ((xb.ceil() as i64) - 1).min(w - 1);
         if c0 <= c1 {
-            let row = ra as usize * canvas.width;
-            let span = &mut canvas.data[(row + c0 as usize) * c..(row + c1 as usize + 1) * c];
-            if c == 1 {
-                span.fill(value[0]);
-            } else {
-                let n = span.len();
-                span.copy_from_slice(&template[..n]);
-            }
+            span(ra as usize, c0 as usize, c1 as usize);
         }
         i += 2;
     }
+}
+
+/// Fills one polygon with `value` (`channels` bytes). `scratch` is reused between calls.
+pub fn fill_polygon(
+    canvas: &mut Canvas<'_>,
+    pts: &[[f64; 2]],
+    value: &[u8],
+    scratch: &mut Vec<(i32, f64)>,
+) {
+    if value.len() != canvas.channels {
+        return;
+    }
+    let c = canvas.channels;
+    let width = canvas.width;
+    // One row of the value, so that each span is a single memcpy.
+    let template: Vec<u8> = if c == 1 { Vec::new() } else { value.repeat(width) };
+    let data = &mut *canvas.data;
+    for_each_span(pts, width, canvas.height, scratch, |row, c0, c1| {
+        let span = &mut data[(row * width + c0) * c..(row * width + c1 + 1) * c];
+        if c == 1 {
+            span.fill(value[0]);
+        } else {
+            let n = span.len();
+            span.copy_from_slice(&template[..n]);
+        }
+    });
 }
 
 /// Fills polygons in order (later ones cover earlier ones): polygon k is
