@@ -51,6 +51,7 @@ def fill_textured(
     homography: npt.NDArray[np.float32],
     tint: npt.NDArray[np.float32],
     repeat: npt.NDArray[np.bool_],
+    cutout: npt.NDArray[np.bool_],
     flat: npt.NDArray[np.uint8],
     textures: list[list[npt.NDArray[np.uint8]]],
     rays: npt.NDArray[np.float32],
@@ -58,7 +59,8 @@ def fill_textured(
     """fill_polygons for an (H, W, 3) image whose polygons may be textured: polygon k flat
     flat[k] when texture[k] is -1, else the texel of textures[texture[k]] (pyramid levels,
     finest first) where the pixel's ray (rays, camera frame) meets the quad, through
-    homography[k] ((s w, t w, w) = H ray), times tint[k]; the same pixels as fill_polygons.
+    homography[k] ((s w, t w, w) = H ray), times tint[k], repeating where repeat[k], black
+    texels holes where cutout[k]; otherwise the same pixels as fill_polygons.
     Releases the GIL."""
 
 def blur_passes(image: npt.NDArray[np.uint8], shifts: list[tuple[int, int]]) -> None:

@@ -318,13 +318,15 @@ def dataset() -> None:
 @click.option("--n", "n", type=click.IntRange(min=1, max=10_000_000), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %); at most 10 million.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
+@click.option("--format", "data_format", default=4, show_default=True, type=click.Choice(["3", "4"]),
+              help="Data-set format: 4 the textured real look, 3 the flat look GateNet v3 and v4 were trained on.")
 @_fails_cleanly
-def dataset_make(out: Path, n: int, seed: int, calibration: str) -> None:
+def dataset_make(out: Path, n: int, seed: int, calibration: str, data_format: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""
     from racer.training.dataset import make_dataset
 
     with click.progressbar(length=n, label=f"rendering into {out}", file=sys.stderr) as bar:
-        counts = make_dataset(out, n, seed, calibration, progress=bar.update)
+        counts = make_dataset(out, n, seed, calibration, progress=bar.update, data_format=int(data_format))
     click.echo(f"{out}: {counts['made']} rendered, {counts['skipped']} already there, {counts['n']} in all")
 
 

@@ -42,15 +42,16 @@ pub fn fill_polygons(
     py.detach(|| raster::fill_polygons(&mut canvas, &pts, &starts, &values)).map_err(NativeError::Raster)
 }
 
-/// fill_textured(image, points, starts, texture, homography, tint, repeat, flat, textures, rays)
+/// fill_textured(image, points, starts, texture, homography, tint, repeat, cutout, flat, textures, rays)
 ///
 /// fill_polygons for a (H, W, 3) uint8 image whose polygons may be textured (rust/raster's
 /// texture module): polygon k (`points[starts[k]:starts[k + 1]]`) is flat `flat[k]` ((P, 3)
 /// uint8) when `texture[k]` ((P,) int64) is -1, else textured by `textures[texture[k]]` (a list
 /// of pyramid levels, each (h, w, 3) uint8, finest first) through `homography[k]` ((P, 9)
 /// float32, row-major, (s w, t w, w) = H ray), times `tint[k]` ((P, 3) float32), repeating
-/// when `repeat[k]` ((P,) bool). `rays`: (H, W, 3) float32, each pixel centre's camera-frame
-/// ray. The pixels covered are exactly those fill_polygons covers. Releases the GIL.
+/// when `repeat[k]` ((P,) bool), its black texels holes when `cutout[k]` ((P,) bool). `rays`:
+/// (H, W, 3) float32, each pixel centre's camera-frame ray. The pixels covered are exactly those
+/// fill_polygons covers (less a cutout's holes). Releases the GIL.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 pub fn fill_textured(
@@ -62,6 +63,7 @@ pub fn fill_textured(
     homography: PyReadonlyArray2<'_, f32>,
     tint: PyReadonlyArray2<'_, f32>,
     repeat: PyReadonlyArray1<'_, bool>,
+    cutout: PyReadonlyArray1<'_, bool>,
     flat: PyReadonlyArray2<'_, u8>,
     textures: Vec<Vec<PyReadonlyArray3<'_, u8>>>,
     rays: PyReadonlyArray3<'_, f32>,
@@ -79,8 +81,10 @@ pub fn fill_textured(
             return Err(NativeError::Value(format!("{name} must be ({p}, {cols}), one row a polygon, got {shape:?}")));
         }
     }
-    if repeat.shape()[0] != p {
-        return Err(NativeError::Value(format!("repeat must be ({p},), got {:?}", repeat.shape())));
+    for (name, shape) in [("repeat", repeat.shape()), ("cutout", cutout.shape())] {
+        if shape[0] != p {
+            return Err(NativeError::Value(format!("{name} must be ({p},) bool, got {shape:?}")));
+        }
     }
     if rays.shape() != [h, w, 3] {
         return Err(NativeError::Value(format!("rays must be ({h}, {w}, 3) float32, got {:?}", rays.shape())));
@@ -93,7 +97,7 @@ pub fn fill_textured(
         .map(|&s| usize::try_from(s).map_err(|_| NativeError::Value("starts must not be negative".into())))
         .collect::<Result<_, _>>()?;
     let (hm, ti, fl) = (homography.as_slice().map_err(|_| contiguous("homography"))?, tint.as_slice().map_err(|_| contiguous("tint"))?, flat.as_slice().map_err(|_| contiguous("flat"))?);
-    let rp = repeat.as_array();
+    let (rp, cu) = (repeat.as_array(), cutout.as_array());
     let mut polys = Vec::with_capacity(p);
     for (k, &t) in texture.as_array().iter().enumerate() {
         let mut homography = [0f32; 9];
@@ -103,6 +107,7 @@ pub fn fill_textured(
             homography,
             tint: [ti[k * 3], ti[k * 3 + 1], ti[k * 3 + 2]],
             repeat: rp[k],
+            cutout: cu[k],
             flat: [fl[k * 3], fl[k * 3 + 1], fl[k * 3 + 2]],
         });
     }

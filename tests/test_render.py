@@ -131,6 +131,20 @@ def test_textured_faces_show_the_artwork_where_the_model_puts_it(cam, real_scene
     assert side[2] > side[0] + 40
 
 
+def test_the_print_follows_its_parameters():
+    from racer.sim.artwork import GateArt, gate_face
+
+    ratio = 2.4 / 3.3
+    printed = gate_face(GateArt(), ratio, 256)
+    plain = gate_face(GateArt(checker_alpha=0.0, logo_alpha=0.0, panel_alpha=0.0, gradient=0.0), ratio, 256)
+    no_logo = gate_face(GateArt(logo=""), ratio, 256)
+    assert no_logo[logo_box := np.s_[5:30, 100:156]].min(axis=2).max() < 100 and no_logo[:12, :12].max() > 200
+    corner, logo_box = np.s_[:12, :12], np.s_[5:30, 100:156]
+    assert printed[corner].max() > 200 and printed[logo_box].min(axis=2).max() > 200  # white checkers and letters
+    assert plain[corner].max() < 200 and plain[logo_box].min(axis=2).max() < 100  # board only
+    assert np.ptp(plain.reshape(-1, 3), axis=0).max() <= 1  # one colour
+
+
 def test_textured_fill_refuses_bad_tables(cam):
     from racer._native import fill_textured
 
@@ -138,7 +152,7 @@ def test_textured_fill_refuses_bad_tables(cam):
     pts = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0]])
     starts = np.array([0, 3], np.int64)
     args = dict(texture=np.array([0], np.int64), homography=np.zeros((1, 9), np.float32), tint=np.ones((1, 3), np.float32),
-                repeat=np.array([False]), flat=np.zeros((1, 3), np.uint8), textures=[[np.zeros((2, 2, 3), np.uint8)]],
+                repeat=np.array([False]), cutout=np.array([False]), flat=np.zeros((1, 3), np.uint8), textures=[[np.zeros((2, 2, 3), np.uint8)]],
                 rays=np.zeros((4, 4, 3), np.float32))
     fill_textured(img, pts, starts, *args.values())
     with pytest.raises(ParameterError, match="names texture 0, there are 0"):
@@ -204,8 +218,14 @@ def test_effects_change_the_image_not_the_mask(cam, austin_scene):
     pose = CameraPose(rot, pos, velocity_ned_mps=np.array([10.0, 0, 0]), rate_camera_radps=np.array([0.0, 3.0, 0.0]))
     bare = r.render(pose, BARE)
     full = r.render(pose, Effects(exposure=2.2))
+    lens = r.render(pose, Effects(exposure=2.2, bloom=1.5, chromatic_px=2.5))
     assert full.blur_px > 5
-    assert np.array_equal(bare.mask, full.mask)
+    assert np.array_equal(bare.mask, full.mask) and np.array_equal(bare.mask, lens.mask)
+    assert np.array_equal(full.corners_px, lens.corners_px, equal_nan=True)
+    assert lens.image.astype(int).sum() > full.image.astype(int).sum()  # the glow adds light
+    # the fringe: red and blue no longer line up at the image's edge
+    edge = np.s_[:, :80]
+    assert np.abs(lens.image[edge][..., 0].astype(int) - full.image[edge][..., 0]).mean() > 0.5
     assert full.image.mean() > 1.3 * bare.image.mean()  # over-exposed
     assert (full.image >= 200).mean() > (bare.image >= 200).mean() + 0.1
     assert np.abs(full.image.astype(int) - bare.image).mean() > 5

@@ -32,7 +32,7 @@ def tiny_set(tmp_path_factory):
 
 def test_dataset_layout_splits_and_labels(tiny_set):
     meta = json.loads((tiny_set / "dataset.json").read_text())
-    assert meta["format"] == 3 and meta["n"] == 40
+    assert meta["format"] == 4 and meta["n"] == 40
     assert not set(meta["splits"]["test"]) & set(meta["splits"]["train"])
     n = {s: len(list_pairs(tiny_set, s)) for s in ("train", "val", "test")}
     assert n == {"train": 32, "val": 4, "test": 4}
@@ -60,6 +60,34 @@ def test_dataset_resumes_and_is_deterministic(tiny_set, tmp_path):
     assert np.array_equal(mask_before, mask_after)
     with pytest.raises(DatasetError, match="seed"):
         make_dataset(tiny_set, 40, seed=8, block=2)
+    with pytest.raises(DatasetError, match="format 3"):
+        make_dataset(tiny_set, 40, seed=7, block=2, data_format=3)
+
+
+def _bytes(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}
+
+
+def test_a_format_4_set_resumed_mid_block_is_the_same_bytes(tmp_path):
+    # each sample seeds its own sensor noise: stopping inside a block of 50 and going on gives
+    # the pixels an uninterrupted run gives (format 3's noise ran on per block)
+    make_dataset(tmp_path / "whole", 6, seed=11)
+    make_dataset(tmp_path / "resumed", 3, seed=11)
+    (tmp_path / "resumed" / "train" / "labels" / "000001.json").unlink()  # and one lost on the way
+    assert make_dataset(tmp_path / "resumed", 6, seed=11)["made"] == 4
+    whole, resumed = _bytes(tmp_path / "whole"), _bytes(tmp_path / "resumed")
+    assert whole.keys() == resumed.keys() and len(whole) == 18
+    assert all(whole[k] == resumed[k] for k in whole)
+    label = json.loads(resumed["train/labels/000004.json"])
+    assert label["format"] == 4 and 60 <= label["jpeg_quality"] <= 95 and label["bloom"] >= 0
+
+
+def test_format_3_renders_the_flat_look_and_its_own_halls(tmp_path):
+    make_dataset(tmp_path, 2, seed=3, data_format=3)
+    meta = json.loads((tmp_path / "dataset.json").read_text())
+    assert meta["format"] == 3 and "expo_bright" not in meta["splits"]["train"] and "convention_bright" not in meta["splits"]["val"]
+    label = json.loads((tmp_path / "train" / "labels" / "000000.json").read_text())
+    assert label["format"] == 3 and "jpeg_quality" not in label
 
 
 def test_augmentation_keeps_image_and_mask_aligned():

@@ -108,21 +108,21 @@ def number_sign(number: int, size_px: int = 128) -> np.ndarray:
     return img
 
 
-def floor_tile(base: Rgb, rng: np.random.Generator, size_px: int = 512, sheen: float = 0.25) -> np.ndarray:
-    """A repeating patch of polished hall floor: slow brightness waves (the sheen of a glossy
-    floor), scuffs, and a faint seam along two edges."""
+def floor_tile(base: Rgb, rng: np.random.Generator, size_px: int = 512, sheen: float = 0.12) -> np.ndarray:
+    """A repeating patch of polished hall floor: broad, soft brightness waves (the sheen of a
+    glossy floor), a few faint scuffs, and a faint seam along two edges."""
     s = size_px
-    low = cv2.resize(rng.normal(0, 1, (6, 6)).astype(np.float32), (s, s), interpolation=cv2.INTER_CUBIC)
-    fine = cv2.GaussianBlur(rng.normal(0, 1, (s, s)).astype(np.float32), (0, 0), 2.0)
-    gain = 1.0 + sheen * low / max(1e-6, float(np.abs(low).max())) + 0.03 * fine
+    low = cv2.resize(rng.normal(0, 1, (4, 4)).astype(np.float32), (s, s), interpolation=cv2.INTER_CUBIC)
+    low = cv2.GaussianBlur(low, (0, 0), s / 10)
+    gain = 1.0 + sheen * low / max(1e-6, float(np.abs(low).max()))
     img = np.asarray(base, np.float32)[None, None, :] * gain[:, :, None]
-    for _ in range(int(rng.integers(3, 9))):  # scuffs: short dark strokes
+    for _ in range(int(rng.integers(0, 4))):  # scuffs: short faint strokes
         p0 = rng.integers(0, s, 2)
-        p1 = np.clip(p0 + rng.integers(-s // 6, s // 6, 2), 0, s - 1)
-        cv2.line(img, tuple(int(v) for v in p0), tuple(int(v) for v in p1), tuple(float(c) * 0.8 for c in base), int(rng.integers(1, 4)))
-    seam = tuple(float(c) * 0.85 for c in base)
-    cv2.line(img, (0, 0), (s - 1, 0), seam, 2)
-    cv2.line(img, (0, 0), (0, s - 1), seam, 2)
+        p1 = np.clip(p0 + rng.integers(-s // 8, s // 8, 2), 0, s - 1)
+        cv2.line(img, tuple(int(v) for v in p0), tuple(int(v) for v in p1), tuple(float(c) * 0.9 for c in base), 1, cv2.LINE_AA)
+    seam = tuple(float(c) * 0.9 for c in base)
+    cv2.line(img, (0, 0), (s - 1, 0), seam, 1)
+    cv2.line(img, (0, 0), (0, s - 1), seam, 1)
     return np.clip(img + 0.5, 0, 255).astype(np.uint8)
 
 
@@ -149,3 +149,30 @@ def pyramid(image: np.ndarray, min_px: int = 4) -> list[np.ndarray]:
         h, w = levels[-1].shape[:2]
         levels.append(np.ascontiguousarray(cv2.resize(levels[-1], (w // 2, h // 2), interpolation=cv2.INTER_AREA)))
     return levels
+
+
+def truss_lattice(colour: Rgb, size_px: tuple[int, int] = (64, 512), bays: int = 8) -> np.ndarray:
+    """One face of a lattice truss, a cutout (black is a hole): two chords along its length and
+    zig-zag diagonals between, `bays` of them. Height x length in pixels."""
+    h, w = size_px
+    img = np.zeros((h, w, 3), np.uint8)
+    c = tuple(max(1, int(v)) for v in colour)  # never pure black: that is a hole
+    chord = max(2, h // 8)
+    cv2.rectangle(img, (0, 0), (w - 1, chord - 1), c, -1)
+    cv2.rectangle(img, (0, h - chord), (w - 1, h - 1), c, -1)
+    step = w / bays
+    for k in range(bays):
+        x0, x1 = int(k * step), int((k + 1) * step)
+        cv2.line(img, (x0, chord), (x1, h - chord), c, max(2, h // 14))
+        cv2.line(img, (x1, chord), (x1, h - chord), c, max(1, h // 20))
+    return img
+
+
+def round_lamp(colour: Rgb, size_px: int = 64) -> np.ndarray:
+    """A round ceiling lamp, a cutout: a bright disk with a dimmer rim, black (a hole) around."""
+    img = np.zeros((size_px, size_px, 3), np.uint8)
+    c = size_px // 2
+    rim = tuple(max(1, int(v * 0.7)) for v in colour)
+    cv2.circle(img, (c, c), int(size_px * 0.48), rim, -1, cv2.LINE_8)
+    cv2.circle(img, (c, c), int(size_px * 0.38), tuple(max(1, int(v)) for v in colour), -1, cv2.LINE_8)
+    return img

@@ -14,8 +14,9 @@ The id buffer holds, per pixel, 0 (no gate), the gate index + 1 of the frame see
 for a solid that is not a gate frame (feet, pillars). The gate mask is the frame of every gate.
 
 Then the camera effects, cheap ones only so that a frame takes a few milliseconds on one core:
-exposure (per quad colour, saturating: over-exposure), motion blur along the image motion during
-the exposure (a line kernel), vignetting and sensor noise (pre-drawn noise, shifted per frame).
+exposure (per quad colour, saturating: over-exposure), bloom and lateral chromatic aberration
+(off unless asked: data sets ask), motion blur along the image motion during the exposure (a
+line kernel), vignetting and sensor noise (pre-drawn noise, shifted per frame).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ NEAR_M = 0.05
 MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
 NEAR_PIECES = 64  # pieces an edge for quads cut by the near plane
 OCCLUDER_ID = 255
+BLOOM_LEVEL = 220  # ours: bytes above this glow (lamps, glare, over-exposed boards)
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,8 @@ class Effects:
     noise: bool = True
     vignette: bool = True
     exposure_s: float = 0.004
+    bloom: float = 0.0  # glow around what is brighter than BLOOM_LEVEL, this strong (0: none)
+    chromatic_px: float = 0.0  # lateral colour fringe at the image corners: red out, blue in, px (0: none)
 
 
 @dataclass(frozen=True)
@@ -125,6 +129,7 @@ class Renderer:
         self._texture = np.concatenate([o.texture for o in objs])
         self._tex_frame = np.concatenate([o.tex_frame for o in objs])
         self._repeat = np.concatenate([o.repeat for o in objs])
+        self._cutout = np.concatenate([o.cutout for o in objs])
         self._textures = [list(levels) for levels in scene.textures]
         # a textured quad seen edge-on has no texture map: it is drawn in its texture's mean colour
         self._tex_mean = np.array([lv[-1].reshape(-1, 3).mean(axis=0) for lv in self._textures]).reshape(-1, 3)
@@ -142,7 +147,7 @@ class Renderer:
 
     # -- drawing ----------------------------------------------------------------------------
 
-    def render(self, pose: CameraPose, effects: Effects = Effects()) -> Frame:
+    def render(self, pose: CameraPose, effects: Effects = Effects(), noise_offset: int | None = None) -> Frame:
         cam = self.camera
         h, w = cam.height_px, cam.width_px
         rot = np.asarray(pose.world_from_camera, dtype=float)
@@ -177,6 +182,10 @@ class Renderer:
         _fill(ids, points[np.repeat(solid, lengths)], lengths[solid], self._id_value[idx[solid]].astype(np.uint8)[:, None])
 
         corners_px, in_front, visible = self._corners(rot, pos, ids)
+        if effects.bloom > 0:
+            _bloom(image, effects.bloom)
+        if effects.chromatic_px > 0:
+            self._chromatic(image, effects.chromatic_px)
         blur_px = 0.0
         if effects.blur:
             blur_px = self._motion_blur(image, pose, effects.exposure_s)
@@ -184,7 +193,9 @@ class Renderer:
             # one native pass, byte for byte cv2.multiply(scale=1/255), cv2.add, cv2.subtract
             gain = self._vignette if effects.vignette else self._unit_gain
             if effects.noise:
-                r = int(self._rng.integers(0, self._noise_rows - h))
+                # the noise image's rows from the caller's offset (a data set's sample seeds its
+                # own), else the next of the renderer's stream
+                r = int(self._rng.integers(0, self._noise_rows - h)) if noise_offset is None else int(noise_offset) % (self._noise_rows - h)
                 add, sub = self._noise_pos[r : r + h], self._noise_neg[r : r + h]
             else:
                 add = sub = self._zeros
@@ -215,8 +226,9 @@ class Renderer:
         tex[textured & ~usable] = -1
         starts = np.zeros(len(lengths) + 1, dtype=np.int64)
         np.cumsum(lengths, out=starts[1:])
+        cutout = self._cutout[sel] & (tex >= 0)
         fill_textured(image, np.ascontiguousarray(points), starts, tex, homography, tint, np.ascontiguousarray(self._repeat[sel]),
-                      np.clip(flat + 0.5, 0, 255).astype(np.uint8), self._textures, self.camera.pixel_rays)
+                      np.ascontiguousarray(cutout), np.clip(flat + 0.5, 0, 255).astype(np.uint8), self._textures, self.camera.pixel_rays)
 
     def _corners(self, rot: np.ndarray, pos: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels of every gate's 8 corners; a corner is visible when it is in front, inside
@@ -250,6 +262,16 @@ class Renderer:
             out[k] = frame_silhouette_px(np.ascontiguousarray(near_px[k]), np.ascontiguousarray(far_px[k]))
         return out
 
+    def _chromatic(self, image: np.ndarray, corner_px: float) -> None:
+        """Lateral chromatic aberration: red scaled out and blue in about the principal point,
+        by `corner_px` at the image corner (in place)."""
+        cam = self.camera
+        h, w = image.shape[:2]
+        k = corner_px / math.hypot(max(cam.cx_px, w - cam.cx_px), max(cam.cy_px, h - cam.cy_px))
+        for ch, scale in ((0, 1.0 + k), (2, 1.0 - k)):
+            m = np.array([[scale, 0.0, cam.cx_px * (1 - scale)], [0.0, scale, cam.cy_px * (1 - scale)]])
+            image[:, :, ch] = cv2.warpAffine(np.ascontiguousarray(image[:, :, ch]), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
     def _motion_blur(self, image: np.ndarray, pose: CameraPose, exposure_s: float) -> float:
         """Blurs along the image motion of the image centre during the exposure; returns the
         blur length in pixels (0 when under 1.5 px, then nothing is done)."""
@@ -268,6 +290,16 @@ class Renderer:
             return 0.0
         _line_blur(image, flow / np.linalg.norm(flow), length)
         return length
+
+
+def _bloom(image: np.ndarray, strength: float) -> None:
+    """In place: what is brighter than BLOOM_LEVEL spreads a glow around it, a tight one and a
+    wide halo, computed at an eighth of the size (lamps, glare, over-exposed prints)."""
+    h, w = image.shape[:2]
+    small = cv2.resize(image, (max(1, w // 8), max(1, h // 8)), interpolation=cv2.INTER_AREA)
+    bright = cv2.subtract(small, np.full_like(small, BLOOM_LEVEL))
+    glow = cv2.addWeighted(cv2.GaussianBlur(bright, (0, 0), 1.5), strength, cv2.GaussianBlur(bright, (0, 0), 6.0), strength * 0.6, 0.0)
+    cv2.add(image, cv2.resize(glow, (w, h), interpolation=cv2.INTER_LINEAR), dst=image)
 
 
 def _line_blur(image: np.ndarray, direction: np.ndarray, length_px: float) -> None:

@@ -21,7 +21,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from racer.sim.artwork import GateArt, floor_tile, gate_face, number_sign, pyramid, wall_panel
+from racer.sim.artwork import LOGOS, GateArt, floor_tile, gate_face, number_sign, pyramid, round_lamp, truss_lattice, wall_panel
 from racer.track import Gate, Track
 
 Rgb = tuple[int, int, int]
@@ -53,10 +53,12 @@ class Environment:
     noise_std: float
     lamp_rows: int = 3
     art: GateArt = GateArt()  # the gates' print for the "real" look (its board colour is gate_blue)
+    since_format: int = 1  # the first data-set format that renders it (older formats stay the same pixels)
 
 
 # Seven environments for training and validation would be the paper's count; we add two test
-# environments that never appear in training or validation.
+# environments that never appear in training or validation (and, from data-set format 4, three
+# bright halls).
 ENVIRONMENTS: tuple[Environment, ...] = (
     Environment("washington_hall", "train", (196, 184, 160), ((170, 160, 140), (210, 200, 185)), (70, 72, 80),
                 (25, 25, 35), (255, 255, 250), (40, 60, 255), (20, 40, 140), 0.55, (0.9, 1.3), 6, 1, True, 3.0),
@@ -76,6 +78,14 @@ ENVIRONMENTS: tuple[Environment, ...] = (
                 (240, 240, 245), (255, 255, 255), (200, 220, 255), (30, 55, 165), 0.85, (1.3, 2.2), 5, 2, True, 2.5),
     Environment("night_expo", "test", (50, 48, 58), ((30, 30, 80), (90, 30, 30)), (35, 30, 45),
                 (12, 10, 18), (255, 240, 220), (60, 80, 255), (25, 50, 155), 0.4, (0.8, 1.5), 8, 3, True, 5.0),
+    # Format 4: halls as bright as the real AIRR ones (light glossy floor, light walls, a dark
+    # ceiling full of lamps, blue-lit truss), two for training and one for validation.
+    Environment("expo_bright", "train", (208, 203, 192), ((188, 184, 175), (226, 222, 214)), (168, 172, 186),
+                (42, 44, 56), (255, 255, 250), (70, 90, 255), (40, 55, 160), 0.7, (1.0, 1.7), 6, 2, True, 3.0, 4, since_format=4),
+    Environment("arena_bright", "train", (186, 182, 176), ((160, 160, 162), (205, 200, 192)), (142, 146, 162),
+                (55, 55, 66), (255, 250, 240), (120, 70, 255), (35, 50, 150), 0.65, (0.9, 1.6), 5, 2, True, 3.5, 3, since_format=4),
+    Environment("convention_bright", "val", (200, 197, 190), ((178, 176, 172), (220, 216, 208)), (176, 180, 192),
+                (36, 38, 50), (255, 255, 255), (60, 100, 255), (38, 52, 155), 0.7, (1.0, 1.8), 5, 2, True, 3.0, 4, since_format=4),
 )
 
 
@@ -115,6 +125,21 @@ def randomized(env: Environment, rng: np.random.Generator) -> Environment:
     )
 
 
+def randomized_art(env: Environment, rng: np.random.Generator) -> Environment:
+    """Format 4's randomisation of the gates' print on top of `randomized`: wide where real gates
+    vary (board and panel colour, light across the board, how strongly checkers and logo show,
+    which logo, how many checkers) and faithful where they do not (the layout: checkers in the
+    corners, logo on the bars, panels on the sides). Mostly the real print, so that the network
+    learns it; sometimes faded or another one, so that it never needs it."""
+    tint = lambda c, a: tuple(int(np.clip(v * rng.uniform(1 - a, 1 + a), 0, 255)) for v in c)  # noqa: E731
+    fade = lambda: 1.0 if rng.random() < 0.7 else float(rng.uniform(0.2, 1.0))  # noqa: E731
+    art = replace(env.art, panel=tint(env.art.panel, 0.3), print_colour=tuple(int(v) for v in rng.integers(215, 256, 3)),
+                  checker_alpha=fade(), logo_alpha=fade(), panel_alpha=fade(),
+                  logo=str(env.art.logo if rng.random() < 0.6 else rng.choice(LOGOS)), gradient=float(rng.uniform(0.0, 0.35)),
+                  checker_cells=int(rng.integers(3, 7)))
+    return replace(env, art=art)
+
+
 def environment(name: str) -> Environment:
     for env in ENVIRONMENTS:
         if env.name == name:
@@ -122,8 +147,9 @@ def environment(name: str) -> Environment:
     raise KeyError(f"no environment {name!r}; have {', '.join(e.name for e in ENVIRONMENTS)}")
 
 
-def environments(split: str) -> tuple[Environment, ...]:
-    return tuple(e for e in ENVIRONMENTS if e.split == split)
+def environments(split: str, data_format: int | None = None) -> tuple[Environment, ...]:
+    """The environments of a split (those a data-set format renders, or all)."""
+    return tuple(e for e in ENVIRONMENTS if e.split == split and (data_format is None or e.since_format <= data_format))
 
 
 @dataclass
@@ -140,11 +166,16 @@ class QuadList:
     texture: list[int] = field(default_factory=list)  # index into the scene's textures, -1 flat
     tex_frame: list[np.ndarray] = field(default_factory=list)  # (3, 3): o, a, b with the texture on o + s a + t b
     repeat: list[bool] = field(default_factory=list)
+    cutout: list[bool] = field(default_factory=list)
 
     def add(self, verts: np.ndarray, colour: Rgb, kind: QuadKind, one_sided: bool, min_px: float = 0.0, texture: int = -1,
-            tex_frame: np.ndarray | None = None, repeat: bool = False) -> None:
+            tex_frame: np.ndarray | None = None, repeat: bool = False, cutout: bool = False) -> None:
         """A textured quad's colour multiplies its texture (255: as drawn); its texture lies on
-        `tex_frame` (default: the quad itself, s from vertex 0 to 1, t from vertex 0 to 3)."""
+        `tex_frame` (default: the quad itself, s from vertex 0 to 1, t from vertex 0 to 3). A
+        cutout's black texels are holes: only for background quads (the id buffer takes the
+        whole quad)."""
+        if cutout and kind != QuadKind.BACKGROUND:
+            raise ValueError("only background quads may have holes: the mask takes the whole quad")
         v = np.asarray(verts, dtype=float)
         self.verts.append(v)
         self.colour.append(tuple(float(c) for c in colour))  # type: ignore[arg-type]
@@ -154,6 +185,7 @@ class QuadList:
         self.texture.append(int(texture))
         self.tex_frame.append(np.asarray(tex_frame, dtype=float) if tex_frame is not None else np.array([v[0], v[1] - v[0], v[3] - v[0]]))
         self.repeat.append(bool(repeat))
+        self.cutout.append(bool(cutout))
 
 
 @dataclass(frozen=True)
@@ -172,6 +204,7 @@ class SceneObject:
     texture: np.ndarray  # (N,) int, -1 flat
     tex_frame: np.ndarray  # (N, 3, 3): origin, s axis, t axis of the texture, world
     repeat: np.ndarray  # (N,) bool
+    cutout: np.ndarray  # (N,) bool: black texels are holes
 
 
 def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, light_dir: np.ndarray, ambient: float) -> SceneObject:
@@ -186,7 +219,7 @@ def _freeze(q: QuadList, center: np.ndarray, radius: float, gate_index: int, lig
     tex_frame = np.stack(q.tex_frame) if q.tex_frame else np.zeros((0, 3, 3))
     return SceneObject(center, radius, gate_index, verts, colour, np.asarray(q.kind, dtype=np.int8),
                        np.asarray(q.one_sided, dtype=bool), normal, np.asarray(q.min_px, dtype=float),
-                       np.asarray(q.texture, dtype=np.int64), tex_frame, np.asarray(q.repeat, dtype=bool))
+                       np.asarray(q.texture, dtype=np.int64), tex_frame, np.asarray(q.repeat, dtype=bool), np.asarray(q.cutout, dtype=bool))
 
 
 def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -338,10 +371,16 @@ def hall_around(track: Track, margin_m: float = 8.0, height_m: float = 9.0) -> H
                 (float(pts[:, 1].min() - margin_m), float(pts[:, 1].max() + margin_m)), height_m)
 
 
-FLOOR_TILE_M = 3.0  # the "real" look's floor texture repeats every this many metres
+FLOOR_TILE_M = 8.0  # the "real" look's floor texture repeats every this many metres
 
 
-def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator, floor_texture: int = -1, wall_texture: int = -1) -> QuadList:
+def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator, tex: dict[str, int] | None = None,
+                tex_rng: np.random.Generator | None = None) -> QuadList:
+    """The hall; `tex` (the real look) names the textures of the floor, walls, trusses, lamps
+    and their glare, and `tex_rng` places what only the real look has (its own stream, so that
+    the flat look's placements stay as they were)."""
+    tex = tex or {}
+    floor_texture, wall_texture = tex.get("floor", -1), tex.get("wall", -1)
     q = QuadList()
     (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
     ex, ey, ez = np.eye(3)
@@ -421,15 +460,60 @@ def _hall_quads(hall: Hall, env: Environment, rng: np.random.Generator, floor_te
     for k in range(2):
         y = y0 + (y1 - y0) * (k + 1) / 3
         q.add(_rect(np.array([x0, y - 0.15, -h + 0.02]), (x1 - x0) * ex, 0.3 * ey), env.light_strip, QuadKind.BACKGROUND, False)
-        truss = np.array([x0, y + 1.0, -h + 2.0])
-        q.add(_rect(truss, (x1 - x0) * ex, 0.4 * ez), (170, 170, 175), QuadKind.BACKGROUND, False)
+        if "truss" not in tex:
+            truss = np.array([x0, y + 1.0, -h + 2.0])
+            q.add(_rect(truss, (x1 - x0) * ex, 0.4 * ez), (170, 170, 175), QuadKind.BACKGROUND, False)
+    if "truss" in tex:
+        _trusses(q, hall, env, tex["truss"], tex_rng or rng)
+    lamp, glare_tex = tex.get("lamp", -1), tex.get("glare", -1)
     for r in range(env.lamp_rows):
         y = y0 + (y1 - y0) * (r + 0.5) / env.lamp_rows
         for x in np.arange(x0 + 3.0, x1 - 1.0, 7.0):
-            q.add(_rect(np.array([x - 0.4, y - 0.4, -h + 0.05]), 0.8 * ex, 0.8 * ey), env.lamp, QuadKind.BACKGROUND, False)
             glare = tuple(min(255, int(0.5 * f + 0.6 * lc)) for f, lc in zip(env.floor, env.lamp))
-            q.add(_rect(np.array([x - 0.8, y - 0.6, -0.004]), 1.6 * ex, 1.2 * ey), glare, QuadKind.BACKGROUND, False)
+            if lamp >= 0:  # round lamps and their glare, holes around them
+                q.add(_rect(np.array([x - 0.4, y - 0.4, -h + 0.05]), 0.8 * ex, 0.8 * ey), env.lamp, QuadKind.BACKGROUND, False, texture=lamp, cutout=True)
+                q.add(_rect(np.array([x - 1.0, y - 0.7, -0.004]), 2.0 * ex, 1.4 * ey), glare, QuadKind.BACKGROUND, False, texture=glare_tex, cutout=True)
+            else:
+                q.add(_rect(np.array([x - 0.4, y - 0.4, -h + 0.05]), 0.8 * ex, 0.8 * ey), env.lamp, QuadKind.BACKGROUND, False)
+                q.add(_rect(np.array([x - 0.8, y - 0.6, -0.004]), 1.6 * ex, 1.2 * ey), glare, QuadKind.BACKGROUND, False)
     return q
+
+
+def _trusses(q: QuadList, hall: Hall, env: Environment, texture: int, rng: np.random.Generator) -> None:
+    """Lattice trusses under the ceiling, as the real halls rig them: long ones across the hall
+    and some hanging down at a slant, silver or lit in the hall's light colour (in the real
+    halls often blue or violet, the gate's colours: hard negatives for GateNet)."""
+    (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
+    silver = np.array([175.0, 178.0, 188.0])
+    for _ in range(int(rng.integers(3, 7))):
+        lit = rng.uniform(0.0, 0.8) if rng.random() < 0.6 else 0.0
+        colour = tuple(float(c) for c in (1 - lit) * silver + lit * np.asarray(env.light_strip, float))
+        along_x = rng.random() < 0.5
+        if rng.random() < 0.35:  # hanging at a slant from the ceiling towards the floor
+            a = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), -h + 0.3])
+            b = a + np.array([rng.uniform(-8, 8), rng.uniform(-8, 8), rng.uniform(3.0, h - 2.0)])
+        elif along_x:
+            y, z = rng.uniform(y0, y1), -h + rng.uniform(0.5, 3.5)
+            a, b = np.array([x0, y, z]), np.array([x1, y, z])
+        else:
+            x, z = rng.uniform(x0, x1), -h + rng.uniform(0.5, 3.5)
+            a, b = np.array([x, y0, z]), np.array([x, y1, z])
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        if length < 1.0:
+            continue
+        u = axis / length
+        side = np.cross(u, [0.0, 0.0, 1.0])
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([0.0, 1.0, 0.0])
+        up = np.cross(side, u)
+        width = rng.uniform(0.3, 0.5)
+        reps = max(1.0, round(length / (width * 8)))  # square bays: the texture's 8 bays a width x 8 long
+        corners = [a - width / 2 * side - width / 2 * up, a + width / 2 * side - width / 2 * up,
+                   a + width / 2 * side + width / 2 * up, a - width / 2 * side + width / 2 * up]
+        for k in range(4):  # the four faces of the box, each a lattice
+            p0, p1 = corners[k], corners[(k + 1) % 4]
+            v = np.array([p0, p0 + axis, p1 + axis, p1])
+            q.add(v, colour, QuadKind.BACKGROUND, False, texture=texture, tex_frame=np.array([p0, axis / reps, p1 - p0]), repeat=True, cutout=True)
 
 
 @dataclass(frozen=True)
@@ -465,9 +549,11 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         textures.append(pyramid(image))
         return len(textures) - 1
 
+    tex_rng = np.random.default_rng([seed, 1])  # its own stream: the flat look's placements stay as they were
     if look == "real":
-        tex_rng = np.random.default_rng([seed, 1])  # its own stream: the flat look's placements stay as they were
-        floor_tex, wall_tex = texture(floor_tile(env.floor, tex_rng)), texture(wall_panel(env.wall, tex_rng))
+        hall_tex = {"floor": texture(floor_tile(env.floor, tex_rng)), "wall": texture(wall_panel(env.wall, tex_rng)),
+                    "truss": texture(truss_lattice((235, 235, 235))), "lamp": texture(round_lamp((255, 255, 255))),
+                    "glare": texture(round_lamp((255, 255, 255), 32))}
         art = replace(env.art, board=env.gate_blue)
         faces: dict[float, int] = {}  # one face texture per opening-to-frame ratio
         for g in track.gates:
@@ -477,9 +563,9 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         face_of = {g.index: faces[round(g.inner_size_m / g.outer_size_m, 4)] for g in track.gates}
         signs = {g.index: texture(number_sign(g.index + 1)) for g in track.gates}
     else:
-        floor_tex = wall_tex = -1
+        hall_tex = {}
         face_of, signs = {}, {}
-    background = _freeze(_hall_quads(hall, env, rng, floor_tex, wall_tex), np.zeros(3), 0.0, -1, light_dir, env.ambient)
+    background = _freeze(_hall_quads(hall, env, rng, hall_tex, tex_rng), np.zeros(3), 0.0, -1, light_dir, env.ambient)
     objects = [gate_object(g, env, light_dir, face_of.get(g.index, -1), signs.get(g.index, -1)) for g in track.gates]
     gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
     for _ in range(pillars):

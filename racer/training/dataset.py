@@ -1,9 +1,18 @@
-"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S]`.
+"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4]`.
 
-Layout on disk (format 3; 1 had no colour randomisation, 2 no floor patches in other colours):
+Formats: 1 had no colour randomisation, 2 no floor patches in other colours; 3 (GateNet v3 and
+v4's) renders the flat look; 4 (the default) the textured "real" look (racer.sim.artwork: the
+AIRR print on the gates, number signs, textured floor and walls, lattice truss, round lamps),
+three bright halls more, the print randomised too, bloom, chromatic aberration and JPEG
+quality drawn per sample, and each sample's sensor noise seeded by the sample itself, so that
+a resumed data set is the same pixels (in format 3 the noise ran on per block: a run resumed
+mid-block drew other noise). A format's pixels never change: older formats stay reproducible.
+
+Layout on disk:
 
     OUT/dataset.json                 what was asked (n, seed, calibration) and the splits
-    OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95)
+    OUT/<split>/images/NNNNNN.jpg    1200x720 RGB frame as the camera saw it (JPEG, quality 95;
+                                     format 4: 60-95, drawn per sample)
     OUT/<split>/masks/NNNNNN.png     1200x720 uint8 mask, 255 on the frame of every gate
     OUT/<split>/labels/NNNNNN.json   environment, track, camera, pose, and per gate the 8
                                      corner pixels (outer TL TR BR BL, inner TL TR BR BL) of the
@@ -40,10 +49,11 @@ from racer.inputs import imread
 from racer.geometry import matrix_from_euler
 from racer.outputs import json_text
 from racer.sim.render import CameraPose, Effects, Renderer
-from racer.sim.scenery import Environment, build_scene, environments, randomized
+from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 3
+FORMAT = 4  # what `make_dataset` renders unless asked for another
+FORMATS = (3, 4)
 SPLITS = ("train", "val", "test")
 BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 
@@ -65,6 +75,7 @@ class Sample:
     image: np.ndarray
     mask: np.ndarray
     label: dict
+    jpeg_quality: int = 95
 
 
 def _paths(root: Path, index: int, block: int) -> tuple[Path, Path, Path]:
@@ -102,20 +113,25 @@ def sample_pose(rng: np.random.Generator, track: Track, camera: FisheyeCamera, h
 
 
 def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track], cache: dict, block_size: int = BLOCK,
-                  randomize: bool = True) -> Sample:
-    """Sample `index` of the data set with this seed: the same inputs give the same pixels."""
+                  randomize: bool = True, data_format: int = FORMAT) -> Sample:
+    """Sample `index` of the data set with this seed and format: the same inputs give the same
+    pixels."""
+    if data_format not in FORMATS:
+        raise DatasetError(f"data-set format {data_format} is not one racer renders ({', '.join(map(str, FORMATS))})")
     split = split_of(index, block_size)
     block = index // block_size
     brng = np.random.default_rng([seed, block])
-    envs = environments(split)
+    envs = environments(split, data_format)
     env: Environment = envs[int(brng.integers(len(envs)))]
     track = tracks[int(brng.integers(len(tracks)))]
     camera = cameras.cameras[int(brng.integers(len(cameras.cameras)))]
     if split == "train" and randomize:
         env = randomized(env, brng)
-    key = (block, env.name, track.name, camera.name)
+        if data_format >= 4:
+            env = randomized_art(env, brng)
+    key = (block, env.name, track.name, camera.name, data_format)
     if cache.get("key") != key:
-        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)))
+        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat")
         cache["key"] = key
         cache["renderer"] = Renderer(camera, scene, seed=int(brng.integers(1 << 31)))
     renderer: Renderer = cache["renderer"]
@@ -125,11 +141,23 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     rot_c, pos_c = camera.world_from_camera(rot_b, pos_b)
     rates_c = camera.body_from_camera.T @ rates_b
     exposure = rng.uniform(*env.exposure)
-    if rng.random() < 0.1:
-        exposure *= rng.choice([0.5, 2.2])  # strong lighting changes, over-exposure included
-    frame = renderer.render(CameraPose(rot_c, pos_c, vel, rates_c), Effects(exposure=float(exposure), exposure_s=cameras.timing.exposure_s))
+    quality, noise_offset = 95, None
+    if data_format >= 4:
+        # the real halls' onboard frames are often over-exposed, now and then dark; lamps bloom,
+        # the wide-angle lens fringes, the frames are compressed
+        u = rng.random()
+        exposure *= rng.uniform(1.4, 2.4) if u < 0.2 else (rng.uniform(0.4, 0.7) if u < 0.27 else 1.0)
+        effects = Effects(exposure=float(exposure), exposure_s=cameras.timing.exposure_s, bloom=float(rng.uniform(0.0, 1.5)),
+                          chromatic_px=float(rng.uniform(0.0, 2.5)))
+        quality = int(rng.integers(60, 96))
+        noise_offset = int(rng.integers(1 << 30))
+    else:
+        if rng.random() < 0.1:
+            exposure *= rng.choice([0.5, 2.2])  # strong lighting changes, over-exposure included
+        effects = Effects(exposure=float(exposure), exposure_s=cameras.timing.exposure_s)
+    frame = renderer.render(CameraPose(rot_c, pos_c, vel, rates_c), effects, noise_offset=noise_offset)
     label = {
-        "format": FORMAT,
+        "format": data_format,
         "index": index,
         "environment": env.name,
         "track": track.name,
@@ -153,7 +181,9 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
             if frame.corners_in_front[g.index].any()
         ],
     }
-    return Sample(index, split, frame.image, frame.mask, label)
+    if data_format >= 4:
+        label.update({"bloom": effects.bloom, "chromatic_px": effects.chromatic_px, "jpeg_quality": quality})
+    return Sample(index, split, frame.image, frame.mask, label, quality)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -163,7 +193,7 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 
 def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", progress: Callable[[int], None] | None = None,
-                 block: int = BLOCK) -> dict:
+                 block: int = BLOCK, data_format: int = FORMAT) -> dict:
     """Renders samples 0..n-1 into `root`, skipping those already complete. Returns counts."""
     root = Path(root)
     meta_path = root / "dataset.json"
@@ -174,14 +204,17 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
     cameras = load_camera_set(calibration)
     # the calibration is known by its content: the same file under another name resumes, an edited one does not
     cal_sha = hashlib.sha256(Path(cameras.source).read_bytes()).hexdigest()
-    meta = {"format": FORMAT, "seed": seed, "calibration": calibration, "calibration_sha256": cal_sha, "n": n, "block": block,
-            "splits": {s: [e.name for e in environments(s)] for s in SPLITS}}
+    if data_format not in FORMATS:
+        raise DatasetError(f"data-set format {data_format} is not one racer renders ({', '.join(map(str, FORMATS))})")
+    meta = {"format": data_format, "seed": seed, "calibration": calibration, "calibration_sha256": cal_sha, "n": n, "block": block,
+            "splits": {s: [e.name for e in environments(s, data_format)] for s in SPLITS}}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         same_cal = old.get("calibration_sha256") == cal_sha if "calibration_sha256" in old else old.get("calibration") == calibration
-        if old.get("seed") != seed or old.get("format") != FORMAT or not same_cal or old.get("block", BLOCK) != block:
-            raise DatasetError(f"{meta_path}: made with seed {old.get('seed')} and calibration {old.get('calibration')!r}"
-                               f"{'' if same_cal else ' (other contents)'}; resuming needs the same (asked seed {seed}, {calibration!r}); choose another folder")
+        if old.get("seed") != seed or old.get("format") != data_format or not same_cal or old.get("block", BLOCK) != block:
+            raise DatasetError(f"{meta_path}: made with seed {old.get('seed')}, format {old.get('format')} and calibration {old.get('calibration')!r}"
+                               f"{'' if same_cal else ' (other contents)'}; resuming needs the same (asked seed {seed}, format {data_format}, "
+                               f"{calibration!r}); choose another folder")
         meta["n"] = max(n, int(old.get("n", 0)))
     for s in SPLITS:
         for sub in ("images", "masks", "labels"):
@@ -195,8 +228,8 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
         if label_p.exists():
             skipped += 1
         else:
-            s = render_sample(i, seed, cameras, tracks, cache, block)
-            ok_i, jpg = cv2.imencode(".jpg", cv2.cvtColor(s.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])
+            s = render_sample(i, seed, cameras, tracks, cache, block, data_format=data_format)
+            ok_i, jpg = cv2.imencode(".jpg", cv2.cvtColor(s.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, s.jpeg_quality])
             ok_m, png = cv2.imencode(".png", s.mask)
             if not (ok_i and ok_m):
                 raise DatasetError(f"{img_p}: could not encode the sample")

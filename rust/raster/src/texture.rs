@@ -37,13 +37,16 @@ pub struct TexturedPolygon {
     pub tint: [f32; 3],
     /// Texture coordinates outside [0, 1) repeat the texture (tiles); otherwise they clamp.
     pub repeat: bool,
+    /// Black texels (0, 0, 0) are holes: the pixel keeps what is behind (a lattice, a round
+    /// lamp). Only for quads that are in no mask: coverage is then no longer the polygon's.
+    pub cutout: bool,
     pub flat: [u8; 3],
 }
 
 #[inline]
 fn st(h: &[f32; 9], d: &[f32]) -> Option<(f32, f32)> {
     let w = h[6] * d[0] + h[7] * d[1] + h[8] * d[2];
-    if !(w > 1e-12) {
+    if w.is_nan() || w <= 1e-12 {
         return None; // the ray runs parallel to the plane or away from it
     }
     let inv = 1.0 / w;
@@ -53,7 +56,7 @@ fn st(h: &[f32; 9], d: &[f32]) -> Option<(f32, f32)> {
 /// floor(log2(x)) for x >= 1 from the float's exponent; 0 below 1.
 #[inline]
 fn level_of(footprint_texels: f32) -> usize {
-    if !(footprint_texels >= 2.0) {
+    if footprint_texels.is_nan() || footprint_texels < 2.0 {
         return 0;
     }
     (((footprint_texels.to_bits() >> 23) & 0xff) as i32 - 127).max(0) as usize
@@ -67,18 +70,23 @@ fn floor_i64(f: f32) -> i64 {
 }
 
 /// The pixels of `out` (3 bytes each) from level `lv`, the texel coordinates starting at
-/// (u, v) and stepping (du, dv) a pixel, each texel times the 8.8 fixed-point `tint`.
+/// (u, v) and stepping (du, dv) a pixel, each texel times the 8.8 fixed-point `tint`; with
+/// `cutout`, black texels leave their pixel as it was.
 #[inline]
-fn sample(out: &mut [u8], lv: &TextureLevel<'_>, tint: [u32; 3], (mut u, mut v, du, dv): (f32, f32, f32, f32), col: impl Fn(f32) -> usize,
-          row: impl Fn(f32) -> usize) {
+#[allow(clippy::too_many_arguments)]
+fn sample(out: &mut [u8], lv: &TextureLevel<'_>, tint: [u32; 3], (mut u, mut v, du, dv): (f32, f32, f32, f32), cutout: bool,
+          col: impl Fn(f32) -> usize, row: impl Fn(f32) -> usize) {
     for px in out.chunks_exact_mut(3) {
         let i = (row(v) * lv.width + col(u)) * 3;
         let texel = &lv.data[i..i + 3];
+        u += du;
+        v += dv;
+        if cutout && texel == [0, 0, 0] {
+            continue;
+        }
         for ch in 0..3 {
             px[ch] = ((texel[ch] as u32 * tint[ch] + 128) >> 8).min(255) as u8;
         }
-        u += du;
-        v += dv;
     }
 }
 
@@ -177,13 +185,13 @@ pub fn fill_textured(
                 // the wrap decided once a chunk, so that the pixel loop has no branch
                 if !p.repeat {
                     let (mx, my) = (fw - 1.0, fh - 1.0);
-                    sample(out_row, lv, tint, uv, |u| u.clamp(0.0, mx) as usize, |v| v.clamp(0.0, my) as usize);
+                    sample(out_row, lv, tint, uv, p.cutout, |u| u.clamp(0.0, mx) as usize, |v| v.clamp(0.0, my) as usize);
                 } else if lw.is_power_of_two() && lh.is_power_of_two() {
                     let (mx, my) = (lw as i64 - 1, lh as i64 - 1);
-                    sample(out_row, lv, tint, uv, |u| (floor_i64(u) & mx) as usize, |v| (floor_i64(v) & my) as usize);
+                    sample(out_row, lv, tint, uv, p.cutout, |u| (floor_i64(u) & mx) as usize, |v| (floor_i64(v) & my) as usize);
                 } else {
                     let (nx, ny) = (lw as i64, lh as i64);
-                    sample(out_row, lv, tint, uv, |u| floor_i64(u).rem_euclid(nx) as usize, |v| floor_i64(v).rem_euclid(ny) as usize);
+                    sample(out_row, lv, tint, uv, p.cutout, |u| floor_i64(u).rem_euclid(nx) as usize, |v| floor_i64(v).rem_euclid(ny) as usize);
                 }
                 chunk = end + 1;
             }
@@ -236,7 +244,7 @@ mod tests {
         let rays = pinhole_rays(w, h, 10.0, 0.0, 0.0);
         // at depth 1 m, f = 10 px: pixel x covers x / 10 m; the quad spans pixels 10..30
         let hm = homography([0.95, 0.95, 1.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0]);
-        let poly = TexturedPolygon { texture: Some(0), homography: hm, tint: [1.0; 3], repeat: false, flat: [0; 3] };
+        let poly = TexturedPolygon { texture: Some(0), homography: hm, tint: [1.0; 3], repeat: false, cutout: false, flat: [0; 3] };
         let mut buf = vec![0u8; w * h * 3];
         let mut canvas = Canvas::new(&mut buf, w, h, 3).unwrap();
         let pts = [[9.5, 9.5], [29.5, 9.5], [29.5, 29.5], [9.5, 29.5]];
@@ -263,8 +271,8 @@ mod tests {
         let (w, h) = (20usize, 20usize);
         let rays = pinhole_rays(w, h, 10.0, 0.0, 0.0);
         let hm = homography([0.45, 0.45, 1.0], [0.8, 0.0, 0.0], [0.0, 0.8, 0.0]);
-        let tex = TexturedPolygon { texture: Some(0), homography: hm, tint: [1.0; 3], repeat: false, flat: [0; 3] };
-        let flat = TexturedPolygon { texture: None, homography: [0.0; 9], tint: [0.0; 3], repeat: false, flat: [9, 8, 7] };
+        let tex = TexturedPolygon { texture: Some(0), homography: hm, tint: [1.0; 3], repeat: false, cutout: false, flat: [0; 3] };
+        let flat = TexturedPolygon { texture: None, homography: [0.0; 9], tint: [0.0; 3], repeat: false, cutout: false, flat: [9, 8, 7] };
         let mut buf = vec![0u8; w * h * 3];
         let mut canvas = Canvas::new(&mut buf, w, h, 3).unwrap();
         let pts = [[4.5, 4.5], [12.5, 4.5], [12.5, 12.5], [4.5, 12.5], [0.0, 15.0], [3.0, 15.0], [3.0, 18.0], [0.0, 18.0]];
@@ -274,12 +282,27 @@ mod tests {
     }
 
     #[test]
+    fn cutout_texels_leave_what_is_behind() {
+        let tex = vec![0, 0, 0, 200, 200, 200]; // a hole and a bar, side by side
+        let levels = vec![vec![TextureLevel { data: &tex, width: 2, height: 1 }]];
+        let (w, h) = (20usize, 10usize);
+        let rays = pinhole_rays(w, h, 10.0, 0.0, 0.0);
+        let hm = homography([-0.05, -0.05, 1.0], [2.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+        let p = TexturedPolygon { texture: Some(0), homography: hm, tint: [1.0; 3], repeat: false, cutout: true, flat: [0; 3] };
+        let mut buf = vec![7u8; w * h * 3];
+        let mut c = Canvas::new(&mut buf, w, h, 3).unwrap();
+        fill_textured(&mut c, &[[-0.5, -0.5], [19.5, -0.5], [19.5, 9.5], [-0.5, 9.5]], &[0, 4], &[p], &levels, &rays).unwrap();
+        assert_eq!(&buf[(5 * w + 3) * 3..(5 * w + 3) * 3 + 3], &[7, 7, 7]);
+        assert_eq!(&buf[(5 * w + 15) * 3..(5 * w + 15) * 3 + 3], &[200, 200, 200]);
+    }
+
+    #[test]
     fn bad_tables_are_errors_not_panics() {
         let tex = vec![0u8; 3];
         let levels = vec![vec![TextureLevel { data: &tex, width: 1, height: 1 }]];
         let mut buf = vec![0u8; 4 * 4 * 3];
         let rays = pinhole_rays(4, 4, 1.0, 0.0, 0.0);
-        let p = TexturedPolygon { texture: Some(3), homography: [0.0; 9], tint: [1.0; 3], repeat: true, flat: [0; 3] };
+        let p = TexturedPolygon { texture: Some(3), homography: [0.0; 9], tint: [1.0; 3], repeat: true, cutout: false, flat: [0; 3] };
         let pts = [[0.0, 0.0], [3.0, 0.0], [3.0, 3.0]];
         let mut c = Canvas::new(&mut buf, 4, 4, 3).unwrap();
         assert!(matches!(fill_textured(&mut c, &pts, &[0, 3], &[p], &levels, &rays), Err(RasterError::BadTexture(_))));
