@@ -495,6 +495,34 @@ def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -
                    f"{fmt(r['median_px'], '.1f'):>9}  {fmt(r['within_5px_pct'], '.1f'):>8}")
 
 
+@eval_group.command("features")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--per-cell", default=8, show_default=True, type=click.IntRange(min=1, max=1000), help="Rendered views per setting.")
+@click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: IoU by scale and transparency, and by print variant and scale.")
+@_fails_cleanly
+def eval_features(model: Path | None, per_cell: int, backend: str, as_json: bool) -> None:
+    """The paper's feature study (Fig. S1): IoU of one rendered gate by scale, print transparency and print variant."""
+    from racer.training.features import study
+    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+    result = study(GateNetRuntime(model or DEFAULT_MODEL, backend=backend), per_cell)
+    if as_json:
+        echo_json(result)
+        return
+    click.echo(f"GateNet feature study ({Path(result['model']).name}, {per_cell} views a setting, halls {', '.join(result['halls'])})")
+    click.echo("mean IoU of the gate by its scale (rows) and the checkers' and logos' transparency (columns)")
+    click.echo(f"{'scale':>12}  " + "  ".join(f"{int(100 * t):>5d}%" for t in result["transparencies"]))
+    for scale, row in zip(result["scales"], result["iou_by_scale_and_transparency"]):
+        click.echo(f"{scale:>12.2f}  " + "  ".join(f"{v:>6.3f}" for v in row))
+    click.echo("mean IoU by print (rows) and scale (columns)")
+    click.echo(f"{'print':>12}  " + "  ".join(f"{s:>6.2f}" for s in result["scales"]))
+    for name, row in result["iou_by_variant_and_scale"].items():
+        click.echo(f"{name:>12}  " + "  ".join(f"{v:>6.3f}" for v in row))
+    click.echo("paper (Fig. S1, qualitative): no checkers or no logos leave local gaps, swapped logos change nothing, "
+               "IoU breaks down at about 80 % transparency (60 % at scale 0.1)")
+
+
 @main.group("bench")
 def bench_group() -> None:
     """Benchmarks that print tables."""

@@ -127,3 +127,14 @@ def test_pipeline_on_the_real_gate_images():
     assert d["gatenet"]["images"] == 50 and d["hand_masks"]["images"] == 50
     assert d["hand_masks"]["corners_valid_pct"] >= 95 and d["hand_masks"]["median_px"] <= 2.0
     assert d["gatenet"]["corners_valid_pct"] >= 20
+
+
+def test_feature_study_tables_have_every_setting():
+    from racer.training.features import SCALES, TRANSPARENCIES, VARIANTS, study
+
+    r = study(GateNetRuntime(DEFAULT_MODEL), per_cell=1)
+    grid = np.asarray(r["iou_by_scale_and_transparency"])
+    assert grid.shape == (len(SCALES), len(TRANSPARENCIES)) and ((grid >= 0) & (grid <= 1)).all()
+    assert set(r["iou_by_variant_and_scale"]) == set(VARIANTS)
+    # a gate filling the frame head-on is found (the shipped v4 measured 0.97 there on 6 views a setting)
+    assert grid[-1, 0] > 0.8 and r["iou_by_variant_and_scale"]["AIRR print"][-1] == pytest.approx(grid[-1, 0])

@@ -19,7 +19,7 @@ import onnx
 import torch
 
 from racer.errors import RacerError
-from racer.training.gatenet import GateNet
+from racer.training.gatenet import GateNet, build_gatenet
 from racer.training.onnx_fold import fold_upsampling_convs
 from racer.training.train import load_checkpoint
 from racer.vision.runtime import WEIGHTS_DIGEST_KEY, weights_digest
@@ -56,7 +56,7 @@ def flush_denormals(model: torch.nn.Module) -> int:
     return n
 
 
-def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = None, seed: int = 0) -> ExportResult:
+def export_model(model: torch.nn.Module, onnx_path: Path, weights_path: Path | None = None, seed: int = 0) -> ExportResult:
     model = model.eval().to(memory_format=torch.contiguous_format)
     bad = [name for name, p in model.state_dict().items() if p.is_floating_point() and not bool(torch.isfinite(p).all())]
     if bad:
@@ -97,7 +97,7 @@ def export_model(model: GateNet, onnx_path: Path, weights_path: Path | None = No
     return ExportResult(onnx_path, weights_path, diff, size)
 
 
-def parity(model: GateNet, onnx_path: Path, x: np.ndarray) -> float:
+def parity(model: torch.nn.Module, onnx_path: Path, x: np.ndarray) -> float:
     import onnxruntime as ort
 
     with torch.no_grad():
@@ -111,6 +111,6 @@ def export_checkpoint(checkpoint: Path, onnx_path: Path, weights_path: Path | No
     from racer.vision.config import GateNetConfig
 
     ck = load_checkpoint(checkpoint)
-    model = GateNet(GateNetConfig.from_dict(ck["config"]))
+    model = build_gatenet(GateNetConfig.from_dict(ck["config"]))
     model.load_state_dict(ck["model"])
     return export_model(model, onnx_path, weights_path)

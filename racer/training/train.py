@@ -28,7 +28,7 @@ from racer.outputs import json_text
 from racer.training.augment import AugmentParams, augment
 from racer.vision.config import CONFIGS, GateNetConfig
 from racer.training.dataset import list_pairs, read_pair
-from racer.training.gatenet import GateNet, grow_from
+from racer.training.gatenet import GateNet, build_gatenet, grow_from, load_pretrained_encoder
 from racer.vision.preprocess import centre_crop_square, iou
 
 import cv2
@@ -99,7 +99,7 @@ def _to_tensor(images: np.ndarray) -> torch.Tensor:
     return t.float().div_(255.0).contiguous(memory_format=torch.channels_last)
 
 
-def predict_probabilities(model: GateNet, images: np.ndarray, batch: int = 32) -> np.ndarray:
+def predict_probabilities(model: torch.nn.Module, images: np.ndarray, batch: int = 32) -> np.ndarray:
     """(N, S, S) probabilities for uint8 images (N, S, S, 3) at the network's input size."""
     out = []
     model.eval()
@@ -140,7 +140,7 @@ def load_checkpoint(path: Path) -> dict:
 
 def model_from_checkpoint(path: Path) -> GateNet:
     ck = load_checkpoint(path)
-    model = GateNet(GateNetConfig.from_dict(ck["config"]))
+    model = build_gatenet(GateNetConfig.from_dict(ck["config"]))
     model.load_state_dict(ck["model"])
     return model.eval()
 
@@ -148,6 +148,8 @@ def model_from_checkpoint(path: Path) -> GateNet:
 def network_config(opts: TrainOptions) -> GateNetConfig:
     """The named config with the options' overrides."""
     config = CONFIGS[opts.config]
+    if config.encoder != "plain" and (opts.filters is not None or opts.convs_per_level is not None):
+        raise TrainError(f"config {opts.config!r} has a fixed pretrained encoder: --filters and --convs do not apply to it")
     try:
         if opts.filters is not None:
             config = replace(config, filters=tuple(opts.filters), width=1.0)
@@ -185,6 +187,9 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     torch.set_flush_denormal(True)
     torch.manual_seed(opts.seed)
     config = network_config(opts)
+    init_ck = load_checkpoint(init) if init is not None else None  # checked before the data set is read
+    if init_ck is not None and GateNetConfig.from_dict(init_ck["config"]).encoder != config.encoder:
+        raise TrainError(f"{init}: checkpoint is of config {init_ck['config']['name']!r}, whose encoder is not {config.name!r}'s: it cannot start it")
     size = config.input_size_px
     cache_px = min(2 * size, 400)
     out_dir = Path(out_dir)
@@ -193,7 +198,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     val_set = SquareCache(data, "val", cache_px, None if opts.max_train is None else max(8, opts.max_train // 4))
     val_inputs = np.stack([cv2.resize(im, (size, size), interpolation=cv2.INTER_AREA) for im in val_set.images])
 
-    model = GateNet(config).to(memory_format=torch.channels_last)
+    model = build_gatenet(config).to(memory_format=torch.channels_last)
     optim = torch.optim.Adam(model.parameters(), lr=opts.learning_rate, weight_decay=opts.weight_decay)
     steps_per_epoch = max(1, len(train_set) // opts.batch_size)
     sched = torch.optim.lr_scheduler.LambdaLR(optim, lambda s: 0.5 * (1 + math.cos(math.pi * min(s / (opts.epochs * steps_per_epoch), 1.0))))
@@ -214,8 +219,8 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         if start_epoch >= opts.epochs:
             raise TrainError(f"{resume}: already trained {start_epoch} epochs; --epochs {opts.epochs} leaves none to run (ask for more)")
         report(f"resumed from {resume} after epoch {start_epoch}")
-    elif init is not None:
-        ck = load_checkpoint(init)
+    elif init_ck is not None:
+        ck = init_ck
         if ck["config"] == config.to_dict():
             model.load_state_dict(ck["model"])
             report(f"fine-tuning from the weights of {init}")
@@ -228,6 +233,8 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
                 raise TrainError(f"{init}: checkpoint is of config {ck['config']['name']!r}, asked {config.name!r} ({exc})") from None
             report(f"fine-tuning from the weights of {init}, grown from channels {old.channels} and convolutions "
                    f"{old.convs} to {config.channels} and {config.convs} ({added} new convolutions start as identities)")
+    elif config.encoder != "plain":
+        report(f"encoder from ImageNet weights ({load_pretrained_encoder(model)} tensors of EfficientNet-Lite0)")
 
     for epoch in range(start_epoch, opts.epochs):
         model.train()

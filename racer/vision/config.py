@@ -11,6 +11,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 
+ENCODERS = ("plain", "efficientnet-lite0")
+
+
 @dataclass(frozen=True)
 class GateNetConfig:
     name: str
@@ -21,8 +24,14 @@ class GateNetConfig:
     # many convolutions as the encoder's. Extra convolutions at the coarse levels cost little
     # time and widen what each output pixel sees.
     convs_per_level: int | tuple[int, int, int, int] = 2
+    # "plain": the paper's U-Net; "efficientnet-lite0": the first five stages of an
+    # ImageNet-pretrained EfficientNet-Lite0 (to 1/16 resolution) as the encoder and a light
+    # decoder (racer.training.gatenet.EfficientLiteGateNet); filters and convs do not apply.
+    encoder: str = "plain"
 
     def __post_init__(self) -> None:
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder must be one of {', '.join(ENCODERS)}, got {self.encoder!r}")
         if self.input_size_px % 8 or self.input_size_px < 32:
             raise ValueError(f"input_size_px must be a multiple of 8 and at least 32, got {self.input_size_px}")
         if not 0 < self.width <= 4:
@@ -52,7 +61,7 @@ class GateNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> GateNetConfig:
         return cls(name=str(d["name"]), input_size_px=int(d["input_size_px"]), filters=tuple(int(f) for f in d["filters"]),  # type: ignore[arg-type]
-                   width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]))
+                   width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]), encoder=str(d.get("encoder", "plain")))
 
 
 def _counts(value: object) -> int | tuple[int, int, int, int]:
@@ -70,4 +79,8 @@ PAPER = GateNetConfig("paper", 360)
 # 3.8-4.1 ms (benches/bench_gatenet.py) and grew from it (racer.training.gatenet.grow_from).
 LITE = GateNetConfig("lite", 160, filters=(8, 16, 48, 64), width=1.0, convs_per_level=(1, 1, 2, 3))
 
-CONFIGS = {c.name: c for c in (PAPER, LITE)}
+# Ours: the lite input with a pretrained encoder, for what ImageNet features bring across the
+# reality gap (issue 13).
+LITE_EFFNET = GateNetConfig("lite-effnet", 160, encoder="efficientnet-lite0")
+
+CONFIGS = {c.name: c for c in (PAPER, LITE, LITE_EFFNET)}
