@@ -1,10 +1,10 @@
 """GateNet latency per configuration and backend: median and p99 milliseconds per frame.
 
-Rows: pre-processing (centre crop and resize of a 1200x720 frame), then the network for the lite
-and the paper configuration on every backend that starts here (racer.vision.runtime: TensorRT,
-onnxruntime CUDA, onnxruntime CPU with 2 threads). The shipped lite model is used when present;
-other configurations are exported with random weights first (latency does not depend on the
-weights), which needs torch. A table, not a timed test.
+Rows: pre-processing (centre crop and resize of a 1200x720 frame), then the network for the lite,
+the lite-effnet (pretrained encoder) and the paper configuration on every backend that starts
+here (racer.vision.runtime: TensorRT, onnxruntime CUDA, onnxruntime CPU with 2 threads). The
+shipped models are used when present; other configurations are exported with random weights
+first (latency does not depend on the weights), which needs torch. A table, not a timed test.
 
     .venv/bin/python benches/bench_gatenet.py [--runs N] [--threads T]
 """
@@ -35,17 +35,20 @@ def timed(fn, runs: int) -> tuple[float, float]:
     return float(np.median(ts)), float(np.percentile(ts, 99))
 
 
+SHIPPED = {"lite": DEFAULT_MODEL, "lite-effnet": DEFAULT_MODEL.parent / "gatenet-lite-effnet.onnx"}
+
+
 def model_for(name: str, tmp: Path) -> Path:
-    if name == "lite" and DEFAULT_MODEL.exists():
-        return DEFAULT_MODEL
+    if name in SHIPPED and SHIPPED[name].exists():
+        return SHIPPED[name]
     import torch
 
     from racer.training.export import export_model
-    from racer.training.gatenet import GateNet
+    from racer.training.gatenet import build_gatenet
 
     torch.manual_seed(0)
     path = tmp / f"{name}.onnx"
-    export_model(GateNet(CONFIGS[name]), path)
+    export_model(build_gatenet(CONFIGS[name]), path)
     return path
 
 
@@ -61,7 +64,7 @@ def main() -> None:
         med, p99 = timed(lambda: to_network(frame, cfg.input_size_px), args.runs)
         print(f"{'pre-processing to ' + str(cfg.input_size_px) + ' px':44s} {'numpy/OpenCV':18s} {med:10.2f} {p99:8.2f}")
     with tempfile.TemporaryDirectory() as d:
-        for name in ("lite", "paper"):
+        for name in ("lite", "lite-effnet", "paper"):
             cfg = CONFIGS[name]
             path = model_for(name, Path(d))
             for backend in ("tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"):
@@ -71,7 +74,7 @@ def main() -> None:
                     print(f"{name + ' ' + str(cfg.input_size_px) + ' px ' + str(cfg.channels):44s} {backend:18s} {'-':>10s} {'-':>8s}  ({str(exc).split(': ', 1)[-1][:60]})")
                     continue
                 x = to_network(frame, rt.input_size_px)
-                runs = args.runs if name == "lite" or backend != "onnxruntime-cpu" else max(10, args.runs // 30)
+                runs = args.runs if name != "paper" or backend != "onnxruntime-cpu" else max(10, args.runs // 30)
                 med, p99 = timed(lambda: rt.infer(x), runs)
                 print(f"{name + ' ' + str(cfg.input_size_px) + ' px ' + str(cfg.channels):44s} {backend:18s} {med:10.2f} {p99:8.2f}")
                 del rt  # its thread pool must not compete with the next row's

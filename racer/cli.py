@@ -102,6 +102,8 @@ def main() -> None:
 @click.option("--calibration", default="racer_ai", show_default=True, help="True camera calibration (calib/ name or YAML path).")
 @click.option("--believed-calibration", default=None, help="The calibration the drone believes (default: the true one).")
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
+@click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
+              help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
 @click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
@@ -112,14 +114,14 @@ def main() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object on stdout.")
 @_fails_cleanly
 def fly(track: str, map_track: str | None, seed: int, tuning: str, vehicle: str, state_source: str, estimator: str, calibration: str,
-        believed_calibration: str | None, environment_name: str | None, model: str | None, vision_latency: str, realtime: bool,
+        believed_calibration: str | None, environment_name: str | None, look: str, model: str | None, vision_latency: str, realtime: bool,
         fault_specs: tuple[str, ...], log_path: Path | None, no_log: bool, log_frame_scale: float, as_json: bool) -> None:
     """Fly a track in the embedded simulator and print the result. Exit code 0 when the
     drone finished, 3 when it did not, 2 for bad input, 128 + N when stopped by signal N."""
     from racer.flightcmd import FlyOptions, fly_command, stop_signal
 
     opts = FlyOptions(track=track, map_track=map_track, seed=seed, tuning=tuning, vehicle=vehicle, state=state_source, estimator=estimator,
-                      calibration=calibration, believed_calibration=believed_calibration, environment=environment_name, model=model,
+                      calibration=calibration, believed_calibration=believed_calibration, environment=environment_name, look=look, model=model,
                       vision_latency=vision_latency, realtime=realtime, faults=fault_specs, log_path=log_path, no_log=no_log,
                       log_frame_scale=log_frame_scale)
     summary = fly_command(opts, lambda line: click.echo(line, err=True), sys.argv)

@@ -13,7 +13,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from racer.config import resolve
@@ -32,6 +32,7 @@ class FlyOptions:
     calibration: str = "racer_ai"
     believed_calibration: str | None = None
     environment: str | None = None
+    look: str = "flat"
     model: str | None = None
     vision_latency: str = "0.020"
     realtime: bool = False
@@ -112,7 +113,8 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     if o.realtime and o.vision_latency != FlyOptions.vision_latency:  # real time has the latency it has
         raise ConfigError("--vision-latency", "", "is for lockstep; in real time the vision's latency is what the machine takes (drop --realtime or the option)")
     if o.state == "truth":
-        unused = [name for name, given in (("--environment", o.environment is not None), ("--believed-calibration", o.believed_calibration is not None),
+        unused = [name for name, given in (("--environment", o.environment is not None), ("--look", o.look != FlyOptions.look),
+                                           ("--believed-calibration", o.believed_calibration is not None),
                                            ("--vision-latency", o.vision_latency != FlyOptions.vision_latency)) if given]
         if unused:
             say(f"warning: {', '.join(unused)} does nothing with --state truth (no camera in the loop)")
@@ -127,7 +129,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
 
         env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
-        env = environment(env_name)
+        env = replace(environment(env_name), look=o.look)
         runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2, yield_cpu=o.realtime)
     elif o.model is not None:  # flying on truth uses no model, but a bad --model is still an error, never ignored
         from racer.vision.runtime import GateNetRuntime

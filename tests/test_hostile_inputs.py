@@ -662,6 +662,9 @@ def test_options_that_cannot_act_are_refused_or_warned_about():
     assert code == 0 and "warning: --fault imu-nan does nothing with --state truth" in err and "link-loss does" not in err, err
     code, err = fly("--track", "demo", "--environment", "warehouse", "--vision-latency", "0.03")
     assert code == 0 and "warning: --environment, --vision-latency does nothing with --state truth" in err, err
+    code, err = fly("--track", "demo", "--look", "real")
+    assert code == 0 and "warning: --look does nothing with --state truth" in err, err
+    assert_clean_failure(*fly("--track", "demo", "--look", "glossy"), "--look")
 
 
 def test_data_sets_and_training_runs_refuse_what_they_cannot_mean(tmp_path):

@@ -54,6 +54,7 @@ class Environment:
     lamp_rows: int = 3
     art: GateArt = GateArt()  # the gates' print for the "real" look (its board colour is gate_blue)
     since_format: int = 1  # the first data-set format that renders it (older formats stay the same pixels)
+    look: str = "flat"  # how build_scene dresses it unless told: "flat" or "real" (LOOKS)
 
 
 # Seven environments for training and validation would be the paper's count; we add two test
@@ -533,10 +534,12 @@ class Scene:
 LOOKS = ("flat", "real")
 
 
-def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str = "flat") -> Scene:
+def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str | None = None) -> Scene:
     """The hall around `track` dressed as `env`; the seed places patches, banners and pillars.
-    `look` "flat": every quad one colour; "real": the gates carry the AIRR artwork and their
-    number signs, the floor and walls textures (racer.sim.artwork)."""
+    `look` (default: the environment's) "flat": every quad one colour; "real": the gates carry
+    the AIRR artwork and their number signs, the floor and walls textures, lattice truss and
+    round lamps (racer.sim.artwork)."""
+    look = env.look if look is None else look
     if look not in LOOKS:
         raise ValueError(f"look must be one of {', '.join(LOOKS)}, got {look!r}")
     rng = np.random.default_rng(seed)
