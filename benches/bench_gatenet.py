@@ -21,7 +21,7 @@ import numpy as np
 
 from racer.vision.config import CONFIGS
 from racer.vision.preprocess import to_network
-from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+from racer.vision.runtime import DEFAULT_MODEL, LITE_MODEL, GateNetRuntime
 
 
 def timed(fn, runs: int) -> tuple[float, float]:
@@ -35,7 +35,7 @@ def timed(fn, runs: int) -> tuple[float, float]:
     return float(np.median(ts)), float(np.percentile(ts, 99))
 
 
-SHIPPED = {"lite": DEFAULT_MODEL, "lite-effnet": DEFAULT_MODEL.parent / "gatenet-lite-effnet.onnx"}
+SHIPPED = {"lite": LITE_MODEL, "lite-effnet": DEFAULT_MODEL}
 
 
 def model_for(name: str, tmp: Path) -> Path:
@@ -50,6 +50,11 @@ def model_for(name: str, tmp: Path) -> Path:
     path = tmp / f"{name}.onnx"
     export_model(build_gatenet(CONFIGS[name]), path)
     return path
+
+
+def label(name: str) -> str:
+    cfg = CONFIGS[name]
+    return f"{name} {cfg.input_size_px} px " + (str(cfg.channels) if cfg.encoder == "plain" else cfg.encoder)
 
 
 def main() -> None:
@@ -71,12 +76,12 @@ def main() -> None:
                 try:
                     rt = GateNetRuntime(path, backend=backend, threads=args.threads, cache_dir=Path(d))
                 except Exception as exc:  # noqa: BLE001 - a backend missing here is a row saying so
-                    print(f"{name + ' ' + str(cfg.input_size_px) + ' px ' + str(cfg.channels):44s} {backend:18s} {'-':>10s} {'-':>8s}  ({str(exc).split(': ', 1)[-1][:60]})")
+                    print(f"{label(name):44s} {backend:18s} {'-':>10s} {'-':>8s}  ({str(exc).split(': ', 1)[-1][:60]})")
                     continue
                 x = to_network(frame, rt.input_size_px)
                 runs = args.runs if name != "paper" or backend != "onnxruntime-cpu" else max(10, args.runs // 30)
                 med, p99 = timed(lambda: rt.infer(x), runs)
-                print(f"{name + ' ' + str(cfg.input_size_px) + ' px ' + str(cfg.channels):44s} {backend:18s} {med:10.2f} {p99:8.2f}")
+                print(f"{label(name):44s} {backend:18s} {med:10.2f} {p99:8.2f}")
                 del rt  # its thread pool must not compete with the next row's
                 gc.collect()
 

@@ -104,7 +104,7 @@ def main() -> None:
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
               help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
-@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite-effnet.onnx, version 5; version 4: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
@@ -417,7 +417,7 @@ def train(data: Path, out: Path, config: str, epochs: int, batch_size: int, lear
 
 @main.command("export")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Checkpoint from `racer train` (best.pt).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="ONNX file to write (models/gatenet-lite.onnx replaces the shipped model, with --force).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="ONNX file to write (a file in models/ replaces a shipped model, with --force).")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Also write the bare torch weights here.")
 @click.option("--force", is_flag=True, help="Overwrite --out and --weights when they are there.")
 @_fails_cleanly
@@ -448,7 +448,7 @@ def eval_group() -> None:
 
 @eval_group.command("gatenet")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="A racer data set or a folder with images/ and masks/.")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
 @click.option("--split", default="test", show_default=True, type=click.Choice(["train", "val", "test"]), help="Split of a racer data set.")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--by", "by", type=click.Choice(["scale"]), default=None, help="Also the mean IoU by the largest gate's height in the 360 px frame.")
@@ -474,7 +474,7 @@ def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, by: s
 @eval_group.command("pipeline")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="A real-gate folder: images/img_N.png, masks/mask_N.png and corners.csv (inner corners).")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: the figures on GateNet's masks (gatenet) and on the hand-made ones (hand_masks).")
 @_fails_cleanly
@@ -498,7 +498,7 @@ def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -
 
 
 @eval_group.command("features")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
 @click.option("--per-cell", default=8, show_default=True, type=click.IntRange(min=1, max=1000), help="Rendered views per setting.")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: IoU by scale and transparency, and by print variant and scale.")
@@ -531,7 +531,7 @@ def bench_group() -> None:
 
 
 @bench_group.command("latency")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
 @click.option("--frames", default=200, show_default=True, type=click.IntRange(min=1), help="Rendered frames to run.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1, max=256), help="onnxruntime CPU threads.")

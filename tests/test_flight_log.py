@@ -153,7 +153,7 @@ def test_a_flight_killed_with_sigkill_reads_back_to_within_a_second_and_recovers
 def test_sigterm_ends_the_flight_with_a_safe_command_and_a_closed_log(tmp_path):
     log = tmp_path / "term.mcap"
     proc, _ = _start_flight(tmp_path, log, "--state", "truth")
-    time.sleep(3.0)
+    time.sleep(4.0)  # a loaded machine took over a second to start the flight
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in err and "Traceback" not in err

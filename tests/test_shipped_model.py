@@ -11,20 +11,22 @@ import pytest
 
 from racer.training.dataset import make_dataset
 from racer.training.evaluate import evaluate
-from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+from racer.vision.runtime import DEFAULT_MODEL, LITE_MODEL, GateNetRuntime
 
 REAL_GATES = Path(__file__).resolve().parents[2] / "shared" / "eval" / "real-gates"
 
 
 @pytest.fixture(scope="module")
 def runtime():
-    return GateNetRuntime(DEFAULT_MODEL)
+    """Version 4, the plain lite U-Net (still shipped beside the default)."""
+    return GateNetRuntime(LITE_MODEL)
 
 
 def test_shipped_model_is_the_lite_config(runtime):
     assert runtime.config is not None and runtime.config.name == "lite"
     assert runtime.input_size_px == runtime.config.input_size_px
     assert (DEFAULT_MODEL.parent / "README.md").exists()
+    assert GateNetRuntime(DEFAULT_MODEL).config.name == "lite-effnet"  # what flies by default
 
 
 def test_segments_gates_in_unseen_test_environments(runtime, tmp_path):
@@ -41,3 +43,24 @@ def test_real_gate_images_evaluate(runtime):
     assert result.n_images == 50
     assert all(0.0 <= p["iou"] <= 1.0 for p in result.per_image)
     assert result.mean_iou >= 0.30
+
+
+EFFNET_MODEL = DEFAULT_MODEL
+
+
+def test_the_pretrained_encoder_model_file():
+    rt = GateNetRuntime(EFFNET_MODEL)
+    assert rt.config is not None and rt.config.name == "lite-effnet" and rt.config.encoder == "efficientnet-lite0"
+    assert rt.input_size_px == 160
+
+
+@pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
+def test_the_pretrained_encoder_model_on_real_gates():
+    # floors a little under what this file measured (mean IoU 0.522; through snake-gate 52.5 %
+    # of the inner corners valid, median 8.8 px), far above version 4's 0.331, 23.5 % and 52 px
+    from racer.vision.real_corners import evaluate_pipeline
+
+    rt = GateNetRuntime(EFFNET_MODEL)
+    assert evaluate(rt, REAL_GATES).mean_iou >= 0.48
+    d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
+    assert d["corners_valid_pct"] >= 45 and d["median_px"] <= 12

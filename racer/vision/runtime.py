@@ -29,7 +29,10 @@ from racer.vision.preprocess import to_network
 log = logging.getLogger("racer.vision")
 
 MODELS_DIR = Path(__file__).resolve().parent.parent.parent / "models"
-DEFAULT_MODEL = MODELS_DIR / "gatenet-lite.onnx"
+# Version 5 (pretrained encoder, trained on the real look) flies by default: better on every
+# rendered set and on the real images, and faster (models/README.md); version 4 stays beside it.
+DEFAULT_MODEL = MODELS_DIR / "gatenet-lite-effnet.onnx"
+LITE_MODEL = MODELS_DIR / "gatenet-lite.onnx"
 BACKENDS = ("auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu")
 
 
