@@ -3,7 +3,7 @@ full log, and the figures issue 12 asks for: finishes, the vision thread's rate,
 thread's period jitter (p99 of |period - 20 ms|), processing times, and the latency from a
 frame's exposure to the first command that used its fix. A table, not a timed test.
 
-    .venv/bin/python benches/bench_realtime.py [--track austin] [--seeds 10] [--state vision]
+    .venv/bin/python benches/bench_realtime.py [--track austin] [--seeds 10] [--state vision] [--model M]
 """
 
 from __future__ import annotations
@@ -33,12 +33,13 @@ def main() -> None:
     ap.add_argument("--track", default="austin")
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--state", default="vision", choices=["vision", "truth"])
+    ap.add_argument("--model", default=None, help="GateNet ONNX model (default: racer's)")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for seed in range(args.seeds):
             cmd = [sys.executable, "-m", "racer", "fly", "--realtime", "--track", args.track, "--state", args.state, "--seed", str(seed),
-                   "--json", "--log", str(Path(d) / f"seed{seed}.mcap")]
+                   "--json", "--log", str(Path(d) / f"seed{seed}.mcap")] + (["--model", args.model] if args.model else [])
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
             try:
                 out = json.loads(res.stdout)
