@@ -29,13 +29,8 @@ pub fn fill_polygons(
     if values.shape()[1] != c {
         return Err(NativeError::Value(format!("values must be (P, {c}) uint8 for this image")));
     }
-    let pts_flat = points.as_slice().map_err(|_| NativeError::Value("points must be C-contiguous".into()))?;
-    let pts: Vec<[f64; 2]> = pts_flat.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
-    let starts: Vec<usize> = starts
-        .as_array()
-        .iter()
-        .map(|&s| usize::try_from(s).map_err(|_| NativeError::Value("starts must not be negative".into())))
-        .collect::<Result<_, _>>()?;
+    let pts = polygon_points(&points)?;
+    let starts = polygon_starts(&starts)?;
     let values = values.as_slice().map_err(|_| NativeError::Value("values must be C-contiguous".into()))?.to_vec();
     let data = image.as_slice_mut().map_err(|_| NativeError::Value("image must be C-contiguous".into()))?;
     let mut canvas = raster::Canvas::new(data, w, h, c).map_err(NativeError::Raster)?;
@@ -90,12 +85,8 @@ pub fn fill_textured(
         return Err(NativeError::Value(format!("rays must be ({h}, {w}, 3) float32, got {:?}", rays.shape())));
     }
     let contiguous = |what: &str| NativeError::Value(format!("{what} must be C-contiguous"));
-    let pts: Vec<[f64; 2]> = points.as_slice().map_err(|_| contiguous("points"))?.chunks_exact(2).map(|q| [q[0], q[1]]).collect();
-    let starts: Vec<usize> = starts
-        .as_array()
-        .iter()
-        .map(|&s| usize::try_from(s).map_err(|_| NativeError::Value("starts must not be negative".into())))
-        .collect::<Result<_, _>>()?;
+    let pts = polygon_points(&points)?;
+    let starts = polygon_starts(&starts)?;
     let (hm, ti, fl) = (homography.as_slice().map_err(|_| contiguous("homography"))?, tint.as_slice().map_err(|_| contiguous("tint"))?, flat.as_slice().map_err(|_| contiguous("flat"))?);
     let (rp, cu) = (repeat.as_array(), cutout.as_array());
     let mut polys = Vec::with_capacity(p);
@@ -220,6 +211,21 @@ pub fn vignette_and_noise(
     let data = image.as_slice_mut().map_err(|_| contiguous("image"))?;
     py.detach(|| raster::vignette_and_noise(data, g, a, s));
     Ok(())
+}
+
+/// The polygons' points of fill_polygons and fill_textured ((N, 2) float64, C-contiguous).
+fn polygon_points(points: &PyReadonlyArray2<'_, f64>) -> Result<Vec<[f64; 2]>, NativeError> {
+    let flat = points.as_slice().map_err(|_| NativeError::Value("points must be C-contiguous".into()))?;
+    Ok(flat.chunks_exact(2).map(|p| [p[0], p[1]]).collect())
+}
+
+/// Their starts ((P + 1,) int64), none negative.
+fn polygon_starts(starts: &PyReadonlyArray1<'_, i64>) -> Result<Vec<usize>, NativeError> {
+    starts
+        .as_array()
+        .iter()
+        .map(|&s| usize::try_from(s).map_err(|_| NativeError::Value("starts must not be negative".into())))
+        .collect()
 }
 
 fn image_dims(shape: &[usize]) -> Result<(usize, usize, usize), NativeError> {

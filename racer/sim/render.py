@@ -91,9 +91,14 @@ def _fill(image: np.ndarray, points: np.ndarray, lengths: np.ndarray, values: np
     the pixel-centre rule (racer._native.fill_polygons)."""
     if not len(lengths):
         return
+    fill_polygons(image, np.ascontiguousarray(points), _starts(lengths), np.ascontiguousarray(values))
+
+
+def _starts(lengths: np.ndarray) -> np.ndarray:
+    """Where each polygon begins in the points, and the end: the natives' `starts`."""
     starts = np.zeros(len(lengths) + 1, dtype=np.int64)
     np.cumsum(lengths, out=starts[1:])
-    fill_polygons(image, np.ascontiguousarray(points), starts, np.ascontiguousarray(values))
+    return starts
 
 
 class Renderer:
@@ -224,8 +229,7 @@ class Renderer:
         flat = colour.copy()
         flat[textured] = self._tex_mean[tex[textured]] * tint[textured]
         tex[textured & ~usable] = -1
-        starts = np.zeros(len(lengths) + 1, dtype=np.int64)
-        np.cumsum(lengths, out=starts[1:])
+        starts = _starts(lengths)
         cutout = self._cutout[sel] & (tex >= 0)
         fill_textured(image, np.ascontiguousarray(points), starts, tex, homography, tint, np.ascontiguousarray(self._repeat[sel]),
                       np.ascontiguousarray(cutout), np.clip(flat + 0.5, 0, 255).astype(np.uint8), self._textures, self.camera.pixel_rays)

@@ -90,6 +90,11 @@ ENVIRONMENTS: tuple[Environment, ...] = (
 )
 
 
+def _tint(rng: np.random.Generator, c: Rgb, amount: float) -> Rgb:
+    """`c` scaled per channel by a factor drawn from 1 +- amount, clipped to a byte."""
+    return tuple(int(np.clip(v * rng.uniform(1 - amount, 1 + amount), 0, 255)) for v in c)  # type: ignore[return-value]
+
+
 def randomized(env: Environment, rng: np.random.Generator) -> Environment:
     """A variant of `env` for one block of training samples (domain randomisation, ours): every
     surface colour scaled per channel by up to +-35 %, the gate blue by +-20 %, the ambient light
@@ -98,7 +103,7 @@ def randomized(env: Environment, rng: np.random.Generator) -> Environment:
     in other light, and test environments stay apart from training ones."""
 
     def tint(c: Rgb, amount: float) -> Rgb:
-        return tuple(int(np.clip(v * rng.uniform(1 - amount, 1 + amount), 0, 255)) for v in c)  # type: ignore[return-value]
+        return _tint(rng, c, amount)
 
     # Hard negatives (format 3): floor patches in a colour drawn from anywhere, and in one
     # variant of two in the gate's own blue, so that a colour alone never says "gate". The
@@ -132,9 +137,8 @@ def randomized_art(env: Environment, rng: np.random.Generator) -> Environment:
     which logo, how many checkers) and faithful where they do not (the layout: checkers in the
     corners, logo on the bars, panels on the sides). Mostly the real print, so that the network
     learns it; sometimes faded or another one, so that it never needs it."""
-    tint = lambda c, a: tuple(int(np.clip(v * rng.uniform(1 - a, 1 + a), 0, 255)) for v in c)  # noqa: E731
     fade = lambda: 1.0 if rng.random() < 0.7 else float(rng.uniform(0.2, 1.0))  # noqa: E731
-    art = replace(env.art, panel=tint(env.art.panel, 0.3), print_colour=tuple(int(v) for v in rng.integers(215, 256, 3)),
+    art = replace(env.art, panel=_tint(rng, env.art.panel, 0.3), print_colour=tuple(int(v) for v in rng.integers(215, 256, 3)),
                   checker_alpha=fade(), logo_alpha=fade(), panel_alpha=fade(),
                   logo=str(env.art.logo if rng.random() < 0.6 else rng.choice(LOGOS)), gradient=float(rng.uniform(0.0, 0.35)),
                   checker_cells=int(rng.integers(3, 7)))

@@ -153,6 +153,14 @@ pub fn fill_polygon(
     });
 }
 
+/// `starts` must rise from 0 to the number of points: polygon k is `pts[starts[k]..starts[k + 1]]`.
+pub(crate) fn check_starts(starts: &[usize], points: usize) -> Result<(), RasterError> {
+    if starts.is_empty() || starts[0] != 0 || *starts.last().unwrap_or(&0) != points || starts.windows(2).any(|s| s[1] < s[0]) {
+        return Err(RasterError::BadStarts);
+    }
+    Ok(())
+}
+
 /// Fills polygons in order (later ones cover earlier ones): polygon k is
 /// `pts[starts[k]..starts[k + 1]]`, its value `values[k * channels..(k + 1) * channels]`.
 pub fn fill_polygons(
@@ -161,13 +169,7 @@ pub fn fill_polygons(
     starts: &[usize],
     values: &[u8],
 ) -> Result<(), RasterError> {
-    if starts.is_empty()
-        || starts[0] != 0
-        || *starts.last().unwrap_or(&0) != pts.len()
-        || starts.windows(2).any(|s| s[1] < s[0])
-    {
-        return Err(RasterError::BadStarts);
-    }
+    check_starts(starts, pts.len())?;
     let polygons = starts.len() - 1;
     if values.len() != polygons * canvas.channels {
         return Err(RasterError::BadValues {

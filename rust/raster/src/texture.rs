@@ -14,7 +14,7 @@
 //! below. Nearest texel within the level: the renderer's frames are blurred and noised
 //! afterwards, and bilinear lookups would double the cost.
 
-use crate::{for_each_span, Canvas, RasterError};
+use crate::{check_starts, for_each_span, Canvas, RasterError};
 
 /// Pixels along a row between exact texture coordinates; they share one pyramid level.
 const ROW_STEP: usize = 16;
@@ -124,13 +124,7 @@ pub fn fill_textured(
     textures: &[Vec<TextureLevel<'_>>],
     rays: &[f32],
 ) -> Result<(), RasterError> {
-    if starts.is_empty()
-        || starts[0] != 0
-        || *starts.last().unwrap_or(&0) != pts.len()
-        || starts.windows(2).any(|s| s[1] < s[0])
-    {
-        return Err(RasterError::BadStarts);
-    }
+    check_starts(starts, pts.len())?;
     if canvas.channels != 3 || polys.len() != starts.len() - 1 {
         return Err(RasterError::BadValues { polygons: starts.len() - 1, values: polys.len() * 3, channels: canvas.channels });
     }
