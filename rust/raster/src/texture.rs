@@ -62,27 +62,25 @@ fn level_of(footprint_texels: f32) -> usize {
     (((footprint_texels.to_bits() >> 23) & 0xff) as i32 - 127).max(0) as usize
 }
 
-/// Texel coordinates in fixed point: 16 fractional bits, so that a pixel steps by integer
-/// additions and a texel index is a shift (a float-to-integer conversion a pixel cost a third).
-const FRAC: u32 = 16;
-
+/// floor(f) without f32::floor, which without SSE4.1 (the portable wheel's baseline) is a libm
+/// call; exact but for negative integers, which it takes one lower (harmless for a texel).
 #[inline]
-fn fixed(x: f32) -> i64 {
-    (x as f64 * (1u64 << FRAC) as f64) as i64 // saturating: a non-finite step gives a clamped index, never a panic
+fn floor_i64(f: f32) -> i64 {
+    f as i64 - (f < 0.0) as i64
 }
 
-/// The pixels of `out` (3 bytes each) from level `lv`, the fixed-point texel coordinates starting
-/// at (u, v) and stepping (du, dv) a pixel, each texel times the 8.8 fixed-point `tint`; with
-/// `cutout`, black texels leave their pixel as it was. `col` and `row` turn a coordinate into
-/// an index (clamped or wrapped).
+/// The pixels of `out` (3 bytes each) from level `lv`, the texel coordinates starting at
+/// (u, v) and stepping (du, dv) a pixel, each texel times the 8.8 fixed-point `tint`; with
+/// `cutout`, black texels leave their pixel as it was.
 #[inline]
-fn sample(out: &mut [u8], lv: &TextureLevel<'_>, tint: [u32; 3], (mut u, mut v, du, dv): (i64, i64, i64, i64), cutout: bool,
-          col: impl Fn(i64) -> usize, row: impl Fn(i64) -> usize) {
+#[allow(clippy::too_many_arguments)]
+fn sample(out: &mut [u8], lv: &TextureLevel<'_>, tint: [u32; 3], (mut u, mut v, du, dv): (f32, f32, f32, f32), cutout: bool,
+          col: impl Fn(f32) -> usize, row: impl Fn(f32) -> usize) {
     for px in out.chunks_exact_mut(3) {
         let i = (row(v) * lv.width + col(u)) * 3;
         let texel = &lv.data[i..i + 3];
-        u = u.wrapping_add(du);
-        v = v.wrapping_add(dv);
+        u += du;
+        v += dv;
         if cutout && texel == [0, 0, 0] {
             continue;
         }
@@ -177,22 +175,17 @@ pub fn fill_textured(
                 let (lw, lh) = (lv.width, lv.height);
                 let (fw, fh) = (lw as f32, lh as f32);
                 let out_row = &mut data[(row * w + chunk) * 3..(row * w + end + 1) * 3];
-                let (du, dv) = (fixed(ds * fw), fixed(dt * fh));
+                let uv = (s0 * fw, t0 * fh, ds * fw, dt * fh);
                 // the wrap decided once a chunk, so that the pixel loop has no branch
                 if !p.repeat {
+                    let (mx, my) = (fw - 1.0, fh - 1.0);
+                    sample(out_row, lv, tint, uv, p.cutout, |u| u.clamp(0.0, mx) as usize, |v| v.clamp(0.0, my) as usize);
+                } else if lw.is_power_of_two() && lh.is_power_of_two() {
                     let (mx, my) = (lw as i64 - 1, lh as i64 - 1);
-                    let uv = (fixed(s0 * fw), fixed(t0 * fh), du, dv);
-                    sample(out_row, lv, tint, uv, p.cutout, |u| (u >> FRAC).clamp(0, mx) as usize, |v| (v >> FRAC).clamp(0, my) as usize);
+                    sample(out_row, lv, tint, uv, p.cutout, |u| (floor_i64(u) & mx) as usize, |v| (floor_i64(v) & my) as usize);
                 } else {
-                    // start within the first tile, so that the sums stay small
                     let (nx, ny) = (lw as i64, lh as i64);
-                    let uv = (fixed(s0 * fw).rem_euclid(nx << FRAC), fixed(t0 * fh).rem_euclid(ny << FRAC), du, dv);
-                    if lw.is_power_of_two() && lh.is_power_of_two() {
-                        let (mx, my) = (nx - 1, ny - 1);
-                        sample(out_row, lv, tint, uv, p.cutout, |u| ((u >> FRAC) & mx) as usize, |v| ((v >> FRAC) & my) as usize);
-                    } else {
-                        sample(out_row, lv, tint, uv, p.cutout, |u| (u >> FRAC).rem_euclid(nx) as usize, |v| (v >> FRAC).rem_euclid(ny) as usize);
-                    }
+                    sample(out_row, lv, tint, uv, p.cutout, |u| floor_i64(u).rem_euclid(nx) as usize, |v| floor_i64(v).rem_euclid(ny) as usize);
                 }
                 chunk = end + 1;
             }
