@@ -231,6 +231,22 @@ def test_effects_change_the_image_not_the_mask(cam, austin_scene):
     assert np.abs(full.image.astype(int) - bare.image).mean() > 5
 
 
+@pytest.mark.parametrize("look", ["flat", "real"])
+def test_the_image_alone_is_the_labelled_frames_image(cam, austin_scene, real_scene, look):
+    """A flight reads `render_image` (no id buffer, no corners); it must be the pixels `render`
+    gives, noise included, frame after frame (the noise stream advances the same)."""
+    scene = austin_scene if look == "flat" else real_scene
+    gate = scene.gates[2]
+    a, b = Renderer(cam, scene, seed=7), Renderer(cam, scene, seed=7)
+    effects = Effects(exposure=1.3, bloom=0.8, chromatic_px=1.5)
+    for k in range(3):
+        rot, pos = pose_before(gate, 3.0 + k, 0.3 * k, 0.0, 8.0, 0.0, cam)
+        pose = CameraPose(rot, pos, velocity_ned_mps=np.array([6.0, 1.0, 0]), rate_camera_radps=np.array([0.5, 2.0, 0.0]))
+        frame, image = a.render(pose, effects), b.render_image(pose, effects)
+        assert frame.gate_ids.any() and image.shape == frame.image.shape
+        assert np.array_equal(image, frame.image)
+
+
 def test_nine_environments_split_train_val_test():
     splits = [e.split for e in ENVIRONMENTS]
     assert len(ENVIRONMENTS) >= 7

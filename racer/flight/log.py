@@ -120,6 +120,9 @@ CHUNK_SPAN_S = 1.0  # ours: a chunk holds at most about this much flight time, s
 PENDING_ROWS_MAX = 4096  # rows of a topic held for encoding in one call at the most (else at each flush)
 POSE_EVERY_S = 0.02  # the pose and transform topics at 50 Hz (truth is 200 Hz in /truth/state)
 JPEG_QUALITY = 80
+# ours: GateNet's mask is logged at half the pipeline's 360 px, near the network's own 160 px
+# output (the 360 px is its linear upsampling): a quarter of the PNG work (0.67 -> 0.2 ms)
+MASK_LOG_PX = 180
 
 
 
@@ -413,7 +416,10 @@ class McapFlightLog(OnboardRecorder):
                 if ok:
                     self._add("/camera/image", t, dumps(fg.compressed_image(t, frame.camera, jpg.tobytes(), "jpeg")), compressible=False)
                 if result.mask is not None and result.mask.size:
-                    ok, png = cv2.imencode(".png", result.mask)
+                    mask = result.mask
+                    if mask.shape[0] > MASK_LOG_PX:
+                        mask = cv2.resize(mask, (MASK_LOG_PX, MASK_LOG_PX), interpolation=cv2.INTER_AREA)
+                    ok, png = cv2.imencode(".png", mask)
                     if ok:
                         self._add("/camera/mask", t, dumps(fg.compressed_image(t, frame.camera + "_mask", png.tobytes(), "png")))
                 corners = np.asarray(result.corners_px) * self.frame_scale  # in the logged image's pixels

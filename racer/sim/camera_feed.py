@@ -47,10 +47,18 @@ class SimulatedCamera:
         self._states: dict[int, StateSample] = {}  # frame index -> true state at its exposure, until rendered
 
     def render_at(self, state: StateSample) -> Frame:
+        """The frame at the true `state`, with its labels (tests, tools)."""
+        return self.renderer.render(self._pose(state), self.effects)
+
+    def image_at(self, state: StateSample) -> np.ndarray:
+        """The image alone at the true `state`: what the flight reads (the same pixels)."""
+        return self.renderer.render_image(self._pose(state), self.effects)
+
+    def _pose(self, state: StateSample) -> CameraPose:
         rot_b = matrix_from_quat(state.attitude_world_from_body)
         rot_c, pos_c = self.camera.world_from_camera(rot_b, state.position_ned_m)
         rate_c = self.camera.body_from_camera.T @ np.asarray(state.rate_body_radps)
-        return self.renderer.render(CameraPose(rot_c, pos_c, np.asarray(state.velocity_ned_mps), rate_c), self.effects)
+        return CameraPose(rot_c, pos_c, np.asarray(state.velocity_ned_mps), rate_c)
 
     def expose(self, t_s: float, state_at: Callable[[float], StateSample]) -> None:
         """Renders every frame whose exposure time is <= t_s; `state_at(t)` gives the true
@@ -75,7 +83,7 @@ class SimulatedCamera:
     def submit(self, index: int) -> None:
         """Start rendering frame `index` on the pool (once)."""
         if self.render_pool is not None and index not in self.renders and index in self._states:
-            self.renders[index] = self.render_pool.submit(self.render_at, self._states.pop(index))
+            self.renders[index] = self.render_pool.submit(self.image_at, self._states.pop(index))
 
     def rendered(self, index: int) -> bool | None:
         """True when frame `index` is rendered, False while it is being rendered, None when it
@@ -91,8 +99,8 @@ class SimulatedCamera:
         self.submit(index)
         fut = self.renders.pop(index, None)
         if fut is not None:
-            return fut.result().image
-        return self.render_at(self._states.pop(index)).image
+            return fut.result()
+        return self.image_at(self._states.pop(index))
 
     def forget(self, index: int, cancel: bool) -> None:
         """Frame `index` will never be read: drop its state, and with `cancel` its render if

@@ -37,6 +37,7 @@ NEAR_M = 0.05
 MAX_SEGMENT_PX = 12.0  # edges are cut until each piece spans at most about this many pixels
 NEAR_PIECES = 64  # pieces an edge for quads cut by the near plane
 OCCLUDER_ID = 255
+_NEIGHBOURS = np.array([(dv, du) for dv in (-1, 0, 1) for du in (-1, 0, 1)])  # a corner and the 8 pixels around it
 BLOOM_LEVEL = 220  # ours: bytes above this glow (lamps, glare, over-exposed boards)
 
 
@@ -153,6 +154,16 @@ class Renderer:
     # -- drawing ----------------------------------------------------------------------------
 
     def render(self, pose: CameraPose, effects: Effects = Effects(), noise_offset: int | None = None) -> Frame:
+        """The image and its labels: the gate-id buffer (masks) and every gate's corners."""
+        return self._draw(pose, effects, noise_offset, labels=True)
+
+    def render_image(self, pose: CameraPose, effects: Effects = Effects(), noise_offset: int | None = None) -> np.ndarray:
+        """The image alone, the same pixels as `render` (and the same draw from the noise
+        stream): a flying camera needs no labels, and the id buffer and the corners' visibility
+        are about a fifth of a flat frame's time."""
+        return self._draw(pose, effects, noise_offset, labels=False)
+
+    def _draw(self, pose: CameraPose, effects: Effects, noise_offset: int | None, labels: bool):  # noqa: ANN202 - Frame, or the image alone
         cam = self.camera
         h, w = cam.height_px, cam.width_px
         rot = np.asarray(pose.world_from_camera, dtype=float)
@@ -161,7 +172,6 @@ class Renderer:
         image = np.empty((h, w, 3), dtype=np.uint8)
         sky = np.clip(np.asarray(self.scene.environment.ceiling, dtype=float) * gain, 0, 255)
         cv2.rectangle(image, (0, 0), (w - 1, h - 1), sky.tolist(), -1)
-        ids = np.zeros((h, w), dtype=np.uint8)
 
         # Draw order: the hall, then objects from far to near, each in its own quad order.
         dist = np.linalg.norm(self._obj_center - pos, axis=1)
@@ -183,10 +193,11 @@ class Renderer:
         else:
             colours = np.clip(self._colour[sel] * gain + 0.5, 0, 255).astype(np.uint8)
             _fill(image, points, lengths[drawn], colours)
-        solid = drawn & (self._id_value[idx] != 0)
-        _fill(ids, points[np.repeat(solid, lengths)], lengths[solid], self._id_value[idx[solid]].astype(np.uint8)[:, None])
-
-        corners_px, in_front, visible = self._corners(rot, pos, ids)
+        if labels:
+            ids = np.zeros((h, w), dtype=np.uint8)
+            solid = drawn & (self._id_value[idx] != 0)
+            _fill(ids, points[np.repeat(solid, lengths)], lengths[solid], self._id_value[idx[solid]].astype(np.uint8)[:, None])
+            corners_px, in_front, visible = self._corners(rot, pos, ids)
         if effects.bloom > 0:
             _bloom(image, effects.bloom)
         if effects.chromatic_px > 0:
@@ -205,6 +216,8 @@ class Renderer:
             else:
                 add = sub = self._zeros
             vignette_and_noise(image, gain, add, sub)
+        if not labels:
+            return image
         return Frame(image, ids, corners_px, visible, in_front, blur_px, lambda: self._silhouette(rot, pos, corners_px, in_front))
 
     def _fill_textured(self, image: np.ndarray, points: np.ndarray, lengths: np.ndarray, sel: np.ndarray, rot: np.ndarray, pos: np.ndarray,
@@ -245,11 +258,9 @@ class Renderer:
         ui, vi = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
         inside = front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
         own = np.repeat(np.arange(1, g + 1), 8)
-        visible = np.zeros(len(pc), dtype=bool)
-        for dv in (-1, 0, 1):
-            for du in (-1, 0, 1):
-                vs, us = np.clip(vi + dv, 0, h - 1), np.clip(ui + du, 0, w - 1)
-                visible |= inside & (ids[vs, us] == own)
+        vs = np.clip(vi[:, None] + _NEIGHBOURS[:, 0], 0, h - 1)
+        us = np.clip(ui[:, None] + _NEIGHBOURS[:, 1], 0, w - 1)
+        visible = inside & (ids[vs, us] == own[:, None]).any(axis=1)
         return uv.reshape(g, 8, 2), front.reshape(g, 8), visible.reshape(g, 8)
 
     def _silhouette(self, rot: np.ndarray, pos: np.ndarray, near_px: np.ndarray, in_front: np.ndarray) -> np.ndarray:
