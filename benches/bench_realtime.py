@@ -49,10 +49,11 @@ def main() -> None:
             t = out["threads"]
             rows.append({"seed": seed, "finished": bool(out.get("finished")), "vision_hz": t.get("vision", {}).get("rate_hz"),
                          "jitter": t["control"].get("jitter_ms_p99"), "control_proc_p99": t["control"].get("processing_ms_p99"),
-                         "e2e_p50": t["end_to_end"].get("exposure_to_command_ms_p50")})
+                         "e2e_p50": t["end_to_end"].get("exposure_to_command_ms_p50"), "end": f"{out.get('end')}: {out.get('end_detail')}"})
             r = rows[-1]
             print(f"seed {seed:3d}: {'finished' if r['finished'] else 'NOT finished':12s} vision {r['vision_hz'] or 0:5.1f} Hz   "
-                  f"control jitter p99 {r['jitter']:5.2f} ms   processing p99 {r['control_proc_p99']:5.2f} ms   exposure to command p50 {r['e2e_p50'] or 0:5.1f} ms", flush=True)
+                  f"control jitter p99 {r['jitter']:5.2f} ms   processing p99 {r['control_proc_p99']:5.2f} ms   exposure to command p50 {r['e2e_p50'] or 0:5.1f} ms"
+                  + ("" if r["finished"] else f"   ({r['end']})"), flush=True)
     if not rows:
         sys.exit(1)
     k, n = sum(r["finished"] for r in rows), len(rows)

@@ -320,8 +320,9 @@ def dataset() -> None:
 @click.option("--n", "n", type=click.IntRange(min=1, max=10_000_000), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %); at most 10 million.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
-@click.option("--format", "data_format", default=4, show_default=True, type=click.Choice(["3", "4"]),
-              help="Data-set format: 4 the textured real look, 3 the flat look GateNet v3 and v4 were trained on.")
+@click.option("--format", "data_format", default=5, show_default=True, type=click.Choice(["3", "4", "5"]),
+              help="Data-set format: 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers, "
+                   "4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of versions 3 and 4.")
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str, data_format: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""

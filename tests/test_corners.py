@@ -300,6 +300,31 @@ def test_pnp_by_distance_and_attitude_aided_no_worse(world):
         solve(0.0, gate, cam, np.full((8, 2), np.nan), np.ones(8, bool), 0.0, 0.0, gate.center_ned_m - 5 * n, 0.0)
 
 
+def test_pnp_takes_a_face_mask_s_corners_as_the_near_face(world):
+    """A network trained on format 5's masks marks the face's band: its corners are the near
+    face's, and the silhouette rounds (which move silhouette corners onto the near face) must
+    not run; from the side they would move them by the frame's depth."""
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    b = cam.body_from_camera
+    errors = {"face": [], "silhouette": []}
+    for side in (-1.5, 1.5):
+        pos_c = gate.center_ned_m - 4.0 * n + side * lateral
+        rot_c = look_at(pos_c, gate.center_ned_m, 0.0)
+        rot_b = rot_c @ b.T
+        pos = pos_c - rot_b @ cam.camera_in_body_m
+        roll, pitch, yaw = euler_from_matrix(rot_b)
+        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+        assert frame.corners_in_front[gate.index].all()
+        for shows in errors:
+            m = solve(0.0, gate, cam, frame.corners_px[gate.index], np.ones(8, bool), roll, pitch, pos, yaw, mask_shows=shows)
+            errors[shows].append(np.linalg.norm(m.position_ned_m - pos))
+    assert max(errors["face"]) < 0.02  # exact corners, exact pose
+    assert min(errors["silhouette"]) > 3 * max(errors["face"]) + 0.02
+
+
 def test_prior_projection_matches_the_renderer(world):
     cam, track, r, crop = world
     gate = track.gates[3]

@@ -32,6 +32,12 @@ def real_scene():
     return build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0, look="real")
 
 
+@pytest.fixture(scope="module")
+def real4_scene():
+    """The real look as data-set format 4 drew it: solid gate sides, in the mask."""
+    return build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0, look="real", real_version=4)
+
+
 def raycast_mask(cam, scene, rot_wc, pos):
     """Ground truth by ray casting every pixel against every gate-frame and occluder quad:
     a pixel is gate if the nearest solid it sees is a gate frame."""
@@ -39,10 +45,12 @@ def raycast_mask(cam, scene, rot_wc, pos):
     best = np.full(len(rays), np.inf)
     is_gate = np.zeros(len(rays), dtype=bool)
     for obj in scene.objects:
-        for v, kind in zip(obj.verts, obj.kind):
+        for v, kind, one_sided in zip(obj.verts, obj.kind, obj.one_sided):
             if kind not in (QuadKind.GATE_FRAME, QuadKind.OCCLUDER):
                 continue
             n = np.cross(v[1] - v[0], v[3] - v[0])
+            if one_sided and n @ (pos - v[0]) <= 0:
+                continue  # seen from behind: a one-sided quad (a gate's face) is not there
             # only rays inside the cone around the quad can hit it (skipped when the camera is
             # close enough for the cone to be meaningless)
             d = v - pos
@@ -97,9 +105,10 @@ def pose_before(gate, distance, side=0.0, up=0.0, roll_deg=0.0, yaw_off_deg=0.0,
         (12.0, -4.0, -0.5, -30.0, -20.0),  # far, shallow angle, several gates in view
     ],
 )
-@pytest.mark.parametrize("look", ["flat", "real"])
-def test_mask_matches_ray_casting(cam, austin_scene, real_scene, distance, side, up, roll, yaw_off, look):
-    scene = austin_scene if look == "flat" else real_scene  # textures and number signs: the mask stays exact
+@pytest.mark.parametrize("look", ["flat", "real4", "real"])
+def test_mask_matches_ray_casting(cam, austin_scene, real4_scene, real_scene, distance, side, up, roll, yaw_off, look):
+    # textures and number signs (and from format 5 the truss sides, board backs and markers): the mask stays exact
+    scene = {"flat": austin_scene, "real4": real4_scene, "real": real_scene}[look]
     gate = scene.gates[2]
     rot, pos = pose_before(gate, distance, side, up, roll, yaw_off, cam)
     frame = Renderer(cam, scene).render(CameraPose(rot, pos), Effects(exposure=1.8))
@@ -108,12 +117,17 @@ def test_mask_matches_ray_casting(cam, austin_scene, real_scene, distance, side,
     assert iou(frame.mask > 0, truth) >= 0.995
 
 
-def test_textured_faces_show_the_artwork_where_the_model_puts_it(cam, real_scene, austin_scene):
+def test_textured_faces_show_the_artwork_where_the_model_puts_it(cam, real_scene, real4_scene, austin_scene):
     gate = real_scene.gates[2]
     rot, pos = pose_before(gate, 4.0, 0.0, 0.0, 0.0, 0.0, cam)
     frame = Renderer(cam, real_scene).render(CameraPose(rot, pos), BARE)
     flat = Renderer(cam, austin_scene).render(CameraPose(rot, pos), BARE)
-    assert np.array_equal(frame.gate_ids == 3, flat.gate_ids == 3)  # this gate's pixels: the same under either look
+    real4 = Renderer(cam, real4_scene).render(CameraPose(rot, pos), BARE)
+    assert np.array_equal(real4.gate_ids == 3, flat.gate_ids == 3)  # this gate's pixels: the same under either look
+    # from format 5 the sides are truss: the mask is the face's band, inside the silhouette
+    face, silhouette = frame.gate_ids == 3, flat.gate_ids == 3
+    assert not (face & ~silhouette).any() and 0.8 * silhouette.sum() < face.sum() < 0.95 * silhouette.sum()  # here the inner sides are 10 %
+    assert np.array_equal(frame.silhouette_px[2], frame.corners_px[2])
     o, i = gate.outer_size_m / 2, gate.inner_size_m / 2
     cell = (o - i) / 3
 

@@ -6,6 +6,7 @@ import logging
 import subprocess
 import sys
 import warnings
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 
 from racer.training.augment import AugmentParams, augment, motion_blur_kernel
 from racer.vision.config import LITE, PAPER, GateNetConfig
-from racer.training.dataset import DatasetError, list_pairs, make_dataset, read_pair
+from racer.training.dataset import DatasetError, data_mask_shows, list_pairs, make_dataset, read_pair
 from racer.vision.preprocess import centre_crop_square, iou, to_network
 
 torch = pytest.importorskip("torch")
@@ -32,7 +33,7 @@ def tiny_set(tmp_path_factory):
 
 def test_dataset_layout_splits_and_labels(tiny_set):
     meta = json.loads((tiny_set / "dataset.json").read_text())
-    assert meta["format"] == 4 and meta["n"] == 40
+    assert meta["format"] == 5 and meta["n"] == 40 and meta["mask_shows"] == "face"
     assert not set(meta["splits"]["test"]) & set(meta["splits"]["train"])
     n = {s: len(list_pairs(tiny_set, s)) for s in ("train", "val", "test")}
     assert n == {"train": 32, "val": 4, "test": 4}
@@ -68,18 +69,46 @@ def _bytes(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}
 
 
-def test_a_format_4_set_resumed_mid_block_is_the_same_bytes(tmp_path):
+@pytest.mark.parametrize("data_format", [4, 5])
+def test_a_format_4_or_5_set_resumed_mid_block_is_the_same_bytes(tmp_path, data_format):
     # each sample seeds its own sensor noise: stopping inside a block of 50 and going on gives
     # the pixels an uninterrupted run gives (format 3's noise ran on per block)
-    make_dataset(tmp_path / "whole", 6, seed=11)
-    make_dataset(tmp_path / "resumed", 3, seed=11)
+    make_dataset(tmp_path / "whole", 6, seed=11, data_format=data_format)
+    make_dataset(tmp_path / "resumed", 3, seed=11, data_format=data_format)
     (tmp_path / "resumed" / "train" / "labels" / "000001.json").unlink()  # and one lost on the way
-    assert make_dataset(tmp_path / "resumed", 6, seed=11)["made"] == 4
+    assert make_dataset(tmp_path / "resumed", 6, seed=11, data_format=data_format)["made"] == 4
     whole, resumed = _bytes(tmp_path / "whole"), _bytes(tmp_path / "resumed")
     assert whole.keys() == resumed.keys() and len(whole) == 18
     assert all(whole[k] == resumed[k] for k in whole)
     label = json.loads(resumed["train/labels/000004.json"])
-    assert label["format"] == 4 and 60 <= label["jpeg_quality"] <= 95 and label["bloom"] >= 0
+    assert label["format"] == data_format and 60 <= label["jpeg_quality"] <= 95 and label["bloom"] >= 0
+    assert data_mask_shows(tmp_path / "whole") == ("face" if data_format == 5 else "silhouette")
+
+
+def test_format_5_masks_the_face_and_4_the_silhouette(tmp_path):
+    """The same sample in formats 4 and 5: the same pose and hall, but format 5's gate sides
+    are truss, out of the mask (which then lies inside format 4's), and its silhouette labels
+    are the near face's corners."""
+    masks, labels = {}, {}
+    for f in (4, 5):
+        make_dataset(tmp_path / str(f), 3, seed=2, data_format=f)
+        masks[f] = read_pair(list_pairs(tmp_path / str(f), "train")[1])[1] > 0
+        labels[f] = json.loads((tmp_path / str(f) / "train" / "labels" / "000001.json").read_text())
+    assert labels[4]["camera_position_ned_m"] == labels[5]["camera_position_ned_m"]
+    assert masks[5].any() and not (masks[5] & ~masks[4]).any() and masks[5].sum() < masks[4].sum()
+    for g in labels[5]["gates"]:
+        assert g["silhouette_px"] == g["corners_px"]
+    assert data_mask_shows(tmp_path / "nowhere") == "silhouette"
+
+
+def test_what_the_masks_show_is_part_of_the_config_not_the_network():
+    face = replace(LITE, mask_shows="face")
+    assert GateNetConfig.from_dict(face.to_dict()) == face
+    legacy = {k: v for k, v in LITE.to_dict().items() if k != "mask_shows"}  # a checkpoint from before
+    assert GateNetConfig.from_dict(legacy).mask_shows == "silhouette"
+    assert face.same_network(LITE) and face != LITE and not replace(LITE, width=0.5).same_network(LITE)
+    with pytest.raises(ValueError, match="mask_shows"):
+        replace(LITE, mask_shows="outline")
 
 
 def test_format_3_renders_the_flat_look_and_its_own_halls(tmp_path):
@@ -245,6 +274,9 @@ def test_train_cli_checkpoints_resume_and_export(tiny_set, tmp_path):
     res = subprocess.run([*racer, "export", "--checkpoint", str(out / "best.pt"), "--out", str(onnx_path), "--weights", str(tmp_path / "m.pt")], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert onnx_path.exists() and (tmp_path / "m.pt").exists()
+    from racer.vision.runtime import GateNetRuntime
+
+    assert GateNetRuntime(onnx_path, threads=1).config.mask_shows == "face"  # learnt from format 5's masks, and said so
     res = subprocess.run([*racer, "eval", "gatenet", "--data", str(tiny_set), "--model", str(onnx_path), "--json"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     result = json.loads(res.stdout)
@@ -268,7 +300,7 @@ def test_train_grows_a_checkpoint_into_a_deeper_config(tiny_set, tmp_path, monke
     opts = training.TrainOptions(config="deep", epochs=1, batch_size=4, max_train=8)
     result = training.train(tiny_set, tmp_path / "run", opts, init=start, report=said.append)
     assert "(3 new convolutions start as identities)" in said[0] and len(result["history"]) == 1
-    assert training.load_checkpoint(tmp_path / "run" / "last.pt")["config"] == deep.to_dict()
+    assert training.load_checkpoint(tmp_path / "run" / "last.pt")["config"] == replace(deep, mask_shows="face").to_dict()  # format 5 data
     # the other way round loses convolutions: a clear error, not a traceback
     with pytest.raises(training.TrainError, match="lose convolutions"):
         training.train(tiny_set, tmp_path / "back", training.TrainOptions(config="tiny", epochs=1, max_train=8),

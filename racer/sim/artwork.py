@@ -168,11 +168,25 @@ def truss_lattice(colour: Rgb, size_px: tuple[int, int] = (64, 512), bays: int =
     return img
 
 
-def round_lamp(colour: Rgb, size_px: int = 64) -> np.ndarray:
-    """A round ceiling lamp, a cutout: a bright disk with a dimmer rim, black (a hole) around."""
+def round_lamp(colour: Rgb, size_px: int = 64, rim: bool = True) -> np.ndarray:
+    """A round ceiling lamp, a cutout: a bright disk with a dimmer rim, black (a hole) around.
+    Without the rim (a glare on the floor, from data-set format 5): the disk alone, as a rim
+    darker than a bright floor drew a grey ring around the glare."""
     img = np.zeros((size_px, size_px, 3), np.uint8)
     c = size_px // 2
-    rim = tuple(max(1, int(v * 0.7)) for v in colour)
-    cv2.circle(img, (c, c), int(size_px * 0.48), rim, -1, cv2.LINE_8)
+    if rim:
+        cv2.circle(img, (c, c), int(size_px * 0.48), tuple(max(1, int(v * 0.7)) for v in colour), -1, cv2.LINE_8)
     cv2.circle(img, (c, c), int(size_px * 0.38), tuple(max(1, int(v)) for v in colour), -1, cv2.LINE_8)
     return img
+
+
+def floor_marker(rng: np.random.Generator, cells: int = 4, size_px: int = 96) -> np.ndarray:
+    """A square fiducial board as the real halls stand beside each gate: a random `cells` x
+    `cells` black-and-white code inside a black border and a white margin (ArUco-like: a hard
+    negative, the checkers' black and white without the gate's blue)."""
+    n = cells + 4  # margin, border, code, border, margin
+    grid = np.ones((n, n), np.uint8)
+    grid[1:-1, 1:-1] = 0
+    grid[2:-2, 2:-2] = rng.integers(0, 2, (cells, cells))
+    img = cv2.resize(grid * 235 + 15, (size_px, size_px), interpolation=cv2.INTER_NEAREST)
+    return np.repeat(img[:, :, None], 3, axis=2)

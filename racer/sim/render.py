@@ -266,6 +266,8 @@ class Renderer:
     def _silhouette(self, rot: np.ndarray, pos: np.ndarray, near_px: np.ndarray, in_front: np.ndarray) -> np.ndarray:
         """Corners of every frame as its silhouette shows them (rust/gate_prior's silhouette
         of the near and far faces' projections)."""
+        if self.scene.face_masks:  # the sides are not in the mask: it shows the near face
+            return near_px.copy()
         g = len(self.scene.gates)
         pc = (self._corners_far_world - pos) @ rot
         far_px, _ = self.camera.project(pc)

@@ -16,12 +16,14 @@ environments out of training (see racer.training.dataset).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import numpy as np
 
-from racer.sim.artwork import LOGOS, GateArt, floor_tile, gate_face, number_sign, pyramid, round_lamp, truss_lattice, wall_panel
+from racer.sim.artwork import LOGOS, GateArt, floor_marker, floor_tile, gate_face, number_sign, pyramid, round_lamp, truss_lattice, wall_panel
 from racer.track import Gate, Track
 
 Rgb = tuple[int, int, int]
@@ -232,10 +234,14 @@ def _rect(origin: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.array([origin, origin + u, origin + u + v, origin + v])
 
 
-def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_texture: int = -1) -> QuadList:
+def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_texture: int = -1, side_texture: int = -1) -> QuadList:
     """Gate frame in its own frame (x through the opening, y right, z down). With a face
     texture the faces carry it (the artwork of racer.sim.artwork) instead of the flat prints,
-    and `sign_texture` puts the number sign on the top right corner."""
+    and `sign_texture` puts the number sign on the top right corner. With `side_texture` (a
+    lattice cutout; data-set format 5) the frame's sides are the real gates' truss, which
+    shows the hall through it and is not in the mask: the mask is then the face's band, as
+    the real images' hand-made masks draw it (../shared/eval/real-gates), not the frame's
+    silhouette."""
     q = QuadList()
     o, i, d = gate.outer_size_m / 2, gate.inner_size_m / 2, gate.depth_m / 2
     blue = env.gate_blue
@@ -245,16 +251,26 @@ def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_textu
     def p(x: float, y: float, z: float) -> np.ndarray:
         return np.array([x, y, z])
 
+    if side_texture >= 0:
+        # The truss shows the boards' backs through it: each face's bars seen from behind, in
+        # the side colour, never in the mask (drawn first: from where they show, all else is nearer).
+        for x, facing in ((-d, ex), (d, -ex)):
+            outer = [p(x, -o, -o), p(x, o, -o), p(x, o, o), p(x, -o, o)]
+            inner = [p(x, -i, -i), p(x, i, -i), p(x, i, i), p(x, -i, i)]
+            for k in range(4):
+                v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
+                n = np.cross(v[1] - v[0], v[3] - v[0])
+                q.add(v if n @ facing > 0 else v[::-1], side, QuadKind.BACKGROUND, True)
     # Sides of the frame solid: outer faces (normals outward) and inner faces of the opening
     # (normals towards the axis). Drawn before the faces, which may cover them.
     for (a, b, n_out) in (((-o, -o), (o, -o), -ez), ((o, -o), (o, o), ey), ((o, o), (-o, o), ez), ((-o, o), (-o, -o), -ey)):
         v = np.array([p(-d, a[0], a[1]), p(-d, b[0], b[1]), p(d, b[0], b[1]), p(d, a[0], a[1])])
         n = np.cross(v[1] - v[0], v[3] - v[0])
-        q.add(v if n @ n_out > 0 else v[::-1], side, QuadKind.GATE_FRAME, True)
+        _gate_side(q, v if n @ n_out > 0 else v[::-1], side, side_texture)
     for (a, b, n_in) in (((-i, -i), (i, -i), ez), ((i, -i), (i, i), -ey), ((i, i), (-i, i), -ez), ((-i, i), (-i, -i), ey)):
         v = np.array([p(-d, a[0], a[1]), p(-d, b[0], b[1]), p(d, b[0], b[1]), p(d, a[0], a[1])])
         n = np.cross(v[1] - v[0], v[3] - v[0])
-        q.add(v if n @ n_in > 0 else v[::-1], side, QuadKind.GATE_FRAME, True)
+        _gate_side(q, v if n @ n_in > 0 else v[::-1], side, side_texture)
 
     # The two faces: each as four bars (trapezoids), then what is printed on it.
     for x, facing in ((-d, -ex), (d, ex)):
@@ -294,6 +310,18 @@ def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_textu
             n = np.cross(v[1] - v[0], v[3] - v[0])
             q.add(v if n @ facing > 0 else v[::-1], (60, 60, 65), QuadKind.OCCLUDER, True, 8.0)
     return q
+
+
+TRUSS_GREY: Rgb = (200, 202, 208)  # the gates' aluminium truss
+
+
+def _gate_side(q: QuadList, v: np.ndarray, colour: Rgb, side_texture: int) -> None:
+    """One side of the frame: solid and in the mask, or (a lattice texture) the truss, seen
+    from both sides through its holes, never in the mask."""
+    if side_texture < 0:
+        q.add(v, colour, QuadKind.GATE_FRAME, True)
+    else:
+        q.add(v, TRUSS_GREY, QuadKind.BACKGROUND, False, texture=side_texture, cutout=True)
 
 
 def _gate_print(q: QuadList, x: float, facing: np.ndarray, o: float, i: float) -> None:
@@ -351,8 +379,9 @@ def _gate_print(q: QuadList, x: float, facing: np.ndarray, o: float, i: float) -
         add(yc - 0.015, -i * 0.6, 0.03, i * 1.2, white, 40.0)
 
 
-def gate_object(gate: Gate, env: Environment, light_dir: np.ndarray, face_texture: int = -1, sign_texture: int = -1) -> SceneObject:
-    q = _gate_quads(gate, env, face_texture, sign_texture)
+def gate_object(gate: Gate, env: Environment, light_dir: np.ndarray, face_texture: int = -1, sign_texture: int = -1,
+                side_texture: int = -1) -> SceneObject:
+    q = _gate_quads(gate, env, face_texture, sign_texture, side_texture)
     rot = gate.world_from_gate
     for n, v in enumerate(q.verts):
         q.verts[n] = v @ rot.T + gate.center_ned_m
@@ -529,6 +558,7 @@ class Scene:
     background: SceneObject
     objects: tuple[SceneObject, ...]
     textures: tuple[list[np.ndarray], ...] = ()  # pyramids (racer.sim.artwork.pyramid) the quads' texture indices name
+    face_masks: bool = False  # the gates' sides are truss, not in the mask: a gate's mask is its face's band, not its silhouette
 
     @property
     def gates(self) -> tuple[Gate, ...]:
@@ -536,16 +566,23 @@ class Scene:
 
 
 LOOKS = ("flat", "real")
+REAL_LOOK_VERSION = 5  # the real look as data-set format 5 renders it (REAL_LOOK_VERSIONS: what each adds)
+REAL_LOOK_VERSIONS = (4, 5)  # 4: artwork, textures, trusses, lamps; 5: truss gate sides (face masks), floor markers, glare without a rim
 
 
-def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str | None = None) -> Scene:
+def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str | None = None,
+                real_version: int = REAL_LOOK_VERSION) -> Scene:
     """The hall around `track` dressed as `env`; the seed places patches, banners and pillars.
     `look` (default: the environment's) "flat": every quad one colour; "real": the gates carry
     the AIRR artwork and their number signs, the floor and walls textures, lattice truss and
-    round lamps (racer.sim.artwork)."""
+    round lamps (racer.sim.artwork), in the version `real_version` (a data-set format renders
+    its own, so that its pixels never change)."""
     look = env.look if look is None else look
     if look not in LOOKS:
         raise ValueError(f"look must be one of {', '.join(LOOKS)}, got {look!r}")
+    if real_version not in REAL_LOOK_VERSIONS:
+        raise ValueError(f"real_version must be one of {', '.join(map(str, REAL_LOOK_VERSIONS))}, got {real_version!r}")
+    v5 = look == "real" and real_version >= 5
     rng = np.random.default_rng(seed)
     hall = hall_around(track)
     light_dir = np.array([0.3, 0.2, -1.0])
@@ -560,7 +597,7 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
     if look == "real":
         hall_tex = {"floor": texture(floor_tile(env.floor, tex_rng)), "wall": texture(wall_panel(env.wall, tex_rng)),
                     "truss": texture(truss_lattice((235, 235, 235))), "lamp": texture(round_lamp((255, 255, 255))),
-                    "glare": texture(round_lamp((255, 255, 255), 32))}
+                    "glare": texture(round_lamp((255, 255, 255), 32, rim=not v5))}
         art = replace(env.art, board=env.gate_blue)
         faces: dict[float, int] = {}  # one face texture per opening-to-frame ratio
         for g in track.gates:
@@ -573,7 +610,10 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         hall_tex = {}
         face_of, signs = {}, {}
     background = _freeze(_hall_quads(hall, env, rng, hall_tex, tex_rng), np.zeros(3), 0.0, -1, light_dir, env.ambient)
-    objects = [gate_object(g, env, light_dir, face_of.get(g.index, -1), signs.get(g.index, -1)) for g in track.gates]
+    side = hall_tex["truss"] if v5 else -1
+    objects = [gate_object(g, env, light_dir, face_of.get(g.index, -1), signs.get(g.index, -1), side) for g in track.gates]
+    if v5:
+        objects += _floor_markers(track, env, light_dir, texture, np.random.default_rng([seed, 2]))
     gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
     for _ in range(pillars):
         # A square pillar at least 4 m from any gate and from the podium.
@@ -596,4 +636,34 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
             outward = (a + b) / 2 - np.array([c[0], c[1], 0.0])
             q.add(v if n @ outward > 0 else v[::-1], (150, 155, 165), QuadKind.OCCLUDER, True)
         objects.append(_freeze(q, np.array([c[0], c[1], -hall.height_m / 2]), w * 1.5, -1, light_dir, env.ambient))
-    return Scene(track, env, hall, background, tuple(objects), tuple(textures))
+    return Scene(track, env, hall, background, tuple(objects), tuple(textures), face_masks=v5)
+
+
+MARKER_M = 0.5  # ours: the fiducial boards beside the real gates, about half a metre across
+
+
+def _floor_markers(track: Track, env: Environment, light_dir: np.ndarray, texture: Callable[[np.ndarray], int],
+                   rng: np.random.Generator) -> list[SceneObject]:
+    """Most gates get a fiducial board standing on the floor beside a foot, facing about the
+    way the gate faces (an occluder: it hides what is behind it, it is never gate)."""
+    out = []
+    for g in track.gates:
+        if rng.random() > 0.8:
+            continue
+        rot = g.world_from_gate
+        o = g.outer_size_m / 2
+        along, lateral = rng.uniform(-1.2, 0.3), rng.choice([-1.0, 1.0]) * (o + rng.uniform(0.2, 1.5))
+        foot = g.center_ned_m + rot @ np.array([along, lateral, 0.0])
+        foot[2] = 0.0
+        yaw = math.atan2(rot[1, 0], rot[0, 0]) + rng.normal(0.0, math.radians(25))
+        n = np.array([math.cos(yaw), math.sin(yaw), 0.0])  # the board's normal, towards where the drone comes from: -n
+        right = np.array([-n[1], n[0], 0.0])
+        a, lift = MARKER_M, rng.uniform(0.03, 0.25)
+        origin = foot - right * a / 2 + np.array([0.0, 0.0, -lift - a])
+        q = QuadList()
+        v = _rect(origin, a * right, a * np.array([0.0, 0.0, 1.0]))  # top left, top right, bottom right, bottom left
+        q.add(v, (255, 255, 255), QuadKind.OCCLUDER, False, 6.0, texture=texture(floor_marker(rng)))
+        post = _rect(foot - right * 0.03 + np.array([0.0, 0.0, -lift]), 0.06 * right, lift * np.array([0.0, 0.0, 1.0]))
+        q.add(post, (70, 70, 75), QuadKind.OCCLUDER, False, 6.0)
+        out.append(_freeze(q, foot + np.array([0.0, 0.0, -lift - a / 2]), a, -1, light_dir, env.ambient))
+    return out

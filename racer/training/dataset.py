@@ -1,4 +1,4 @@
-"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4]`.
+"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4|5]`.
 
 Formats: 1 had no colour randomisation, 2 no floor patches in other colours; 3 (GateNet v3 and
 v4's) renders the flat look; 4 (the default) the textured "real" look (racer.sim.artwork: the
@@ -6,7 +6,11 @@ AIRR print on the gates, number signs, textured floor and walls, lattice truss, 
 three bright halls more, the print randomised too, bloom, chromatic aberration and JPEG
 quality drawn per sample, and each sample's sensor noise seeded by the sample itself, so that
 a resumed data set is the same pixels (in format 3 the noise ran on per block: a run resumed
-mid-block drew other noise). A format's pixels never change: older formats stay reproducible.
+mid-block drew other noise). 5 (the default) is 4 with the real gates' structure: the frame's
+sides are aluminium truss, seen through and not in the mask, so a gate's mask is its face's
+band, as the real images' hand-made masks draw it, not the frame's silhouette (MASK_SHOWS);
+fiducial boards stand on the floor beside the gates; floor glare has no darker rim. A
+format's pixels never change: older formats stay reproducible.
 
 Layout on disk:
 
@@ -52,8 +56,24 @@ from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 4  # what `make_dataset` renders unless asked for another
-FORMATS = (3, 4)
+FORMAT = 5  # what `make_dataset` renders unless asked for another
+FORMATS = (3, 4, 5)
+
+
+def mask_shows(data_format: int) -> str:
+    """What a format's masks mark of a gate: "silhouette" (its face and sides, up to format 4)
+    or "face" (its face's band, from format 5). A network learns it; the PnP must know it."""
+    return "face" if data_format >= 5 else "silhouette"
+
+
+def data_mask_shows(root: Path | str) -> str:
+    """`mask_shows` of a data-set folder (from its dataset.json; a folder without one, or an
+    unreadable one, counts as the older convention, "silhouette")."""
+    try:
+        meta = json.loads((Path(root) / "dataset.json").read_text())
+        return str(meta.get("mask_shows") or mask_shows(int(meta["format"])))
+    except (OSError, ValueError, KeyError, TypeError):
+        return "silhouette"
 SPLITS = ("train", "val", "test")
 BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 
@@ -131,7 +151,7 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
             env = randomized_art(env, brng)
     key = (block, env.name, track.name, camera.name, data_format)
     if cache.get("key") != key:
-        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat")
+        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat", real_version=max(4, data_format))
         cache["key"] = key
         cache["renderer"] = Renderer(camera, scene, seed=int(brng.integers(1 << 31)))
     renderer: Renderer = cache["renderer"]
@@ -206,7 +226,7 @@ def make_dataset(root: Path, n: int, seed: int, calibration: str = "racer_ai", p
     cal_sha = hashlib.sha256(Path(cameras.source).read_bytes()).hexdigest()
     if data_format not in FORMATS:
         raise DatasetError(f"data-set format {data_format} is not one racer renders ({', '.join(map(str, FORMATS))})")
-    meta = {"format": data_format, "seed": seed, "calibration": calibration, "calibration_sha256": cal_sha, "n": n, "block": block,
+    meta = {"format": data_format, "mask_shows": mask_shows(data_format), "seed": seed, "calibration": calibration, "calibration_sha256": cal_sha, "n": n, "block": block,
             "splits": {s: [e.name for e in environments(s, data_format)] for s in SPLITS}}
     if meta_path.exists():
         old = json.loads(meta_path.read_text())

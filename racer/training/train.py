@@ -27,7 +27,7 @@ from racer.errors import RacerError
 from racer.outputs import json_text
 from racer.training.augment import AugmentParams, augment
 from racer.vision.config import CONFIGS, GateNetConfig
-from racer.training.dataset import list_pairs, read_pair
+from racer.training.dataset import data_mask_shows, list_pairs, read_pair
 from racer.training.gatenet import GateNet, build_gatenet, grow_from, load_pretrained_encoder
 from racer.vision.preprocess import centre_crop_square, iou
 
@@ -186,7 +186,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     # slower (our first 12-epoch run slowed from 80 s to 300 s an epoch); flush them to zero.
     torch.set_flush_denormal(True)
     torch.manual_seed(opts.seed)
-    config = network_config(opts)
+    config = replace(network_config(opts), mask_shows=data_mask_shows(data))
     init_ck = load_checkpoint(init) if init is not None else None  # checked before the data set is read
     if init_ck is not None and GateNetConfig.from_dict(init_ck["config"]).encoder != config.encoder:
         raise TrainError(f"{init}: checkpoint is of config {init_ck['config']['name']!r}, whose encoder is not {config.name!r}'s: it cannot start it")
@@ -206,7 +206,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
     start_epoch, history, best = 0, [], -1.0
     if resume is not None:
         ck = load_checkpoint(resume)
-        if ck["config"] != config.to_dict():
+        if GateNetConfig.from_dict(ck["config"]) != config:
             asked = config.to_dict()
             diff = "; ".join(f"{k} {ck['config'].get(k)!r} in it, {v!r} asked" for k, v in asked.items() if ck["config"].get(k) != v)
             raise TrainError(f"{resume}: resuming needs the checkpoint's own network ({diff[:240]})")
@@ -221,7 +221,7 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         report(f"resumed from {resume} after epoch {start_epoch}")
     elif init_ck is not None:
         ck = init_ck
-        if ck["config"] == config.to_dict():
+        if GateNetConfig.from_dict(ck["config"]).same_network(config):  # the weights fit, whatever masks they learned
             model.load_state_dict(ck["model"])
             report(f"fine-tuning from the weights of {init}")
         else:

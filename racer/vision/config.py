@@ -8,10 +8,11 @@ frame centre-cropped to 720x720 and resized). `width` scales every filter count 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 
 ENCODERS = ("plain", "efficientnet-lite0")
+MASK_SHOWS = ("silhouette", "face")
 
 
 @dataclass(frozen=True)
@@ -28,10 +29,16 @@ class GateNetConfig:
     # ImageNet-pretrained EfficientNet-Lite0 (to 1/16 resolution) as the encoder and a light
     # decoder (racer.training.gatenet.EfficientLiteGateNet); filters and convs do not apply.
     encoder: str = "plain"
+    # What the masks it was trained on mark of a gate (racer.training.dataset.mask_shows), and
+    # so what it marks: "silhouette" (face and sides, data up to format 4) or "face" (the
+    # face's band, format 5). Not the network's shape: the PnP reads it (racer.vision.pnp).
+    mask_shows: str = "silhouette"
 
     def __post_init__(self) -> None:
         if self.encoder not in ENCODERS:
             raise ValueError(f"encoder must be one of {', '.join(ENCODERS)}, got {self.encoder!r}")
+        if self.mask_shows not in MASK_SHOWS:
+            raise ValueError(f"mask_shows must be one of {', '.join(MASK_SHOWS)}, got {self.mask_shows!r}")
         if self.input_size_px % 8 or self.input_size_px < 32:
             raise ValueError(f"input_size_px must be a multiple of 8 and at least 32, got {self.input_size_px}")
         if not 0 < self.width <= 4:
@@ -61,7 +68,12 @@ class GateNetConfig:
     @classmethod
     def from_dict(cls, d: dict) -> GateNetConfig:
         return cls(name=str(d["name"]), input_size_px=int(d["input_size_px"]), filters=tuple(int(f) for f in d["filters"]),  # type: ignore[arg-type]
-                   width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]), encoder=str(d.get("encoder", "plain")))
+                   width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]), encoder=str(d.get("encoder", "plain")),
+                   mask_shows=str(d.get("mask_shows", "silhouette")))
+
+    def same_network(self, other: GateNetConfig) -> bool:
+        """The same shape of network (weights fit both), whatever their masks showed."""
+        return replace(self, mask_shows=other.mask_shows) == other
 
 
 def _counts(value: object) -> int | tuple[int, int, int, int]:

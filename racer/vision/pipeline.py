@@ -103,6 +103,8 @@ class PerceptionPipeline:
 
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
+        config = getattr(self.runtime, "config", None)  # a model without racer's metadata: the older convention
+        self.mask_shows = config.mask_shows if config is not None else "silhouette"
 
     def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
         """GateNet's mask of a frame (see `gate_mask`)."""
@@ -150,7 +152,7 @@ class PerceptionPipeline:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
             try:
-                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw)
+                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
             t3 = time.perf_counter()
