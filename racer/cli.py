@@ -549,3 +549,52 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
         echo_json(result)
     else:
         print_table(result, click.echo)
+
+
+@main.command("campaign")
+@click.argument("name", type=click.Choice(["controller", "map", "calibration", "latency"]))
+@click.option("--runs", default=16, show_default=True, type=click.IntRange(min=1, max=100000), help="Runs a setting (seeds SEED .. SEED+RUNS-1, the same in every setting).")
+@click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
+@click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**31), help="Seed of the first run.")
+@click.option("--model", default=None, help="GateNet ONNX model (default: racer's).")
+@click.option("--workers", default=None, type=click.IntRange(min=1, max=256), help="Flights at once, each in its own process (default: the CPU count).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for runs.jsonl, campaign.json and table.md (default: racer-campaigns/NAME-TRACK-STATE).")
+@click.option("--resume", is_flag=True, help="Go on with the campaign in --out: fly only the runs it has no line for.")
+@click.option("--json", "as_json", is_flag=True, help="Print the table as one JSON object on stdout.")
+@_fails_cleanly
+def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str | None, workers: int | None, out_dir: Path | None,
+             resume: bool, as_json: bool) -> None:
+    """Fly one of the paper's simulation studies, N runs a setting, and print its table with
+    95 % intervals (also written to OUT/table.md; every run is a line of OUT/runs.jsonl)."""
+    from racer.campaigns.definitions import CAMPAIGNS
+    from racer.campaigns.runner import TABLE_FILE, CampaignSpec, markdown, run_campaign, summarize
+    from racer.errors import ConfigError
+    from racer.outputs import json_text
+    from racer.track import load_track
+
+    c = CAMPAIGNS[name]
+    if c.vision_only and state != "vision":
+        raise ConfigError("--state", "", f"campaign {name!r} studies the camera pipeline: it needs --state vision")
+    trk = load_track(track)  # a bad track is one clear error here, not one failure a run
+    if model is not None:
+        from racer.vision.runtime import GateNetRuntime
+
+        GateNetRuntime(model, threads=1)  # the same for a bad model
+    out_dir = out_dir or Path("racer-campaigns") / f"{name}-{trk.name}-{state}"
+    spec = CampaignSpec(name, runs, track, state, seed, model)
+    n_workers = workers or os.cpu_count() or 1
+    click.echo(f"campaign {name}: {len(c.settings)} settings x {runs} runs on {trk.name} ({state}), {n_workers} workers, into {out_dir}", err=True)
+
+    def progress(rec: dict, done: int, total: int, failed: int, eta_s: float) -> None:
+        what = "finished" if rec.get("finished") else f"{rec.get('end')}: {str(rec.get('end_detail'))[:80]}"
+        click.echo(f"[{done}/{total}] {rec['setting']} run {rec['run']}: {what} · {failed} failed · about {eta_s / 60:.1f} min left", err=True)
+
+    records = run_campaign(spec, out_dir, n_workers, resume, progress)
+    rows = summarize(c, records, runs)
+    table = markdown(c, spec, rows)
+    (out_dir / TABLE_FILE).write_text(table)
+    if as_json:
+        click.echo(json_text({"campaign": name, **spec.to_dict(), "out": str(out_dir), "settings": rows}))
+    else:
+        click.echo(table)

@@ -92,12 +92,13 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
             environment: Environment | None = None, runtime=None, vision_latency_s: float | None = DEFAULT_VISION_LATENCY_S,  # noqa: ANN001 - a GateNetRuntime
             faults: FaultPlan | None = None, failsafe: FailsafeParams | None = None, log=None, realtime: bool = False,  # noqa: ANN001 - a FlightLog
             progress: Callable[[float, int], None] | None = None, preflight_s: float | None = None,
-            stop: Callable[[], bool] | None = None) -> FlightResult:
+            stop: Callable[[], bool] | None = None, mask_px: int = 0) -> FlightResult:
     """Fly `track` (the true one) with the onboard program built from `believed_track`
     (default: the same). `state` 'vision' flies on the onboard estimator with the camera
     pipeline (needs `environment` and `runtime`); 'truth' on the simulator's ground truth.
     `log`: a FlightLog (racer/flight/log.py) or None. `stop()` True ends a real-time flight
-    early (Ctrl-C, SIGTERM)."""
+    early (Ctrl-C, SIGTERM). `mask_px` erodes (< 0) or dilates GateNet's masks by that many
+    pixels (the calibration campaign's study of the paper's Fig. S2)."""
     wall0 = time.perf_counter()
     faults = faults or FaultPlan()
     believed_track = believed_track or track
@@ -118,21 +119,21 @@ def fly_sim(track: Track, vehicle: Vehicle, tuning: Tuning, seed: int, *, state:
         world = SimWorld(track, vehicle, cameras, env, seed, takeoff_t_s=program.takeoff_t_s)
     try:
         return _fly(world, program, track, tuning, seed, state, believed_cameras, runtime, faults, log, realtime, vision_latency_s,
-                    progress, stop, wall0)
+                    progress, stop, wall0, mask_px)
     finally:
         world.truth_sink = world.passage_sink = None
         world.close()
 
 
 def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int, state: str, believed_cameras: CameraSet, runtime,  # noqa: ANN001, C901
-         faults: FaultPlan, log, realtime: bool, vision_latency_s: float | None, progress, stop, wall0: float) -> FlightResult:
+         faults: FaultPlan, log, realtime: bool, vision_latency_s: float | None, progress, stop, wall0: float, mask_px: int = 0) -> FlightResult:
     on_vision = state == "vision"
     camera_port = None
     if on_vision:
         believed_camera = believed_cameras.camera(program.camera_name)
         rt = FaultyRuntime(runtime, faults) if faults.has("gatenet-nan") else runtime
         program.camera = believed_camera
-        program.pipeline = PerceptionPipeline(rt, believed_camera)
+        program.pipeline = PerceptionPipeline(rt, believed_camera, mask_px=mask_px)
         program.monitor.watch_camera = True
         camera_port = world.camera(program.camera_name)
     sensors, camera, link = wrap_ports(world.sensors, camera_port, world.autopilot, faults)

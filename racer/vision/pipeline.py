@@ -100,6 +100,7 @@ class PerceptionPipeline:
     camera: FisheyeCamera
     prior: GatePrior = field(default_factory=GatePrior)
     use_prior: bool = True
+    mask_px: int = 0  # experiments only (paper Fig. S2): GateNet's mask eroded (< 0) or dilated by this many pixels of the 360 px mask
 
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
@@ -116,6 +117,9 @@ class PerceptionPipeline:
         predicted_ned_m place the prior."""
         t_start = time.perf_counter()
         mask, t_pre, t_net = self.gate_mask(frame_rgb)
+        if self.mask_px and mask.size:
+            kernel = np.ones((2 * abs(self.mask_px) + 1,) * 2, np.uint8)
+            mask = cv2.erode(mask, kernel) if self.mask_px < 0 else cv2.dilate(mask, kernel)
         if mask.size == 0:
             timings = {"preprocess": t_pre, "gatenet": t_net, "total": (time.perf_counter() - t_start) * 1e3}
             return PerceptionResult(t_frame_s, None, "GateNet output not finite", timings, np.full((8, 2), np.nan), np.zeros(8, bool), 0, 0, None, False)

@@ -1,0 +1,1 @@
+"""The paper's simulation studies as campaigns of seeded flights, with intervals."""

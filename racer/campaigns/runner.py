@@ -1,0 +1,262 @@
+"""Flying a campaign: every (setting, run) a lockstep flight in a worker process, one JSON
+line per run appended as it ends, and a table of the settings with intervals.
+
+- Runs are seeded (run k flies seed `seed + k` in every setting; a perturbed map or camera is
+  drawn from that seed too), so a campaign is reproducible run for run.
+- `runs.jsonl` grows a line per finished run and is flushed at once: a killed campaign loses
+  only the runs in flight, and `resume` flies only the runs that have no line. A run that
+  raises, or whose worker dies, is a recorded failure (`end: "error"`), never an aborted
+  campaign.
+- `campaign.json` holds what was asked; resuming needs the same.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from racer.campaigns.definitions import CAMPAIGNS, Campaign, Setting
+from racer.campaigns.stats import bootstrap_mean, wilson
+from racer.errors import ConfigError
+from racer.outputs import new_file
+
+RUNS_FILE = "runs.jsonl"
+SPEC_FILE = "campaign.json"
+TABLE_FILE = "table.md"
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    campaign: str
+    runs: int
+    track: str
+    state: str
+    seed: int = 0
+    model: str | None = None
+
+    def to_dict(self) -> dict:
+        return {"campaign": self.campaign, "runs": self.runs, "track": self.track, "state": self.state, "seed": self.seed, "model": self.model}
+
+
+def run_key(record: dict) -> tuple[str, int]:
+    return str(record["setting"]), int(record["run"])
+
+
+# ---- one run (in a worker process) -------------------------------------------------------
+_CACHE: dict = {}
+
+
+def _runtime(model: str | None):  # noqa: ANN202 - a GateNetRuntime, one per worker process
+    key = ("runtime", model)
+    if key not in _CACHE:
+        from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+
+        _CACHE[key] = GateNetRuntime(model or DEFAULT_MODEL, threads=1)  # one thread: the workers share the cores
+    return _CACHE[key]
+
+
+def perturbed_track(track, rng: np.random.Generator, position_m: float = 0.0, yaw_deg: float = 0.0, podium_m: float = 0.0):  # noqa: ANN001, ANN201 - Track
+    """The believed map: each gate moved by up to `position_m` in x and y and turned by up to
+    `yaw_deg` (uniform), the podium `podium_m` off in a random direction (paper Fig. 5)."""
+    from racer.geometry import rot_z
+
+    gates = []
+    for g in track.gates:
+        center = g.center_ned_m + np.array([rng.uniform(-position_m, position_m), rng.uniform(-position_m, position_m), 0.0])
+        turn = rot_z(math.radians(rng.uniform(-yaw_deg, yaw_deg)))
+        gates.append(replace(g, center_ned_m=center, world_from_gate=turn @ g.world_from_gate))
+    bearing = rng.uniform(-math.pi, math.pi)
+    podium = track.podium_ned_m + podium_m * np.array([math.cos(bearing), math.sin(bearing), 0.0])
+    return replace(track, gates=tuple(gates), podium_ned_m=podium)
+
+
+def perturbed_cameras(cameras, focal_scale: float = 1.0, yaw_deg: float = 0.0):  # noqa: ANN001, ANN201 - CameraSet
+    """The believed calibration: focal lengths scaled, every camera turned by `yaw_deg` about
+    the body's z axis (paper Fig. S2)."""
+    from racer.geometry import rot_z
+
+    turn = rot_z(math.radians(yaw_deg))
+    return replace(cameras, cameras=tuple(replace(c, fx_px=c.fx_px * focal_scale, fy_px=c.fy_px * focal_scale, body_from_camera=turn @ c.body_from_camera)
+                                          for c in cameras.cameras))
+
+
+def fly_run(spec: dict, setting: dict, run: int) -> dict:
+    """One flight of a campaign; the record of its line in runs.jsonl. Never raises: an error
+    is a failed run with its reason."""
+    seed = int(spec["seed"]) + run
+    record = {"setting": setting["name"], "run": run, "seed": seed}
+    t0 = time.perf_counter()
+    try:
+        record |= _fly(spec, setting["overrides"], seed)
+    except Exception as exc:  # noqa: BLE001 - a run that cannot fly is a recorded failure
+        record |= {"finished": False, "end": "error", "end_detail": f"{type(exc).__name__}: {str(exc)[:300]}"}
+    record["wall_s"] = round(time.perf_counter() - t0, 3)
+    return record
+
+
+def _fly(spec: dict, overrides: dict, seed: int) -> dict:
+    from racer.camera import load_camera_set
+    from racer.control.tuning import load_tuning
+    from racer.estimation.params import EstimatorParams
+    from racer.sim.scenery import ENVIRONMENTS, environment
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import load_track
+
+    track = load_track(spec["track"])
+    perturb = overrides.get("map", {})
+    believed = perturbed_track(track, np.random.default_rng([seed, 1]), **perturb) if perturb else None
+    on_vision = spec["state"] == "vision"
+    kwargs: dict = {}
+    if on_vision:
+        cameras = load_camera_set()
+        cal = overrides.get("calibration", {})
+        names = [e.name for e in ENVIRONMENTS]
+        env = environment(next((n for n in names if n.startswith(track.name.lower() + "_")), "warehouse"))
+        kwargs = {"cameras": cameras, "believed_cameras": perturbed_cameras(cameras, **cal) if cal else None, "environment": env,
+                  "runtime": _runtime(spec.get("model")), "vision_latency_s": overrides.get("vision_latency_s", 0.02),
+                  "mask_px": int(overrides.get("mask_px", 0))}
+    r = fly_sim(track, load_vehicle(), load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
+                params=EstimatorParams.load(), **kwargs)
+    s = r.summary()
+    keep = ("finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
+    return {k: s[k] for k in keep}
+
+
+# ---- the campaign ------------------------------------------------------------------------
+def read_runs(path: Path) -> list[dict]:
+    """The complete lines of a runs file (a line cut by a kill is not a run)."""
+    out = []
+    if not path.exists():
+        return out
+    for line in path.read_text(errors="replace").splitlines():
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(rec, dict) and "setting" in rec and "run" in rec:
+            out.append(rec)
+    return out
+
+
+def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[dict], Path]:
+    spec_path, runs_path = out_dir / SPEC_FILE, out_dir / RUNS_FILE
+    if spec_path.exists() or runs_path.exists():
+        if not resume:
+            raise ConfigError(str(out_dir), "--out", "holds a campaign already: pass --resume to go on with it, or choose another folder")
+        try:
+            old = json.loads(spec_path.read_text())
+        except (OSError, ValueError):
+            raise ConfigError(str(spec_path), "", "unreadable; it says what the campaign in this folder was") from None
+        if old != spec.to_dict():
+            diff = ", ".join(f"{k} {old.get(k)!r} there, {v!r} asked" for k, v in spec.to_dict().items() if old.get(k) != v)
+            raise ConfigError(str(spec_path), "", f"resuming needs the same campaign ({diff})")
+        done = read_runs(runs_path)
+        with open(runs_path, "rb+") as f:  # a line cut by a kill: end it, so the next run starts a line of its own
+            f.seek(0, os.SEEK_END)
+            if f.tell() and (f.seek(-1, os.SEEK_END) or f.read(1) != b"\n"):
+                f.write(b"\n")
+        return done, runs_path
+    out_dir.mkdir(parents=True, exist_ok=True)
+    new_file(spec_path, command="racer campaign")
+    spec_path.write_text(json.dumps(spec.to_dict(), indent=1) + "\n")
+    new_file(runs_path, command="racer campaign")
+    runs_path.touch()
+    return [], runs_path
+
+
+def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool = False,
+                 progress: Callable[[dict, int, int, int, float], None] | None = None) -> list[dict]:
+    """Flies what `runs.jsonl` in `out_dir` lacks of the campaign; returns every run's record
+    (those of earlier sessions too). `progress(record, done, total, failed, eta_s)` after each."""
+    campaign = CAMPAIGNS[spec.campaign]
+    done, runs_path = _open_runs(Path(out_dir), spec, resume)
+    have = {run_key(r) for r in done}
+    todo = [(s, k) for s in campaign.settings for k in range(spec.runs) if (s.name, k) not in have]
+    records = list(done)
+    total = len(todo) + len(have & {(s.name, k) for s in campaign.settings for k in range(spec.runs)})
+    failed = sum(not r.get("finished") for r in records)
+    t0 = time.perf_counter()
+    n_new = 0
+    sdict = spec.to_dict()
+    with open(runs_path, "a", encoding="utf-8") as out:
+        def record(rec: dict) -> None:
+            nonlocal failed, n_new
+            out.write(json.dumps(_finite(rec), allow_nan=False) + "\n")
+            out.flush()
+            records.append(rec)
+            failed += not rec.get("finished")
+            n_new += 1
+            if progress is not None:
+                left = len(todo) - n_new
+                progress(rec, total - left, total, failed, (time.perf_counter() - t0) / n_new * left)
+
+        queue = list(todo)
+        while queue:
+            # spawn: a fresh interpreter per worker, nothing inherited from this one's threads
+            with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as pool:
+                running: dict[Future, tuple[Setting, int]] = {}
+                broken = False
+                while (queue or running) and not broken:
+                    while queue and len(running) < max(1, workers):
+                        s, k = queue.pop(0)
+                        running[pool.submit(fly_run, sdict, {"name": s.name, "overrides": s.overrides}, k)] = (s, k)
+                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        s, k = running.pop(fut)
+                        try:
+                            record(fut.result())
+                        except BrokenProcessPool:
+                            broken = True
+                            record({"setting": s.name, "run": k, "seed": spec.seed + k, "finished": False, "end": "error",
+                                    "end_detail": "the worker process died during this run"})
+                if broken:  # the others in flight died with it: fly them again in a new pool
+                    queue = [sk for sk in running.values()] + queue
+    return records
+
+
+def _finite(rec: dict) -> dict:
+    """Strict JSON: a number that is not finite is null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in rec.items()}
+
+
+# ---- the table -----------------------------------------------------------------------------
+def summarize(campaign: Campaign, records: list[dict], runs: int) -> list[dict]:
+    """Per setting: runs, finishes with their 95 % Wilson interval, and over the finished
+    runs the mean speed and lap time with 95 % bootstrap intervals."""
+    rows = []
+    for s in campaign.settings:
+        rs = [r for r in records if r["setting"] == s.name and int(r["run"]) < runs]
+        k = sum(bool(r.get("finished")) for r in rs)
+        lo, hi = wilson(k, len(rs))
+        fin = [r for r in rs if r.get("finished")]
+        rows.append({"setting": s.name, "runs": len(rs), "finished": k, "finished_ci95": [lo, hi],
+                     "mean_speed_mps": bootstrap_mean([r.get("mean_speed_mps") for r in fin]),
+                     "lap_time_s": bootstrap_mean([r.get("lap_time_s") for r in fin]),
+                     "errors": sum(r.get("end") == "error" for r in rs), "paper": s.paper})
+    return rows
+
+
+def markdown(campaign: Campaign, spec: CampaignSpec, rows: list[dict]) -> str:
+    def ci(v: tuple[float, float, float] | None, unit: str) -> str:
+        return "—" if v is None else f"{v[0]:.2f} {unit} [{v[1]:.2f}, {v[2]:.2f}]"
+
+    lines = [f"# Campaign `{campaign.name}`: {campaign.description}", "",
+             f"{spec.track}, on {spec.state}, {spec.runs} runs a setting (seeds {spec.seed}-{spec.seed + spec.runs - 1}, the same in every setting). "
+             "Intervals: 95 %, Wilson for the finishes, bootstrap for the means over the finished runs.", "",
+             "| setting | finished | 95 % interval | mean speed | lap time | errors | paper |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lo, hi = r["finished_ci95"]
+        lines.append(f"| {r['setting']} | {r['finished']}/{r['runs']} | {lo:.2f}-{hi:.2f} | {ci(r['mean_speed_mps'], 'm/s')} | {ci(r['lap_time_s'], 's')} "
+                     f"| {r['errors']} | {r['paper'] or '—'} |")
+    return "\n".join(lines) + "\n"

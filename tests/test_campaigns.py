@@ -1,0 +1,141 @@
+"""Campaigns: intervals, perturbed maps and calibrations, and a reduced campaign on ground
+truth that writes its runs as it goes, resumes without flying a run twice, and records a run
+that cannot fly as a failure."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from racer.camera import load_camera_set
+from racer.campaigns import runner
+from racer.campaigns.definitions import CAMPAIGNS, Campaign, Setting
+from racer.campaigns.runner import CampaignSpec, perturbed_cameras, perturbed_track, read_runs, run_campaign, summarize
+from racer.campaigns.stats import bootstrap_mean, wilson
+from racer.track import load_track
+
+
+def test_wilson_matches_its_closed_form_and_bounds():
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    lo, hi = wilson(10, 10)
+    assert lo == pytest.approx(0.7225, abs=1e-4) and hi == pytest.approx(1.0)
+    assert wilson(0, 16)[0] == 0.0 and wilson(0, 0) == (0.0, 1.0)
+    assert wilson(16, 16)[0] > wilson(10, 10)[0]  # more runs, a tighter interval
+    with pytest.raises(ValueError):
+        wilson(11, 10)
+
+
+def test_bootstrap_is_seeded_and_brackets_the_mean():
+    x = [6.1, 6.4, 5.9, 7.0, 6.6, float("nan"), None]
+    m, lo, hi = bootstrap_mean(x, seed=3)
+    assert m == pytest.approx(np.mean([6.1, 6.4, 5.9, 7.0, 6.6]))
+    assert lo < m < hi and hi - lo < 1.0
+    assert bootstrap_mean(x, seed=3) == (m, lo, hi)
+    assert bootstrap_mean([None, float("inf")]) is None and bootstrap_mean([2.0]) == (2.0, 2.0, 2.0)
+
+
+def test_perturbed_maps_and_calibrations_stay_within_their_bounds():
+    trk = load_track("austin")
+    a = perturbed_track(trk, np.random.default_rng([3, 1]), position_m=3.0, yaw_deg=20.0, podium_m=1.0)
+    b = perturbed_track(trk, np.random.default_rng([3, 1]), position_m=3.0, yaw_deg=20.0, podium_m=1.0)
+    assert all(np.array_equal(g.center_ned_m, h.center_ned_m) for g, h in zip(a.gates, b.gates))  # seeded
+    moved = np.array([g.center_ned_m - t.center_ned_m for g, t in zip(a.gates, trk.gates)])
+    assert np.abs(moved[:, :2]).max() <= 3.0 and np.abs(moved[:, :2]).max() > 0.5 and not moved[:, 2].any()
+    turned = [abs((g.yaw_rad - t.yaw_rad + math.pi) % (2 * math.pi) - math.pi) for g, t in zip(a.gates, trk.gates)]
+    assert max(turned) <= math.radians(20) + 1e-9 and max(turned) > math.radians(2)
+    assert np.linalg.norm(a.podium_ned_m - trk.podium_ned_m) == pytest.approx(1.0)
+    assert all(np.allclose(g.world_from_gate @ g.world_from_gate.T, np.eye(3)) for g in a.gates)
+    cams = load_camera_set()
+    c = perturbed_cameras(cams, focal_scale=1.1, yaw_deg=10.0)
+    for new, old in zip(c.cameras, cams.cameras):
+        assert new.fx_px == pytest.approx(1.1 * old.fx_px) and new.lens[0] == new.fx_px
+        axis_new, axis_old = new.body_from_camera[:, 2], old.body_from_camera[:, 2]  # the optical axis in the body
+        yaw = math.atan2(axis_new[1], axis_new[0]) - math.atan2(axis_old[1], axis_old[0])
+        assert math.degrees(yaw) == pytest.approx(10.0)
+
+
+@pytest.fixture()
+def small(monkeypatch):
+    """Two settings on the demo track, and one whose tuning does not exist (it must fail, recorded)."""
+    c = Campaign("small", "a test", (Setting("S.5", {"tuning": "s5"}), Setting("S.3", {"tuning": "s3"}), Setting("broken", {"tuning": "nosuch"})))
+    monkeypatch.setitem(CAMPAIGNS, "small", c)
+    return c
+
+
+def test_a_campaign_writes_as_it_goes_resumes_and_records_failures(small, tmp_path):
+    spec = CampaignSpec("small", 2, "demo", "truth", seed=5)
+    seen = []
+    records = run_campaign(spec, tmp_path, workers=2, progress=lambda rec, done, total, failed, eta: seen.append((done, total, failed)))
+    assert len(records) == 6 and seen[-1] == (6, 6, 2)
+    lines = read_runs(tmp_path / "runs.jsonl")
+    assert sorted((r["setting"], r["run"]) for r in lines) == sorted((s, k) for s in ("S.5", "S.3", "broken") for k in range(2))
+    assert all(r["seed"] == 5 + r["run"] for r in lines)
+    broken = [r for r in lines if r["setting"] == "broken"]
+    assert all(r["end"] == "error" and not r["finished"] and "nosuch" in r["end_detail"] for r in broken)
+    rows = {r["setting"]: r for r in summarize(small, records, 2)}
+    assert rows["S.5"]["finished"] == 2 and rows["S.5"]["mean_speed_mps"][0] > 3.0 and rows["broken"]["errors"] == 2
+    # the same seeds in every setting: S.5 run k is the same flight in a second campaign
+    again = run_campaign(spec, tmp_path / "again", workers=1)
+    key = {(r["setting"], r["run"]): r.get("lap_time_s") for r in again}
+    assert all(key[(r["setting"], r["run"])] == r.get("lap_time_s") for r in lines)
+
+    # resume: nothing flies twice; a line cut by a kill is flown again, and the file stays whole
+    assert len(run_campaign(spec, tmp_path, workers=2, resume=True)) == 6
+    text = (tmp_path / "runs.jsonl").read_text().splitlines()
+    cut = "\n".join(text[:-1]) + "\n" + text[-1][: len(text[-1]) // 2]
+    (tmp_path / "runs.jsonl").write_text(cut)
+    flown = []
+    records = run_campaign(spec, tmp_path, workers=1, resume=True, progress=lambda rec, *a: flown.append(rec))
+    assert len(flown) == 1 and len(records) == 6
+    assert all(json.loads(line) for line in (tmp_path / "runs.jsonl").read_text().splitlines() if line.strip() and "{" == line[0] and line.endswith("}"))
+    assert len(read_runs(tmp_path / "runs.jsonl")) == 6
+    with pytest.raises(Exception, match="--resume"):
+        run_campaign(spec, tmp_path, workers=1)
+    with pytest.raises(Exception, match="same campaign"):
+        run_campaign(CampaignSpec("small", 3, "demo", "truth", seed=5), tmp_path, workers=1, resume=True)
+
+
+def test_the_campaign_command_writes_its_table_and_refuses_what_cannot_be(tmp_path):
+    racer = [sys.executable, "-m", "racer", "campaign"]
+    res = subprocess.run([*racer, "latency", "--state", "truth", "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "needs --state vision" in res.stderr and "Traceback" not in res.stderr
+    res = subprocess.run([*racer, "controller", "--track", "nosuch", "--out", str(tmp_path / "y")], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "nosuch" in res.stderr and "Traceback" not in res.stderr
+    out = tmp_path / "c"
+    res = subprocess.run([*racer, "controller", "--runs", "1", "--track", "demo", "--state", "truth", "--workers", "2", "--out", str(out), "--json"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    table = json.loads(res.stdout)
+    assert [r["setting"] for r in table["settings"]] == ["S.1", "S.2", "S.3", "S.4", "S.5"]
+    assert all(r["runs"] == 1 for r in table["settings"]) and "[5/5]" in res.stderr
+    md = (out / "table.md").read_text()
+    assert "| S.5 |" in md and "10/10, 5.4 m/s mean" in md
+
+
+def test_the_mask_can_be_eroded_and_dilated_for_the_calibration_study():
+    from racer.vision.pipeline import PerceptionPipeline
+
+    class Square:  # a fake network: a square gate frame in the middle of the crop
+        input_size_px, config = 160, None
+
+        def infer(self, x):
+            p = np.zeros((160, 160), np.float32)  # as GateNetRuntime.infer gives it
+            p[40:120, 40:120] = 1.0
+            p[60:100, 60:100] = 0.0
+            return p
+
+    cam = load_camera_set().active("right")
+    frame = np.zeros((720, 1200, 3), np.uint8)
+    counts = {}
+    for px in (-2, 0, 2):
+        pipe = PerceptionPipeline(Square(), cam, mask_px=px)
+        r = pipe.process(frame, 0.0, load_track("demo").gates[0], (0.0, 0.0, 0.0), np.zeros(3))
+        counts[px] = int(np.count_nonzero(r.mask >= 128))
+    assert counts[-2] < counts[0] < counts[2]
+    # 2 px off every edge of the frame's band (8 edges of about 180 px on the 360 px mask)
+    assert counts[2] - counts[0] == pytest.approx(8 * 2 * 180, rel=0.25)
+    assert runner.TABLE_FILE == "table.md"
