@@ -268,6 +268,35 @@ def tracks() -> None:
         click.echo(f"{name:12s} {len(t.gates)} gates  {t.length_m:5.1f} m  {t.description}")
 
 
+@main.group("track")
+def track_group() -> None:
+    """Make race tracks."""
+
+
+@track_group.command("generate")
+@click.option("--kind", required=True, type=click.Choice(["slalom", "hairpin", "s-curve", "climb", "random"]), help="What the track is like.")
+@click.option("--gates", default=8, show_default=True, type=click.IntRange(min=2, max=40), help="Number of gates.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="The same seed gives the same track.")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Track YAML to write (never overwritten; default: stdout).")
+@_fails_cleanly
+def track_generate(kind: str, gates: int, seed: int, out_path: Path | None) -> None:
+    """Write a generated track: gates 6-15 m apart, up to 120 deg between consecutive gates,
+    each next gate in view through the last, heights within 1.5 m of the one before."""
+    from racer.outputs import new_file
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    text = generate(kind, gates, seed)
+    trk = track_from_text(text, f"generated {kind}")  # checked as any track file is
+    if out_path is None:
+        click.echo(text, nl=False)
+        return
+    new_file(out_path, command="racer track generate")
+    with open(out_path, "x", encoding="utf-8") as f:
+        f.write(text)
+    click.echo(f"{out_path}: {trk.name}, {len(trk.gates)} gates, {trk.length_m:.1f} m", err=True)
+
+
 @main.group()
 def log() -> None:
     """Inspect flight logs."""
@@ -552,7 +581,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 
 
 @main.command("campaign")
-@click.argument("name", type=click.Choice(["controller", "map", "calibration", "latency"]))
+@click.argument("name", type=click.Choice(["controller", "map", "calibration", "latency", "tracks"]))
 @click.option("--runs", default=16, show_default=True, type=click.IntRange(min=1, max=100000), help="Runs a setting (seeds SEED .. SEED+RUNS-1, the same in every setting).")
 @click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
 @click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")

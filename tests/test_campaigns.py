@@ -139,3 +139,42 @@ def test_the_mask_can_be_eroded_and_dilated_for_the_calibration_study():
     # 2 px off every edge of the frame's band (8 edges of about 180 px on the 360 px mask)
     assert counts[2] - counts[0] == pytest.approx(8 * 2 * 180, rel=0.25)
     assert runner.TABLE_FILE == "table.md"
+
+
+@pytest.mark.parametrize("kind", ["slalom", "hairpin", "s-curve", "climb", "random"])
+def test_generated_tracks_are_valid_and_keep_their_bounds(kind):
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    for seed in range(4):
+        text = generate(kind, 9, seed)
+        assert text == generate(kind, 9, seed)  # the same seed, the same track
+        trk = track_from_text(text, kind)
+        assert len(trk.gates) == 9
+        pts = np.array([trk.podium_ned_m] + [g.center_ned_m for g in trk.gates])
+        legs = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
+        assert legs.min() >= 6.0 - 1e-6 and legs.max() <= 15.0 + 1e-6
+        for a, b in zip(trk.gates, trk.gates[1:]):
+            step = abs((math.degrees(b.yaw_rad - a.yaw_rad) + 180) % 360 - 180)
+            assert step <= 120.0 + 0.1
+            to_next = b.center_ned_m - a.center_ned_m
+            bearing = abs((math.degrees(math.atan2(to_next[1], to_next[0])) - math.degrees(a.yaw_rad) + 180) % 360 - 180)
+            assert bearing <= 60.0 + 0.1  # the next gate is in view through this one
+            assert abs(b.center_ned_m[2] - a.center_ned_m[2]) <= 1.5 + 0.01
+    if kind == "slalom":  # the offsets from the line alternate
+        lateral = np.array([g.center_ned_m[1] for g in trk.gates[1:]])
+        assert (np.sign(np.diff(lateral)[:-1]) != np.sign(np.diff(lateral)[1:])).all()
+    if kind == "hairpin":  # out and back: the last gate is flown the other way
+        assert abs(abs(math.degrees(trk.gates[-1].yaw_rad - trk.gates[0].yaw_rad)) - 180) < 30
+
+
+def test_track_generate_writes_a_file_it_never_overwrites(tmp_path):
+    out = tmp_path / "t.yaml"
+    racer = [sys.executable, "-m", "racer"]
+    res = subprocess.run([*racer, "track", "generate", "--kind", "s-curve", "--gates", "6", "--seed", "3", "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and out.exists(), res.stderr
+    assert load_track(out).name == "s-curve-6-s3"
+    res = subprocess.run([*racer, "track", "generate", "--kind", "s-curve", "--out", str(out)], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    res = subprocess.run([*racer, "track", "generate", "--kind", "spiral"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "spiral" in res.stderr

@@ -113,7 +113,14 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
     from racer.simflight import fly_sim
     from racer.track import load_track
 
-    track = load_track(spec["track"])
+    gen = overrides.get("generated")
+    if gen:  # the tracks campaign: run k flies the track generated from its seed
+        from racer.track import track_from_text
+        from racer.trackgen import generate
+
+        track = track_from_text(generate(gen["kind"], int(gen["gates"]), seed), f"generated {gen['kind']}")
+    else:
+        track = load_track(spec["track"])
     perturb = overrides.get("map", {})
     believed = perturbed_track(track, np.random.default_rng([seed, 1]), **perturb) if perturb else None
     on_vision = spec["state"] == "vision"
@@ -129,7 +136,7 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
     r = fly_sim(track, load_vehicle(), load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
                 params=EstimatorParams.load(), **kwargs)
     s = r.summary()
-    keep = ("finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
+    keep = ("track", "finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
     return {k: s[k] for k in keep}
 
 
