@@ -297,6 +297,29 @@ def track_generate(kind: str, gates: int, seed: int, out_path: Path | None) -> N
     click.echo(f"{out_path}: {trk.name}, {len(trk.gates)} gates, {trk.length_m:.1f} m", err=True)
 
 
+@main.command("bound")
+@click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
+@click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: lap_s, path_m, top_speed_mps, accel_horizontal_mps2, crossings_ned_m.")
+@_fails_cleanly
+def bound(track: str, vehicle: str, as_json: bool) -> None:
+    """A lower bound on the lap time: a point mass on the shortest path through the openings,
+    at the motors' full thrust against gravity and the least drag, turning for free (no flight
+    beats it; `racer fly` reports lap_over_bound)."""
+    from racer.bound import lap_bound
+    from racer.outputs import json_text
+    from racer.sim.vehicle import load_vehicle
+    from racer.track import load_track
+
+    trk, veh = load_track(track), load_vehicle(vehicle)
+    b = lap_bound(trk, veh)
+    if as_json:
+        click.echo(json_text({"track": trk.name, "vehicle": veh.name, **b.to_dict()}))
+    else:
+        click.echo(f"{trk.name} with {veh.name}: no lap under {b.lap_s:.2f} s (shortest path {b.path_m:.1f} m through the openings, "
+                   f"top speed {b.top_speed_mps:.1f} m/s, {b.accel_horizontal_mps2:.1f} m/s^2 level)")
+
+
 @main.group()
 def log() -> None:
     """Inspect flight logs."""

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from racer.bound import lap_over_bound
 from racer.config import resolve
 from racer.errors import ConfigError, RacerError
 
@@ -168,6 +169,7 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
                          realtime=o.realtime, progress=None if o.realtime else progress, stop=stopped.is_set)
         result.log = str(log.path) if log is not None else None
         summary = result.summary()
+        summary["lap_over_bound"] = lap_over_bound(summary["lap_time_s"], trk, veh)  # the physical bound of the true track (racer bound)
         if stopped.is_set():
             summary["end"], summary["end_detail"] = "stopped", f"stopped by {signal.Signals(stop_signal[0]).name} before the end of the race"
     finally:

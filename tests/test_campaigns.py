@@ -178,3 +178,34 @@ def test_track_generate_writes_a_file_it_never_overwrites(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     res = subprocess.run([*racer, "track", "generate", "--kind", "spiral"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "spiral" in res.stderr
+
+
+def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
+    from racer.bound import lap_bound
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.control.tuning import load_tuning
+    from racer.track import track_from_text
+
+    veh = load_vehicle()
+    one = track_from_text("name: line\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
+                          "altitude_m: 1.75\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "line")
+    b = lap_bound(one, veh, drag=False)
+    # the shortest path: straight to the opening's lowest edge; from rest at the most thrust along it
+    end = np.array([30.0, 0.0, -1.75 + 1.2])
+    seg = end - one.podium_ned_m
+    L = np.linalg.norm(seg)
+    g = 9.80665
+    t_over_m = 4 * 10.7656 / 3.0
+    ug = seg[2] / L * g
+    a = ug + math.sqrt(ug * ug - g * g + t_over_m * t_over_m)
+    assert b.path_m == pytest.approx(L, abs=1e-3)
+    assert b.lap_s == pytest.approx(math.sqrt(2 * L / a), rel=1e-4)
+    assert b.accel_horizontal_mps2 == pytest.approx(math.sqrt(t_over_m**2 - g * g))
+    assert lap_bound(one, veh).lap_s > b.lap_s  # drag only slows it
+    austin = load_track("austin")
+    bound_s = lap_bound(austin, veh).lap_s
+    assert bound_s < austin.length_m / 9.19  # faster than flying the whole lap at the championship run's top speed
+    for seed in range(3):
+        r = fly_sim(austin, veh, load_tuning("s5"), seed)
+        assert r.finished and r.lap_time_s > bound_s

@@ -133,10 +133,14 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
         kwargs = {"cameras": cameras, "believed_cameras": perturbed_cameras(cameras, **cal) if cal else None, "environment": env,
                   "runtime": _runtime(spec.get("model")), "vision_latency_s": overrides.get("vision_latency_s", 0.02),
                   "mask_px": int(overrides.get("mask_px", 0))}
-    r = fly_sim(track, load_vehicle(), load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
+    vehicle = load_vehicle()
+    r = fly_sim(track, vehicle, load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
                 params=EstimatorParams.load(), **kwargs)
+    from racer.bound import lap_over_bound
+
     s = r.summary()
-    keep = ("track", "finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
+    s["lap_over_bound"] = lap_over_bound(s["lap_time_s"], track, vehicle)
+    keep = ("lap_over_bound", "track", "finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
     return {k: s[k] for k in keep}
 
 
@@ -250,6 +254,7 @@ def summarize(campaign: Campaign, records: list[dict], runs: int) -> list[dict]:
         rows.append({"setting": s.name, "runs": len(rs), "finished": k, "finished_ci95": [lo, hi],
                      "mean_speed_mps": bootstrap_mean([r.get("mean_speed_mps") for r in fin]),
                      "lap_time_s": bootstrap_mean([r.get("lap_time_s") for r in fin]),
+                     "lap_over_bound": bootstrap_mean([r.get("lap_over_bound") for r in fin]),
                      "errors": sum(r.get("end") == "error" for r in rs), "paper": s.paper})
     return rows
 
@@ -261,9 +266,9 @@ def markdown(campaign: Campaign, spec: CampaignSpec, rows: list[dict]) -> str:
     lines = [f"# Campaign `{campaign.name}`: {campaign.description}", "",
              f"{spec.track}, on {spec.state}, {spec.runs} runs a setting (seeds {spec.seed}-{spec.seed + spec.runs - 1}, the same in every setting). "
              "Intervals: 95 %, Wilson for the finishes, bootstrap for the means over the finished runs.", "",
-             "| setting | finished | 95 % interval | mean speed | lap time | errors | paper |", "|---|---|---|---|---|---|---|"]
+             "| setting | finished | 95 % interval | mean speed | lap time | lap / bound | errors | paper |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lo, hi = r["finished_ci95"]
-        lines.append(f"| {r['setting']} | {r['finished']}/{r['runs']} | {lo:.2f}-{hi:.2f} | {ci(r['mean_speed_mps'], 'm/s')} | {ci(r['lap_time_s'], 's')} "
+        lines.append(f"| {r['setting']} | {r['finished']}/{r['runs']} | {lo:.2f}-{hi:.2f} | {ci(r['mean_speed_mps'], 'm/s')} | {ci(r['lap_time_s'], 's')} | {ci(r['lap_over_bound'], 'x')} "
                      f"| {r['errors']} | {r['paper'] or '—'} |")
     return "\n".join(lines) + "\n"
