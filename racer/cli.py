@@ -604,7 +604,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 
 
 @main.command("campaign")
-@click.argument("name", type=click.Choice(["controller", "map", "calibration", "latency", "tracks"]))
+@click.argument("name", type=click.Choice(["controller", "map", "calibration", "latency", "odometry", "tracks"]))
 @click.option("--runs", default=16, show_default=True, type=click.IntRange(min=1, max=100000), help="Runs a setting (seeds SEED .. SEED+RUNS-1, the same in every setting).")
 @click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
 @click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")
@@ -645,8 +645,14 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
     records = run_campaign(spec, out_dir, n_workers, resume, progress)
     rows = summarize(c, records, runs)
     table = markdown(c, spec, rows)
+    extra = {}
+    if name == "odometry":
+        from racer.campaigns.runner import odometry_table
+
+        extra["odometry"], more = odometry_table(out_dir, records)
+        table += more
     (out_dir / TABLE_FILE).write_text(table)
     if as_json:
-        click.echo(json_text({"campaign": name, **spec.to_dict(), "out": str(out_dir), "settings": rows}))
+        click.echo(json_text({"campaign": name, **spec.to_dict(), "out": str(out_dir), "settings": rows, **extra}))
     else:
         click.echo(table)

@@ -209,3 +209,16 @@ def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
     for seed in range(3):
         r = fly_sim(austin, veh, load_tuning("s5"), seed)
         assert r.finished and r.lap_time_s > bound_s
+
+
+def test_the_odometry_campaign_logs_each_run_and_compares_the_models(tmp_path):
+    from racer.campaigns.runner import log_path, odometry_table
+
+    spec = CampaignSpec("odometry", 1, "demo", "truth", seed=2)
+    records = run_campaign(spec, tmp_path, workers=1)
+    assert len(records) == 1 and log_path(tmp_path, 2).exists()
+    report, md = odometry_table(tmp_path, records)
+    assert report["flights"] == 1 and "| alpha |" in md
+    acc = report["accumulated_error"]
+    # integrated from the podium, inertial-only drifts furthest (paper Fig. 3B)
+    assert acc["inertial"]["n"] > 0 and acc["inertial"]["mean_m"] > acc["alpha"]["mean_m"]

@@ -57,6 +57,9 @@ CAMPAIGNS: dict[str, Campaign] = {c.name: c for c in (
         Setting("mask dilated 2 px", {"mask_px": 2}),
         Setting("mask dilated 4 px", {"mask_px": 4}),
     ), vision_only=True),
+    Campaign("odometry", "the three odometry models (inertial, flat-body, alpha) on every run's log (paper Fig. 3A/B)", (
+        Setting("flights", {"log": True}, "alpha the best (Fig. 3A/B)"),
+    )),
     Campaign("tracks", "generated tracks of every kind, a new track each run (racer track generate; 8 gates)", tuple(
         Setting(kind, {"generated": {"kind": kind, "gates": 8}}) for kind in ("slalom", "hairpin", "s-curve", "climb", "random"))),
     Campaign("latency", "vision latency, frame arrival to the fix in the estimator, 0 to 100 ms", (

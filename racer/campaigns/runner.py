@@ -134,14 +134,31 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
                   "runtime": _runtime(spec.get("model")), "vision_latency_s": overrides.get("vision_latency_s", 0.02),
                   "mask_px": int(overrides.get("mask_px", 0))}
     vehicle = load_vehicle()
-    r = fly_sim(track, vehicle, load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
-                params=EstimatorParams.load(), **kwargs)
+    log = None
+    if overrides.get("log"):  # the odometry study: IMU, truth and estimates, no frames
+        from racer.flight.log import McapFlightLog
+
+        path = log_path(Path(spec["out"]), seed)
+        path.unlink(missing_ok=True)  # a run killed mid-flight left it, and has no line: flown again, the same by its seed
+        log = McapFlightLog(path, images=False)
+    summary = None
+    try:
+        r = fly_sim(track, vehicle, load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
+                    params=EstimatorParams.load(), log=log, **kwargs)
+        summary = r.summary()
+    finally:
+        if log is not None:
+            log.close(summary)
     from racer.bound import lap_over_bound
 
     s = r.summary()
     s["lap_over_bound"] = lap_over_bound(s["lap_time_s"], track, vehicle)
     keep = ("lap_over_bound", "track", "finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
     return {k: s[k] for k in keep}
+
+
+def log_path(out_dir: Path, seed: int) -> Path:
+    return out_dir / "logs" / f"seed{seed}.mcap"
 
 
 # ---- the campaign ------------------------------------------------------------------------
@@ -199,7 +216,7 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
     failed = sum(not r.get("finished") for r in records)
     t0 = time.perf_counter()
     n_new = 0
-    sdict = spec.to_dict()
+    sdict = spec.to_dict() | {"out": str(out_dir)}
     with open(runs_path, "a", encoding="utf-8") as out:
         def record(rec: dict) -> None:
             nonlocal failed, n_new
@@ -272,3 +289,20 @@ def markdown(campaign: Campaign, spec: CampaignSpec, rows: list[dict]) -> str:
         lines.append(f"| {r['setting']} | {r['finished']}/{r['runs']} | {lo:.2f}-{hi:.2f} | {ci(r['mean_speed_mps'], 'm/s')} | {ci(r['lap_time_s'], 's')} | {ci(r['lap_over_bound'], 'x')} "
                      f"| {r['errors']} | {r['paper'] or '—'} |")
     return "\n".join(lines) + "\n"
+
+
+def odometry_table(out_dir: Path, records: list[dict]) -> tuple[dict, str]:
+    """The odometry study over the logs of the campaign's runs (racer odometry's comparison)."""
+    from racer.estimation.analysis import compare_odometry, read_flight
+    from racer.estimation.params import EstimatorParams
+
+    paths = sorted({log_path(Path(out_dir), int(r["seed"])) for r in records if r.get("end") != "error"})
+    paths = [p for p in paths if p.exists()]
+    report = compare_odometry([read_flight(p) for p in paths], EstimatorParams.load())
+    lines = ["", f"## Odometry over the {report['flights']} logs (after {report['window_s']} s of prediction before each gate; podium to each gate)", "",
+             "| model | after the window, mean m | median m | podium to gate, mean m | median m |", "|---|---|---|---|---|"]
+    for m in ("inertial", "flat_body", "alpha"):
+        w, a = report["window_error"][m], report["accumulated_error"][m]
+        f = lambda x: "—" if x is None else f"{x:.2f}"  # noqa: E731
+        lines.append(f"| {m} | {f(w['mean_m'])} | {f(w['median_m'])} | {f(a['mean_m'])} | {f(a['median_m'])} |")
+    return report, "\n".join(lines) + "\n"

@@ -160,12 +160,15 @@ class McapFlightLog(OnboardRecorder):
     frame)."""
 
     def __init__(self, path: Path, threaded: bool = False, block_images: bool = True, flush_s: float = 0.5,
-                 queue_size: int = 20000, image_queue_size: int = 8, frame_scale: float = 1.0) -> None:
+                 queue_size: int = 20000, image_queue_size: int = 8, frame_scale: float = 1.0, images: bool = True) -> None:
         """`frame_scale`: camera frames are logged at this fraction of their size (1: as
-        taken; 0.5 makes the log smaller and quarters the JPEG work: 7 -> 3.5 ms a frame here)."""
+        taken; 0.5 makes the log smaller and quarters the JPEG work: 7 -> 3.5 ms a frame here).
+        `images` False: no frames, masks or annotations (a campaign's logs for the odometry
+        study: a tenth of the size)."""
         if not 0.1 <= frame_scale <= 1.0:
             raise LogError(f"frame scale {frame_scale}: expected a fraction in [0.1, 1]")
         self.frame_scale = frame_scale
+        self.images = images
         self.path = Path(path)
         new_file(self.path, command="racer")  # not a link, not there: the one rule for what racer writes
         try:
@@ -389,7 +392,7 @@ class McapFlightLog(OnboardRecorder):
                "corners_px": np.asarray(result.corners_px).tolist(), "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite}
         self.write("/vision/result", frame.t_exposure_s, rec)
         item = (frame, result)
-        if self._closed:
+        if self._closed or not self.images:
             return
         try:
             if self.block_images:
