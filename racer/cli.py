@@ -297,6 +297,21 @@ def track_generate(kind: str, gates: int, seed: int, out_path: Path | None) -> N
     click.echo(f"{out_path}: {trk.name}, {len(trk.gates)} gates, {trk.length_m:.1f} m", err=True)
 
 
+@main.command("report")
+@click.argument("log_path", metavar="LOG", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for index.html and its plots (default: LOG's name with -report).")
+@_fails_cleanly
+def report(log_path: Path, out_dir: Path | None) -> None:
+    """A flight's report from its log: an HTML page with plots (top view, speed, states,
+    threads, perception, failsafes); a crashed or killed flight's too."""
+    from racer.report import make_report
+
+    if not log_path.exists():
+        raise RacerError(f"{log_path}: no such log")
+    page = make_report(log_path, out_dir or log_path.with_name(log_path.stem + "-report"))
+    click.echo(str(page))
+
+
 @main.command("bound")
 @click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")

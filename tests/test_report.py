@@ -1,0 +1,80 @@
+"""Flight reports: a finished, a crashed and a killed flight's logs each give a page that says
+how the run ended, with its plots; a real headless browser opens it where one is installed."""
+
+import shutil
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from racer.control.tuning import load_tuning  # noqa: E402
+from racer.flight.log import McapFlightLog  # noqa: E402
+from racer.report import make_report  # noqa: E402
+from racer.sim.vehicle import load_vehicle  # noqa: E402
+from racer.simflight import fly_sim  # noqa: E402
+from racer.track import load_track  # noqa: E402
+
+
+def _flight(tmp_path, name, track, seed=0, **kw):
+    path = tmp_path / f"{name}.mcap"
+    log = McapFlightLog(path)
+    log.attach("track.yaml", "application/yaml", Path(track.source).read_bytes())
+    r = fly_sim(track, load_vehicle(), load_tuning("s5"), seed, log=log, **kw)
+    log.close(r.summary())
+    return path, r
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    demo = load_track("demo")
+    done, r_done = _flight(tmp, "done", demo)
+    assert r_done.finished
+    from racer.campaigns.runner import perturbed_track
+    import numpy as np
+
+    crashed, r_crash = _flight(tmp, "crashed", demo, believed_track=perturbed_track(demo, np.random.default_rng(0), position_m=6.0))
+    assert not r_crash.finished  # on ground truth, flying to gates 6 m off
+    return tmp, done, crashed, r_crash
+
+
+def test_a_finished_and_a_crashed_flight_each_say_so_with_their_plots(logs):
+    tmp, done, crashed, r_crash = logs
+    page = make_report(done, tmp / "done-report")
+    text = page.read_text()
+    assert '<h1 id="verdict">FINISHED</h1>' in text and "lap / bound" in text
+    for png in ("top_view.png", "speed.png", "states.png"):
+        assert (tmp / "done-report" / png).stat().st_size > 5000 and f'src="{png}"' in text
+    page = make_report(crashed, tmp / "crashed-report")
+    text = page.read_text()
+    assert f"DID NOT FINISH: {r_crash.end.value}" in text and r_crash.end_detail.split(":")[0] in text
+    with pytest.raises(Exception, match="exists|already"):
+        make_report(done, tmp / "done-report")  # never over a page
+
+
+def test_a_killed_flight_s_cut_log_still_reports(logs, tmp_path):
+    _, done, _, _ = logs
+    cut = tmp_path / "cut.mcap"
+    data = done.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    page = make_report(cut, tmp_path / "cut-report")
+    text = page.read_text()
+    assert "cut off" in text and (tmp_path / "cut-report" / "top_view.png").exists()
+    res = subprocess.run([sys.executable, "-m", "racer", "report", str(tmp_path / "nosuch.mcap")], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "no such log" in res.stderr
+
+
+@pytest.mark.skipif(not (shutil.which("chromium") or shutil.which("chromium-browser")), reason="no headless browser installed")
+def test_a_real_headless_browser_renders_the_page(logs, tmp_path):
+    _, done, _, _ = logs
+    page = make_report(done, tmp_path / "r")
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    shot = tmp_path / "shot.png"
+    res = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}", "--window-size=1000,3000", page.as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert shot.exists() and shot.stat().st_size > 20000, res.stderr[-500:]
+    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
+    assert 'id="verdict">FINISHED' in dom.stdout and dom.stdout.count("<img") >= 3
