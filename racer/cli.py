@@ -667,6 +667,9 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
         extra["odometry"], more = odometry_table(out_dir, records)
         table += more
     (out_dir / TABLE_FILE).write_text(table)
+    from racer.campaigns.runner import plot
+
+    plot(rows, out_dir / "plot.png", f"racer campaign {name}: {trk.name}, {state}, {runs} runs a setting")
     if as_json:
         click.echo(json_text({"campaign": name, **spec.to_dict(), "out": str(out_dir), "settings": rows, **extra}))
     else:

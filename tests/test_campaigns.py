@@ -112,6 +112,7 @@ def test_the_campaign_command_writes_its_table_and_refuses_what_cannot_be(tmp_pa
     table = json.loads(res.stdout)
     assert [r["setting"] for r in table["settings"]] == ["S.1", "S.2", "S.3", "S.4", "S.5"]
     assert all(r["runs"] == 1 for r in table["settings"]) and "[5/5]" in res.stderr
+    assert (out / "plot.png").stat().st_size > 5000
     md = (out / "table.md").read_text()
     assert "| S.5 |" in md and "10/10, 5.4 m/s mean" in md
 

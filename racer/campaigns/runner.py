@@ -306,3 +306,34 @@ def odometry_table(out_dir: Path, records: list[dict]) -> tuple[dict, str]:
         f = lambda x: "—" if x is None else f"{x:.2f}"  # noqa: E731
         lines.append(f"| {m} | {f(w['mean_m'])} | {f(w['median_m'])} | {f(a['mean_m'])} | {f(a['median_m'])} |")
     return report, "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], path: Path, title: str) -> Path:
+    """OUT/plot.png: finishes with their 95 % intervals, and the finished runs' mean speed with
+    its interval, per setting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [r["setting"] for r in rows]
+    y = np.arange(len(rows))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 0.45 * len(rows) + 1.5), sharey=True)
+    frac = np.array([r["finished"] / max(r["runs"], 1) for r in rows])
+    ci = np.array([r["finished_ci95"] for r in rows]).reshape(-1, 2)
+    axes[0].barh(y, frac, color="tab:blue", alpha=0.6)
+    axes[0].errorbar(frac, y, xerr=[frac - ci[:, 0], ci[:, 1] - frac], fmt="none", ecolor="k", capsize=3)
+    axes[0].set_xlim(0, 1)
+    axes[0].set_xlabel("finished (95 % Wilson)")
+    axes[0].set_yticks(y, names)
+    axes[0].invert_yaxis()  # the first setting on top, as in the table
+    for k, r in enumerate(rows):
+        m = r["mean_speed_mps"]
+        if m is not None:
+            axes[1].errorbar([m[0]], [k], xerr=[[m[0] - m[1]], [m[2] - m[0]]], fmt="o", color="tab:green", capsize=3)
+    axes[1].set_xlabel("mean speed of the finished runs, m/s (95 % bootstrap)")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
