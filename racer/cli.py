@@ -627,11 +627,13 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 @click.option("--model", default=None, help="GateNet ONNX model (default: racer's).")
 @click.option("--workers", default=None, type=click.IntRange(min=1, max=256), help="Flights at once, each in its own process (default: the CPU count).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for runs.jsonl, campaign.json and table.md (default: racer-campaigns/NAME-TRACK-STATE).")
+@click.option("--backend", default="process", show_default=True, type=click.Choice(["process", "ray"]), help="A local process pool, or Ray (the extra 'ray').")
+@click.option("--address", default=None, help="Ray: the cluster's address (default: RAY_ADDRESS, else a local Ray of --workers CPUs).")
 @click.option("--resume", is_flag=True, help="Go on with the campaign in --out: fly only the runs it has no line for.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as one JSON object on stdout.")
 @_fails_cleanly
 def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str | None, workers: int | None, out_dir: Path | None,
-             resume: bool, as_json: bool) -> None:
+             backend: str, address: str | None, resume: bool, as_json: bool) -> None:
     """Fly one of the paper's simulation studies, N runs a setting, and print its table with
     95 % intervals (also written to OUT/table.md; every run is a line of OUT/runs.jsonl)."""
     from racer.campaigns.definitions import CAMPAIGNS
@@ -657,7 +659,7 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
         what = "finished" if rec.get("finished") else f"{rec.get('end')}: {str(rec.get('end_detail'))[:80]}"
         click.echo(f"[{done}/{total}] {rec['setting']} run {rec['run']}: {what} · {failed} failed · about {eta_s / 60:.1f} min left", err=True)
 
-    records = run_campaign(spec, out_dir, n_workers, resume, progress)
+    records = run_campaign(spec, out_dir, n_workers, resume, progress, backend=backend, address=address)
     rows = summarize(c, records, runs)
     table = markdown(c, spec, rows)
     extra = {}

@@ -13,7 +13,7 @@ import pytest
 from racer.camera import load_camera_set
 from racer.campaigns import runner
 from racer.campaigns.definitions import CAMPAIGNS, Campaign, Setting
-from racer.campaigns.runner import CampaignSpec, perturbed_cameras, perturbed_track, read_runs, run_campaign, summarize
+from racer.campaigns.runner import CampaignSpec, perturbed_cameras, perturbed_track, read_runs, run_campaign, run_key, summarize
 from racer.campaigns.stats import bootstrap_mean, wilson
 from racer.track import load_track
 
@@ -223,3 +223,12 @@ def test_the_odometry_campaign_logs_each_run_and_compares_the_models(tmp_path):
     acc = report["accumulated_error"]
     # integrated from the podium, inertial-only drifts furthest (paper Fig. 3B)
     assert acc["inertial"]["n"] > 0 and acc["inertial"]["mean_m"] > acc["alpha"]["mean_m"]
+
+
+def test_a_campaign_on_a_local_ray_gives_the_runs_the_pool_gives(small, tmp_path):
+    pytest.importorskip("ray")
+    spec = CampaignSpec("small", 2, "demo", "truth", seed=5)
+    pool = {run_key(r): r.get("lap_time_s") for r in run_campaign(spec, tmp_path / "pool", workers=2)}
+    on_ray = run_campaign(spec, tmp_path / "ray", workers=2, backend="ray")  # starts a local Ray of 2 CPUs, and stops it
+    assert {run_key(r): r.get("lap_time_s") for r in on_ray} == pool
+    assert sum(r["end"] == "error" for r in on_ray) == 2 and len(read_runs(tmp_path / "ray" / "runs.jsonl")) == 6

@@ -203,10 +203,18 @@ def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[di
     return [], runs_path
 
 
+BACKENDS = ("process", "ray")
+
+
 def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool = False,
-                 progress: Callable[[dict, int, int, int, float], None] | None = None) -> list[dict]:
+                 progress: Callable[[dict, int, int, int, float], None] | None = None, backend: str = "process",
+                 address: str | None = None) -> list[dict]:
     """Flies what `runs.jsonl` in `out_dir` lacks of the campaign; returns every run's record
-    (those of earlier sessions too). `progress(record, done, total, failed, eta_s)` after each."""
+    (those of earlier sessions too). `progress(record, done, total, failed, eta_s)` after each.
+    `backend` "process": a local process pool of `workers`; "ray": the same runs as Ray tasks
+    on the cluster at `address` (or RAY_ADDRESS), else on a local Ray of `workers` CPUs."""
+    if backend not in BACKENDS:
+        raise ConfigError("--backend", "", f"expected one of {', '.join(BACKENDS)}, got {backend!r}")
     campaign = CAMPAIGNS[spec.campaign]
     done, runs_path = _open_runs(Path(out_dir), spec, resume)
     have = {run_key(r) for r in done}
@@ -229,6 +237,9 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
                 left = len(todo) - n_new
                 progress(rec, total - left, total, failed, (time.perf_counter() - t0) / n_new * left)
 
+        if backend == "ray":
+            _ray_runs(todo, sdict, workers, address, record)
+            return records
         queue = list(todo)
         while queue:
             # spawn: a fresh interpreter per worker, nothing inherited from this one's threads
@@ -251,6 +262,35 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
                 if broken:  # the others in flight died with it: fly them again in a new pool
                     queue = [sk for sk in running.values()] + queue
     return records
+
+
+def _ray_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, address: str | None, record: Callable[[dict], None]) -> None:
+    """The runs as Ray tasks of one CPU each, gathered as they end (in any order, as the pool's)."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend", "", "ray is not installed (pip install 'racer[ray]')") from None
+    address = address or os.environ.get("RAY_ADDRESS")
+    started = not ray.is_initialized()
+    if started:
+        # a cluster's nodes need racer installed, as the local workers have it
+        ray.init(address=address, num_cpus=None if address else max(1, workers), include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(fly_run)
+        pending = {task.remote(sdict, {"name": s.name, "overrides": s.overrides}, k): (s, k) for s, k in todo}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                s, k = pending.pop(ref)
+                try:
+                    rec = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a task or its worker lost: a recorded failure
+                    rec = {"setting": s.name, "run": k, "seed": int(sdict["seed"]) + k, "finished": False, "end": "error",
+                           "end_detail": f"ray: {type(exc).__name__}: {str(exc)[:200]}"}
+                record(rec)
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _finite(rec: dict) -> dict:
