@@ -625,6 +625,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 @click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**31), help="Seed of the first run.")
 @click.option("--model", default=None, help="GateNet ONNX model (default: racer's).")
+@click.option("--tuning", default="s5", show_default=True, help="Controller tuning where a setting names none (s1 … s5, s5-heights, or a YAML path).")
 @click.option("--workers", default=None, type=click.IntRange(min=1, max=256), help="Flights at once, each in its own process (default: the CPU count).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for runs.jsonl, campaign.json and table.md (default: racer-campaigns/NAME-TRACK-STATE).")
 @click.option("--backend", default="process", show_default=True, type=click.Choice(["process", "ray"]), help="A local process pool, or Ray (the extra 'ray').")
@@ -632,7 +633,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 @click.option("--resume", is_flag=True, help="Go on with the campaign in --out: fly only the runs it has no line for.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as one JSON object on stdout.")
 @_fails_cleanly
-def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str | None, workers: int | None, out_dir: Path | None,
+def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str | None, tuning: str, workers: int | None, out_dir: Path | None,
              backend: str, address: str | None, resume: bool, as_json: bool) -> None:
     """Fly one of the paper's simulation studies, N runs a setting, and print its table with
     95 % intervals (also written to OUT/table.md; every run is a line of OUT/runs.jsonl)."""
@@ -651,7 +652,10 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
 
         GateNetRuntime(model, threads=1)  # the same for a bad model
     out_dir = out_dir or Path("racer-campaigns") / f"{name}-{trk.name}-{state}"
-    spec = CampaignSpec(name, runs, track, state, seed, model)
+    from racer.control.tuning import load_tuning
+
+    load_tuning(tuning)  # a bad tuning: one clear error here
+    spec = CampaignSpec(name, runs, track, state, seed, model, tuning)
     n_workers = workers or os.cpu_count() or 1
     click.echo(f"campaign {name}: {len(c.settings)} settings x {runs} runs on {trk.name} ({state}), {n_workers} workers, into {out_dir}", err=True)
 

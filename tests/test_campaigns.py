@@ -23,7 +23,8 @@ def test_wilson_matches_its_closed_form_and_bounds():
     assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
     lo, hi = wilson(10, 10)
     assert lo == pytest.approx(0.7225, abs=1e-4) and hi == pytest.approx(1.0)
-    assert wilson(0, 16)[0] == 0.0 and wilson(0, 0) == (0.0, 1.0)
+    assert wilson(0, 16)[0] == 0.0 and wilson(16, 16)[1] == 1.0 and wilson(0, 0) == (0.0, 1.0)
+    assert all(wilson(0, n)[0] == 0.0 for n in range(1, 200))  # never a hair above 0 (a plot's error bar went negative)
     assert wilson(16, 16)[0] > wilson(10, 10)[0]  # more runs, a tighter interval
     with pytest.raises(ValueError):
         wilson(11, 10)

@@ -161,3 +161,27 @@ def test_the_controller_flies_at_any_allowed_control_rate(rate_hz, tmp_path):
     path.write_text(f"name: r{int(rate_hz)}\ncontrol_rate_hz: {rate_hz}\n")
     r = fly_sim(load_track("demo"), load_vehicle(), load_tuning(str(path)), 0)
     assert r.finished, r.summary()
+
+
+def test_the_heights_tuning_flies_each_gate_at_its_own_height():
+    """s5-heights (ours) aims at the height of the gate it flies to; S.5 holds the track's one
+    altitude, which on a climb track puts it into the frames."""
+    import numpy as np
+
+    from racer.control.controller import RaceController
+    from racer.control.tuning import load_tuning
+    from racer.messages import StateSample
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    trk = track_from_text(generate("climb", 6, 2), "climb")
+    assert len({round(float(g.center_ned_m[2]), 2) for g in trk.gates}) > 2  # gates at several heights
+    state = StateSample(0.0, np.array([0.0, 0.0, -2.0]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+    for name, z in (("s5-heights", float(trk.gates[0].center_ned_m[2])), ("s5", -trk.altitude_m)):
+        c = RaceController(trk, load_tuning(name))
+        c.step(state)
+        assert c.internals.target_ned_m[2] == pytest.approx(z)
+    heights = fly_sim(trk, load_vehicle(), load_tuning("s5-heights"), 0)
+    assert heights.finished, heights.end_detail

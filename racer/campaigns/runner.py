@@ -43,9 +43,11 @@ class CampaignSpec:
     state: str
     seed: int = 0
     model: str | None = None
+    tuning: str = "s5"  # where a setting does not name its own
 
     def to_dict(self) -> dict:
-        return {"campaign": self.campaign, "runs": self.runs, "track": self.track, "state": self.state, "seed": self.seed, "model": self.model}
+        return {"campaign": self.campaign, "runs": self.runs, "track": self.track, "state": self.state, "seed": self.seed, "model": self.model,
+                "tuning": self.tuning}
 
 
 def run_key(record: dict) -> tuple[str, int]:
@@ -143,7 +145,7 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
         log = McapFlightLog(path, images=False)
     summary = None
     try:
-        r = fly_sim(track, vehicle, load_tuning(overrides.get("tuning", "s5")), seed, state=spec["state"], believed_track=believed,
+        r = fly_sim(track, vehicle, load_tuning(overrides.get("tuning", spec.get("tuning", "s5"))), seed, state=spec["state"], believed_track=believed,
                     params=EstimatorParams.load(), log=log, **kwargs)
         summary = r.summary()
     finally:
@@ -362,7 +364,7 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     frac = np.array([r["finished"] / max(r["runs"], 1) for r in rows])
     ci = np.array([r["finished_ci95"] for r in rows]).reshape(-1, 2)
     axes[0].barh(y, frac, color="tab:blue", alpha=0.6)
-    axes[0].errorbar(frac, y, xerr=[frac - ci[:, 0], ci[:, 1] - frac], fmt="none", ecolor="k", capsize=3)
+    axes[0].errorbar(frac, y, xerr=np.maximum([frac - ci[:, 0], ci[:, 1] - frac], 0.0), fmt="none", ecolor="k", capsize=3)
     axes[0].set_xlim(0, 1)
     axes[0].set_xlabel("finished (95 % Wilson)")
     axes[0].set_yticks(y, names)
@@ -370,7 +372,7 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     for k, r in enumerate(rows):
         m = r["mean_speed_mps"]
         if m is not None:
-            axes[1].errorbar([m[0]], [k], xerr=[[m[0] - m[1]], [m[2] - m[0]]], fmt="o", color="tab:green", capsize=3)
+            axes[1].errorbar([m[0]], [k], xerr=np.maximum([[m[0] - m[1]], [m[2] - m[0]]], 0.0), fmt="o", color="tab:green", capsize=3)
     axes[1].set_xlabel("mean speed of the finished runs, m/s (95 % bootstrap)")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()

@@ -64,6 +64,7 @@ class RaceController:
         self.thrust = ThrustLoop(tuning.thrust, hover_throttle_frac=hover)
         self.p4a = PitchForAltitudeLoop(tuning.pitch_for_altitude, tuning.additions.pitch_for_altitude)
         self.altitude_m = track.altitude_m if tuning.planner.altitude_source == "track" else tuning.planner.fixed_altitude_m
+        self._gate_altitude = tuning.planner.altitude_source == "gate"
         self._flight_yaw_cmd: float | None = None
         self._yaw_rate_cmd = 0.0
         self._tilt_prev: TiltCommand | None = None
@@ -118,7 +119,8 @@ class RaceController:
             self._t_first_s = state.t_s
         if self._boosting and (state.t_s - self._t_first_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
             self._boosting = False
-        target = plan(gate, state.position_ned_m, self.altitude_m, tu.planner, add.gate_centerline)
+        altitude_m = -float(gate.center_ned_m[2]) if self._gate_altitude else self.altitude_m
+        target = plan(gate, state.position_ned_m, altitude_m, tu.planner, add.gate_centerline)
         flight_yaw_cmd = self._heading(state, distance_m)
         # Velocities and tilts live in the commanded flight frame, so that a heading still
         # being reached does not turn forward speed into a lateral error.
@@ -139,7 +141,7 @@ class RaceController:
         offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
         speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, v_fx)
 
-        altitude_err = self.altitude_m + pz
+        altitude_err = altitude_m + pz
         climb = -vz
         reduction = self.p4a.reduction_rad(self.thrust.saturated_high, altitude_err, climb, self.dt_s)
         tilt = velocity_to_tilt((speed.speed_mps, v_lat), (v_fx, v_fy), tu.velocity)
@@ -174,7 +176,7 @@ class RaceController:
 
         _w, qx, qy, _z = state.attitude_world_from_body.tolist()
         cos_bank = 1 - 2 * (qx * qx + qy * qy)  # world_from_body[2, 2]
-        throttle = self.thrust.step(self.altitude_m, -pz, climb, cos_bank, self.dt_s)
+        throttle = self.thrust.step(altitude_m, -pz, climb, cos_bank, self.dt_s)
         if phase == "boost":
             throttle = tu.boost.throttle_frac
 

@@ -29,7 +29,9 @@ class Additions(StrictModel):
 
 
 class Planner(StrictModel):
-    altitude_source: Annotated[str, Field(pattern="^(track|fixed)$")] = "track"
+    # "track": the track's one altitude_m (the paper: AIRR gates all stood at one height);
+    # "fixed": fixed_altitude_m; "gate" (ours): the height of the gate being flown to
+    altitude_source: Annotated[str, Field(pattern="^(track|fixed|gate)$")] = "track"
     fixed_altitude_m: float = _p(1.75, 0.3, 12.0, "paper: constant 1.75 m (used when altitude_source is fixed); at most 12 m, where the failsafe lands the drone")
     centerline_offset_m: float = _p(6.0, 0.0, 30.0, "paper: first target 6 m before the gate on its centre-line")
     carrot_distance_m: float = _p(7.0, 0.5, 30.0, "paper: the target then stays 7 m ahead, sliding to the gate centre")
