@@ -104,7 +104,7 @@ def main() -> None:
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
               help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
-@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite-effnet.onnx, version 5; version 4: models/gatenet-lite.onnx).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite-effnet.onnx, version 6; version 4: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
@@ -389,7 +389,8 @@ def dataset() -> None:
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
 @click.option("--format", "data_format", default=5, show_default=True, type=click.Choice(["3", "4", "5"]),
               help="Data-set format: 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers, "
-                   "4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of versions 3 and 4.")
+                   "4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of versions 3 and 4 "
+                   "(version 6: format 5).")
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str, data_format: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""

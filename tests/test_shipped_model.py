@@ -31,7 +31,7 @@ def test_shipped_model_is_the_lite_config(runtime):
 
 def test_segments_gates_in_unseen_test_environments(runtime, tmp_path):
     # block 1: every tenth sample is a test-environment sample; a seed never used for training
-    make_dataset(tmp_path, 200, seed=4242, block=1)
+    make_dataset(tmp_path, 200, seed=4242, block=1, data_format=3)  # the flat look version 4 learnt
     result = evaluate(runtime, tmp_path, "test")
     assert result.n_images == 20
     assert result.mean_iou >= 0.70
@@ -52,15 +52,24 @@ def test_the_pretrained_encoder_model_file():
     rt = GateNetRuntime(EFFNET_MODEL)
     assert rt.config is not None and rt.config.name == "lite-effnet" and rt.config.encoder == "efficientnet-lite0"
     assert rt.input_size_px == 160
+    assert rt.config.mask_shows == "face"  # version 6: trained on format 5, whose masks are the face's band
+
+
+def test_the_default_model_segments_format_5_s_unseen_halls(tmp_path):
+    make_dataset(tmp_path, 200, seed=4242, block=10)  # format 5; two blocks of test halls (20 scenes to build, not 200)
+    result = evaluate(GateNetRuntime(EFFNET_MODEL), tmp_path, "test")
+    assert result.n_images == 20
+    assert result.mean_iou >= 0.75  # the model card: 0.849 on format 5's 800 test images
 
 
 @pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
 def test_the_pretrained_encoder_model_on_real_gates():
-    # floors a little under what this file measured (mean IoU 0.522; through snake-gate 52.5 %
-    # of the inner corners valid, median 8.8 px), far above version 4's 0.331, 23.5 % and 52 px
+    # floors a little under what version 6 measured (mean IoU 0.535; through snake-gate 47.5 %
+    # of the inner corners valid, median 7.3 px, 36.8 % within 5 px), far above version 4's
+    # 0.331, 23.5 %, 52 px and 12.8 %
     from racer.vision.real_corners import evaluate_pipeline
 
     rt = GateNetRuntime(EFFNET_MODEL)
-    assert evaluate(rt, REAL_GATES).mean_iou >= 0.48
+    assert evaluate(rt, REAL_GATES).mean_iou >= 0.50
     d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
-    assert d["corners_valid_pct"] >= 45 and d["median_px"] <= 12
+    assert d["corners_valid_pct"] >= 42 and d["median_px"] <= 10 and d["within_5px_pct"] >= 30
