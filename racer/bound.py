@@ -1,17 +1,21 @@
-"""A lower bound on a track's lap time for the vehicle's physical limits: `racer bound`.
+"""A reference lap time for the vehicle's physical limits: `racer bound`.
 
-A point mass that no real flight can beat, built from relaxations only:
-- its path is the shortest one from the podium through every gate's opening in order (any
-  crossing point of the opening; a drone must fly at least that far), found as a convex
-  problem (a sum of distances over boxes in the gate planes) by projected gradient descent;
+A point mass, built to be faster than any flight of the simulated drone:
+- its path is the shortest one from anywhere the drone may stand on the podium (the
+  simulator places it up to PODIUM_JITTER_M off in x and y) through every gate's opening in
+  order (any crossing point of the opening; a drone must fly at least that far), found as a
+  convex problem (a sum of distances over boxes) by projected gradient descent;
 - it turns at no cost: along the path only the speed is limited, by the acceleration the motors
   can give along each leg against gravity, |a u - g| <= T_max / m (all four motors at full
   thrust, at the track's air density), and by the least aerodynamic drag the airframe has
-  (body drag of its smallest area, no rotor drag);
-- it starts at rest on the podium and need not slow down anywhere.
-So the bound is below every lap the simulator can fly (tested), and it is exact for a point
-mass on a straight line (sqrt(2 L / a) without drag, tested). A lap's ratio to it,
-`lap_over_bound`, says how much of a lap is left to planning and control.
+  (body drag of its smallest area, in still air; no rotor drag);
+- it starts at rest and need not slow down anywhere.
+What keeps it from being a proof: the path is the shortest polyline, with each leg's
+acceleration limit, where a real path could dive to gain speed (and must then climb back, at a
+cost), and the simulator's gusts (0.3 m/s) can lower the drag a little. Against racer's laps it
+is far below (austin: 4.6 s against about 11 s; tested below every simulated lap) and it is
+exact for a point mass on a straight line (sqrt(2 L / a) without drag, tested). A lap's ratio
+to it, `lap_over_bound`, says how much of a lap is left to planning and control.
 """
 
 from __future__ import annotations
@@ -22,10 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from racer.atmosphere import isa_air_density_kgpm3
+from racer.errors import ConfigError
 from racer.sim.vehicle import Vehicle
 from racer.track import Track
 
 STEP_M = 0.02  # the speed profile's integration step
+PODIUM_JITTER_M = 0.3  # racer.sim.drone's start placement, up to this off the podium in x and y
 
 
 @dataclass(frozen=True)
@@ -42,9 +48,11 @@ class LapBound:
 
 
 def shortest_path(track: Track, iterations: int = 600) -> np.ndarray:
-    """The points (G, 3) where the shortest path from the podium through the openings in
-    order crosses each gate's plane (inside its inner square)."""
-    start = np.asarray(track.podium_ned_m, dtype=float)
+    """(G + 1, 3): the start (on the podium, within its jitter square) and the points where
+    the shortest path from there through the openings in order crosses each gate's plane
+    (inside its inner square)."""
+    podium = np.asarray(track.podium_ned_m, dtype=float)
+    start_xy = np.zeros(2)  # the start's offset from the podium, within the jitter square
     centres = np.array([g.center_ned_m for g in track.gates], dtype=float)
     axes = np.array([g.world_from_gate[:, 1:3] for g in track.gates])  # (G, 3, 2): the opening's y and z axes
     half = np.array([g.inner_size_m / 2 for g in track.gates])
@@ -52,15 +60,18 @@ def shortest_path(track: Track, iterations: int = 600) -> np.ndarray:
     step = 0.5
     for _ in range(iterations):
         pts = centres + np.einsum("gij,gj->gi", axes, uv)
+        start = podium + np.array([start_xy[0], start_xy[1], 0.0])
         prev = np.vstack([start, pts[:-1]])
         d_in = pts - prev
-        n_in = np.linalg.norm(d_in, axis=1, keepdims=True)
-        grad = d_in / np.maximum(n_in, 1e-9)
-        grad[:-1] -= (pts[1:] - pts[:-1]) / np.maximum(np.linalg.norm(pts[1:] - pts[:-1], axis=1, keepdims=True), 1e-9)
+        unit_in = d_in / np.maximum(np.linalg.norm(d_in, axis=1, keepdims=True), 1e-9)
+        grad = unit_in.copy()
+        grad[:-1] -= unit_in[1:]
         g_uv = np.einsum("gij,gi->gj", axes, grad)
         uv = np.clip(uv - step * g_uv, -half[:, None], half[:, None])
+        start_xy = np.clip(start_xy + step * unit_in[0, :2], -PODIUM_JITTER_M, PODIUM_JITTER_M)
         step *= 0.995
-    return centres + np.einsum("gij,gj->gi", axes, uv)
+    start = podium + np.array([start_xy[0], start_xy[1], 0.0])
+    return np.vstack([start, centres + np.einsum("gij,gj->gi", axes, uv)])
 
 
 def lap_bound(track: Track, vehicle: Vehicle, drag: bool = True) -> LapBound:
@@ -70,10 +81,11 @@ def lap_bound(track: Track, vehicle: Vehicle, drag: bool = True) -> LapBound:
     m = vehicle.mass_kg
     t_over_m = 4 * float(a["max_thrust_per_motor_n"]) * rho / float(a["reference_air_density_kgpm3"]) / m  # type: ignore[arg-type]
     if t_over_m <= g:
-        raise ValueError(f"{vehicle.name}: thrust-to-weight {t_over_m / g:.2f} cannot lift the drone")
+        raise ConfigError(track.source, "density_altitude_m", f"{track.density_altitude_m:g} m leaves {vehicle.name} a thrust-to-weight of "
+                          f"{t_over_m / g:.2f}: it cannot lift off, so there is no lap to bound")
     k = 0.5 * rho * min(a["body_drag_area_m2"]) / m if drag else 0.0  # type: ignore[type-var]  # quadratic drag per unit mass, 1/m
-    crossings = shortest_path(track)
-    pts = np.vstack([np.asarray(track.podium_ned_m, dtype=float), crossings])
+    pts = shortest_path(track)
+    crossings = pts[1:]
     t, v, length, top = 0.0, 0.0, 0.0, 0.0
     for p0, p1 in zip(pts[:-1], pts[1:]):
         seg = p1 - p0

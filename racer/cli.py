@@ -318,9 +318,9 @@ def report(log_path: Path, out_dir: Path | None) -> None:
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: lap_s, path_m, top_speed_mps, accel_horizontal_mps2, crossings_ned_m.")
 @_fails_cleanly
 def bound(track: str, vehicle: str, as_json: bool) -> None:
-    """A lower bound on the lap time: a point mass on the shortest path through the openings,
-    at the motors' full thrust against gravity and the least drag, turning for free (no flight
-    beats it; `racer fly` reports lap_over_bound)."""
+    """A reference lap far below any flight: a point mass on the shortest path through the
+    openings, at the motors' full thrust against gravity and the least drag, turning for free
+    (`racer fly` reports lap_over_bound; racer/bound.py says what it assumes)."""
     from racer.bound import lap_bound
     from racer.outputs import json_text
     from racer.sim.vehicle import load_vehicle
@@ -331,7 +331,7 @@ def bound(track: str, vehicle: str, as_json: bool) -> None:
     if as_json:
         click.echo(json_text({"track": trk.name, "vehicle": veh.name, **b.to_dict()}))
     else:
-        click.echo(f"{trk.name} with {veh.name}: no lap under {b.lap_s:.2f} s (shortest path {b.path_m:.1f} m through the openings, "
+        click.echo(f"{trk.name} with {veh.name}: bound {b.lap_s:.2f} s (shortest path {b.path_m:.1f} m through the openings, "
                    f"top speed {b.top_speed_mps:.1f} m/s, {b.accel_horizontal_mps2:.1f} m/s^2 level)")
 
 
@@ -673,10 +673,10 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
 
         extra["odometry"], more = odometry_table(out_dir, records)
         table += more
-    (out_dir / TABLE_FILE).write_text(table)
-    from racer.campaigns.runner import plot
+    from racer.campaigns.runner import PLOT_FILE, plot, replace_output
 
-    plot(rows, out_dir / "plot.png", f"racer campaign {name}: {trk.name}, {state}, {runs} runs a setting")
+    replace_output(out_dir / TABLE_FILE, lambda tmp: tmp.write_text(table, encoding="utf-8"))
+    plot(rows, out_dir / PLOT_FILE, f"racer campaign {name}: {trk.name}, {state}, {runs} runs a setting")
     if as_json:
         click.echo(json_text({"campaign": name, **spec.to_dict(), "out": str(out_dir), "settings": rows, **extra}))
     else:

@@ -127,9 +127,10 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     if o.environment is not None and o.environment not in names:  # checked on truth too: a typo is never ignored
         raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {o.environment[:80]!r}")
     if o.state == "vision":
+        from racer.sim.scenery import track_hall
         from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
 
-        env_name = o.environment or next((n for n in names if n.startswith(trk.name.lower() + "_")), "warehouse")
+        env_name = o.environment or track_hall(trk.name)
         env = replace(environment(env_name), look=o.look)
         runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2, yield_cpu=o.realtime)
     elif o.model is not None:  # flying on truth uses no model, but a bad --model is still an error, never ignored

@@ -75,14 +75,17 @@ class RaceEnv(gym.Env):
         self.world = SimWorld(self.track, self.vehicle, self.cameras, None, run_seed, takeoff_t_s=0.0)
         self._t, self._tick = 0.0, 0
         self._passed = 0
+        self._dist = math.inf
         self._dist = self._gate_distance()
         if self.camera:
+            from racer.control.planner import choose_camera_sign
+            from racer.control.tuning import load_tuning
             from racer.sim.camera_feed import SimulatedCamera
-            from racer.sim.scenery import ENVIRONMENTS, environment
+            from racer.sim.scenery import environment, track_hall
 
-            names = [e.name for e in ENVIRONMENTS]
-            name = self._env_name or next((n for n in names if n.startswith(self.track.name.lower() + "_")), "warehouse")
-            self._feed = SimulatedCamera(self.cameras, "right", self.track, environment(name), run_seed)
+            # the camera the flight program would fly this track with (right unless only left turns)
+            side = "right" if choose_camera_sign(self.track, load_tuning("s5").heading.camera) > 0 else "left"
+            self._feed = SimulatedCamera(self.cameras, side, self.track, environment(self._env_name or track_hall(self.track.name)), run_seed)
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict]:
@@ -92,14 +95,13 @@ class RaceEnv(gym.Env):
         self._tick += 1
         self._t = self._tick * DT_S
         self.world.advance_to(self._t)
+        target = self._next_gate()  # before this step's passages: the gate this step flew towards
         passed = len(self.world.referee.passages)
         reward = GATE_REWARD * (passed - self._passed)
+        # progress against the gate aimed at during the step; then the next one is the target
+        reward += self._dist - self._distance_to(target)
         self._passed = passed
-        dist = self._gate_distance()
-        if passed == len(self.track.gates) or dist is None:
-            dist = self._dist
-        reward += self._dist - dist if math.isfinite(self._dist) and math.isfinite(dist) else 0.0
-        self._dist = dist
+        self._dist = self._gate_distance()
         end, _ = self.world.end()
         truncated = end is RunEnd.TIMEOUT
         terminated = end is not None and not truncated
@@ -125,12 +127,17 @@ class RaceEnv(gym.Env):
 
     # ---- what the agent sees ------------------------------------------------------------------
     def _next_gate(self):  # noqa: ANN202 - a Gate
-        k = min(len(self.world.referee.passages), len(self.track.gates) - 1)  # type: ignore[union-attr]
+        """The gate to fly to: the first not yet passed (as of the last step; the last gate after the finish)."""
+        k = min(self._passed, len(self.track.gates) - 1)
         return self.track.gates[k]
 
-    def _gate_distance(self) -> float:
+    def _distance_to(self, gate) -> float:  # noqa: ANN001 - a Gate
         s = self.world.truth()  # type: ignore[union-attr]
-        return float(np.linalg.norm(self._next_gate().center_ned_m - s.position_ned_m))
+        d = float(np.linalg.norm(gate.center_ned_m - s.position_ned_m))
+        return d if math.isfinite(d) else self._dist
+
+    def _gate_distance(self) -> float:
+        return self._distance_to(self._next_gate())
 
     def _observation(self) -> Any:
         s = self.world.truth()  # type: ignore[union-attr]

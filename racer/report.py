@@ -21,6 +21,7 @@ from racer.errors import LogError
 from racer.flight.logread import attachment, log_info, read_topics
 from racer.outputs import new_file
 
+PLOTS = ("top_view.png", "speed.png", "states.png", "threads.png", "perception.png")
 TOPICS = ["/truth/state", "/control/state_used", "/control/command", "/race/gate_passage", "/race/summary", "/vision/result",
           "/vision/fix", "/failsafe/event", "/flight/threads"]
 
@@ -52,14 +53,15 @@ def make_report(log: Path, out_dir: Path) -> Path:
     log, out_dir = Path(log), Path(out_dir)
     info = log_info(log)
     d = read_topics(log, TOPICS)
-    page = out_dir / "index.html"
-    new_file(page, command="racer report")
-    true_track, believed = _gates(log, "track.yaml"), _gates(log, "map.yaml")
-    believed = believed or true_track
-    summary = d["/race/summary"][-1] if d["/race/summary"] else {}
     truth, est, cmd = d["/truth/state"], d["/control/state_used"], d["/control/command"]
     if not truth and not est:
         raise LogError(f"{log}: no truth and no estimate in it: nothing to draw")
+    page = out_dir / "index.html"
+    for name in ("index.html", *PLOTS):  # every file it may write: checked before any is
+        new_file(out_dir / name, command="racer report")
+    true_track, believed = _gates(log, "track.yaml"), _gates(log, "map.yaml")
+    believed = believed or true_track
+    summary = d["/race/summary"][-1] if d["/race/summary"] else {}
     pngs: list[tuple[str, str]] = []
 
     def save(fig, name: str, caption: str) -> None:  # noqa: ANN001

@@ -1,6 +1,7 @@
 """Generated race tracks: `racer track generate --kind K --gates N --seed S`.
 
-A track is drawn as a walk from the podium: a leg of 6-15 m to each gate, the heading turned
+A track is drawn as a walk from the podium: a leg of 7-12 m to each gate (6-15 m for the
+random kind, 6-8 m through a hairpin's turn; never outside 6-15 m), the heading turned
 at each gate by what the kind asks, the gate's yaw the mean of the legs in and out (the way a
 drone flies through it). Every kind keeps what the AIRR tracks had: consecutive gates at most
 120 deg apart in yaw, the next gate within 60 deg of where the drone points through the last

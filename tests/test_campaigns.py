@@ -15,6 +15,7 @@ from racer.campaigns import runner
 from racer.campaigns.definitions import CAMPAIGNS, Campaign, Setting
 from racer.campaigns.runner import CampaignSpec, perturbed_cameras, perturbed_track, read_runs, run_campaign, run_key, summarize
 from racer.campaigns.stats import bootstrap_mean, wilson
+from racer.errors import ConfigError
 from racer.track import load_track
 
 
@@ -193,9 +194,10 @@ def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
     one = track_from_text("name: line\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
                           "altitude_m: 1.75\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "line")
     b = lap_bound(one, veh, drag=False)
-    # the shortest path: straight to the opening's lowest edge; from rest at the most thrust along it
+    # the shortest path: from the podium's jitter square's nearest point (0.3 m ahead) straight
+    # to the opening's lowest edge; from rest at the most thrust along it
     end = np.array([30.0, 0.0, -1.75 + 1.2])
-    seg = end - one.podium_ned_m
+    seg = end - (one.podium_ned_m + np.array([0.3, 0.0, 0.0]))
     L = np.linalg.norm(seg)
     g = 9.80665
     t_over_m = 4 * 10.7656 / 3.0
@@ -211,6 +213,10 @@ def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
     for seed in range(3):
         r = fly_sim(austin, veh, load_tuning("s5"), seed)
         assert r.finished and r.lap_time_s > bound_s
+    thin = track_from_text("name: high\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
+                           "altitude_m: 1.75\ndensity_altitude_m: 4500\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "high")
+    with pytest.raises(ConfigError, match="density_altitude_m"):
+        lap_bound(thin, veh)  # a track so high the drone cannot lift off: a clear error
 
 
 def test_the_odometry_campaign_logs_each_run_and_compares_the_models(tmp_path):
@@ -218,7 +224,7 @@ def test_the_odometry_campaign_logs_each_run_and_compares_the_models(tmp_path):
 
     spec = CampaignSpec("odometry", 1, "demo", "truth", seed=2)
     records = run_campaign(spec, tmp_path, workers=1)
-    assert len(records) == 1 and log_path(tmp_path, 2).exists()
+    assert len(records) == 1 and log_path(tmp_path, "flights", 2).exists()
     report, md = odometry_table(tmp_path, records)
     assert report["flights"] == 1 and "| alpha |" in md
     acc = report["accumulated_error"]
@@ -233,3 +239,53 @@ def test_a_campaign_on_a_local_ray_gives_the_runs_the_pool_gives(small, tmp_path
     on_ray = run_campaign(spec, tmp_path / "ray", workers=2, backend="ray")  # starts a local Ray of 2 CPUs, and stops it
     assert {run_key(r): r.get("lap_time_s") for r in on_ray} == pool
     assert sum(r["end"] == "error" for r in on_ray) == 2 and len(read_runs(tmp_path / "ray" / "runs.jsonl")) == 6
+
+
+def fake_run(spec, setting, run):
+    """A worker's run for the pool test: run 1 of "dies" kills its process."""
+    import os
+    import time
+
+    if setting["name"] == "dies" and run == 1:
+        os._exit(3)
+    time.sleep(0.3)
+    return {"setting": setting["name"], "run": run, "seed": spec["seed"] + run, "finished": True, "end": "finished"}
+
+
+def test_a_worker_that_dies_fails_its_own_run_only():
+    from racer.campaigns.runner import _pool_runs
+
+    todo = [(Setting(n), k) for n in ("ok", "dies") for k in range(3)]
+    got = []
+    _pool_runs(todo, {"seed": 10}, 2, got.append, fn=fake_run)
+    by = {run_key(r): r for r in got}
+    assert len(got) == 6 and set(by) == {(n, k) for n in ("ok", "dies") for k in range(3)}  # each once
+    assert [k for k, r in by.items() if not r["finished"]] == [("dies", 1)]
+    assert "died" in by[("dies", 1)]["end_detail"]
+
+
+def test_a_last_line_without_its_newline_is_kept(small, tmp_path):
+    spec = CampaignSpec("small", 1, "demo", "truth", seed=5)
+    run_campaign(spec, tmp_path, workers=1)
+    path = tmp_path / "runs.jsonl"
+    path.write_bytes(path.read_bytes().rstrip(b"\n"))  # whole records, the last one unterminated
+    flown = []
+    records = run_campaign(spec, tmp_path, workers=1, resume=True, progress=lambda rec, *a: flown.append(rec))
+    assert flown == [] and len(records) == 3 and len(read_runs(path)) == 3 and path.read_bytes().endswith(b"}\n")
+
+
+def test_a_campaign_never_writes_over_a_table_or_through_a_link(small, tmp_path):
+    spec = CampaignSpec("small", 1, "demo", "truth", seed=5)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "table.md").write_text("my notes")
+    with pytest.raises(Exception, match="exists|already"):
+        run_campaign(spec, tmp_path / "a", workers=1)
+    assert (tmp_path / "a" / "table.md").read_text() == "my notes" and not (tmp_path / "a" / "runs.jsonl").exists()
+    from racer.campaigns.runner import replace_output
+
+    keep = tmp_path / "keep.yaml"
+    keep.write_text("mine")
+    (tmp_path / "plot.png").symlink_to(keep)
+    with pytest.raises(Exception, match="symbolic link"):
+        replace_output(tmp_path / "plot.png", lambda p: p.write_bytes(b"png"))
+    assert keep.read_text() == "mine"

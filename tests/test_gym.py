@@ -57,15 +57,21 @@ def test_the_paper_s_controller_as_a_policy_finishes_and_earns_the_gates():
     env = gym.make("racer/Race-v0", track="demo").unwrapped
     env.reset(seed=0)
     program = OnboardProgram(env.track, load_tuning("s5"), EstimatorParams.load(), None, None, 0, truth_state=lambda: env.world.truth())
-    total, info = 0.0, {}
+    total, info, at_gates = 0.0, {}, []
     for _ in range(3000):
         cmd = program.control_step(env._t)
         action = np.array([cmd.roll_rate_radps, cmd.pitch_rate_radps, cmd.yaw_rate_radps] / env.max_rate_radps).tolist() + [2 * cmd.throttle_frac - 1]
         assert env.command(np.array(action)).throttle_frac == pytest.approx(cmd.throttle_frac)
+        before = info.get("gates_passed", 0)
         obs, r, term, trunc, info = env.step(np.array(action, np.float32))
         total += r
+        if info["gates_passed"] > before:
+            at_gates.append(r)
         if term or trunc:
             break
     assert info["end"] == "finished" and info["gates_passed"] == 3
-    assert total > 3 * 10  # the gates, and progress towards each
+    assert len(at_gates) == 3 and all(9.5 < r < 10.5 for r in at_gates)  # the gate's 10, and that step's few cm of progress
+    # progress: the legs flown, podium to gate 1 and on, less a little (the drone starts above the podium)
+    legs = sum(np.linalg.norm(b.center_ned_m - a.center_ned_m) for a, b in zip(env.track.gates, env.track.gates[1:]))
+    assert total > 30 + 0.9 * legs
     env.close()

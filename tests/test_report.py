@@ -78,3 +78,13 @@ def test_a_real_headless_browser_renders_the_page(logs, tmp_path):
     assert shot.exists() and shot.stat().st_size > 20000, res.stderr[-500:]
     dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
     assert 'id="verdict">FINISHED' in dom.stdout and dom.stdout.count("<img") >= 3
+
+
+def test_a_report_never_writes_over_a_file_of_someone_else_s(logs, tmp_path):
+    _, done, _, _ = logs
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "top_view.png").write_bytes(b"my picture")
+    with pytest.raises(Exception, match="exists|already"):
+        make_report(done, out)
+    assert (out / "top_view.png").read_bytes() == b"my picture" and not (out / "index.html").exists()

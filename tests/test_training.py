@@ -99,6 +99,16 @@ def test_format_5_masks_the_face_and_4_the_silhouette(tmp_path):
     for g in labels[5]["gates"]:
         assert g["silhouette_px"] == g["corners_px"]
     assert data_mask_shows(tmp_path / "nowhere") == "silhouette"
+    hand = tmp_path / "hand"
+    (hand / "images").mkdir(parents=True)
+    (hand / "masks").mkdir()
+    assert data_mask_shows(hand) == "face"  # hand-made masks mark the face's band
+    (hand / "dataset.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="unreadable"):
+        data_mask_shows(hand)
+    (hand / "dataset.json").write_text('{"format": 5, "mask_shows": "outline"}')
+    with pytest.raises(DatasetError, match="outline"):
+        data_mask_shows(hand)
 
 
 def test_what_the_masks_show_is_part_of_the_config_not_the_network():

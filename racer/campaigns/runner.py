@@ -28,11 +28,22 @@ import numpy as np
 from racer.campaigns.definitions import CAMPAIGNS, Campaign, Setting
 from racer.campaigns.stats import bootstrap_mean, wilson
 from racer.errors import ConfigError
-from racer.outputs import new_file
+from racer.outputs import OutputError, new_file
 
 RUNS_FILE = "runs.jsonl"
 SPEC_FILE = "campaign.json"
 TABLE_FILE = "table.md"
+PLOT_FILE = "plot.png"
+
+
+def replace_output(path: Path, write: Callable[[Path], None]) -> None:
+    """A campaign's own output written anew (a resume rewrites its table and plot): never
+    through a link, and atomically (written beside it, then moved over it)."""
+    if path.is_symlink():
+        raise OutputError(f"{path}: is a symbolic link; racer campaign writes only its own files")
+    tmp = path.with_name(path.name + ".part")
+    write(tmp)
+    os.replace(tmp, path)
 
 
 @dataclass(frozen=True)
@@ -99,18 +110,18 @@ def fly_run(spec: dict, setting: dict, run: int) -> dict:
     record = {"setting": setting["name"], "run": run, "seed": seed}
     t0 = time.perf_counter()
     try:
-        record |= _fly(spec, setting["overrides"], seed)
+        record |= _fly(spec, setting["overrides"], seed, setting["name"])
     except Exception as exc:  # noqa: BLE001 - a run that cannot fly is a recorded failure
         record |= {"finished": False, "end": "error", "end_detail": f"{type(exc).__name__}: {str(exc)[:300]}"}
     record["wall_s"] = round(time.perf_counter() - t0, 3)
     return record
 
 
-def _fly(spec: dict, overrides: dict, seed: int) -> dict:
+def _fly(spec: dict, overrides: dict, seed: int, setting_name: str) -> dict:
     from racer.camera import load_camera_set
     from racer.control.tuning import load_tuning
     from racer.estimation.params import EstimatorParams
-    from racer.sim.scenery import ENVIRONMENTS, environment
+    from racer.sim.scenery import environment, track_hall
     from racer.sim.vehicle import load_vehicle
     from racer.simflight import fly_sim
     from racer.track import load_track
@@ -130,8 +141,7 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
     if on_vision:
         cameras = load_camera_set()
         cal = overrides.get("calibration", {})
-        names = [e.name for e in ENVIRONMENTS]
-        env = environment(next((n for n in names if n.startswith(track.name.lower() + "_")), "warehouse"))
+        env = environment(track_hall(track.name))
         kwargs = {"cameras": cameras, "believed_cameras": perturbed_cameras(cameras, **cal) if cal else None, "environment": env,
                   "runtime": _runtime(spec.get("model")), "vision_latency_s": overrides.get("vision_latency_s", 0.02),
                   "mask_px": int(overrides.get("mask_px", 0))}
@@ -140,7 +150,7 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
     if overrides.get("log"):  # the odometry study: IMU, truth and estimates, no frames
         from racer.flight.log import McapFlightLog
 
-        path = log_path(Path(spec["out"]), seed)
+        path = log_path(Path(spec["out"]), setting_name, seed)
         path.unlink(missing_ok=True)  # a run killed mid-flight left it, and has no line: flown again, the same by its seed
         log = McapFlightLog(path, images=False)
     summary = None
@@ -159,8 +169,9 @@ def _fly(spec: dict, overrides: dict, seed: int) -> dict:
     return {k: s[k] for k in keep}
 
 
-def log_path(out_dir: Path, seed: int) -> Path:
-    return out_dir / "logs" / f"seed{seed}.mcap"
+def log_path(out_dir: Path, setting: str, seed: int) -> Path:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in setting)
+    return out_dir / "logs" / f"{safe}-seed{seed}.mcap"
 
 
 # ---- the campaign ------------------------------------------------------------------------
@@ -192,12 +203,18 @@ def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[di
             diff = ", ".join(f"{k} {old.get(k)!r} there, {v!r} asked" for k, v in spec.to_dict().items() if old.get(k) != v)
             raise ConfigError(str(spec_path), "", f"resuming needs the same campaign ({diff})")
         done = read_runs(runs_path)
-        with open(runs_path, "rb+") as f:  # a line cut by a kill: end it, so the next run starts a line of its own
-            f.seek(0, os.SEEK_END)
-            if f.tell() and (f.seek(-1, os.SEEK_END) or f.read(1) != b"\n"):
-                f.write(b"\n")
+        size = runs_path.stat().st_size
+        if size:
+            with open(runs_path, "rb") as f:
+                f.seek(size - 1)
+                ended = f.read(1) == b"\n"
+            if not ended:  # a line cut by a kill (or a whole one without its newline): end it, so the next run starts its own
+                with open(runs_path, "ab") as f:
+                    f.write(b"\n")
         return done, runs_path
     out_dir.mkdir(parents=True, exist_ok=True)
+    for name in (TABLE_FILE, PLOT_FILE):  # what the campaign writes at its end: never over a file of someone else's
+        new_file(out_dir / name, command="racer campaign")
     new_file(spec_path, command="racer campaign")
     spec_path.write_text(json.dumps(spec.to_dict(), indent=1) + "\n")
     new_file(runs_path, command="racer campaign")
@@ -226,7 +243,7 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
     failed = sum(not r.get("finished") for r in records)
     t0 = time.perf_counter()
     n_new = 0
-    sdict = spec.to_dict() | {"out": str(out_dir)}
+    sdict = spec.to_dict() | {"out": str(Path(out_dir).resolve())}  # absolute: a worker (or a Ray node) may start elsewhere
     with open(runs_path, "a", encoding="utf-8") as out:
         def record(rec: dict) -> None:
             nonlocal failed, n_new
@@ -242,28 +259,50 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
         if backend == "ray":
             _ray_runs(todo, sdict, workers, address, record)
             return records
-        queue = list(todo)
-        while queue:
-            # spawn: a fresh interpreter per worker, nothing inherited from this one's threads
-            with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=get_context("spawn")) as pool:
-                running: dict[Future, tuple[Setting, int]] = {}
-                broken = False
-                while (queue or running) and not broken:
-                    while queue and len(running) < max(1, workers):
+        _pool_runs(todo, sdict, workers, record)
+    return records
+
+
+def _failure(setting: str, run: int, seed: int, why: str) -> dict:
+    return {"setting": setting, "run": run, "seed": seed, "finished": False, "end": "error", "end_detail": why}
+
+
+def _pool_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, record: Callable[[dict], None],
+               fn: Callable[[dict, dict, int], dict] = None) -> None:  # type: ignore[assignment]
+    """The runs on a pool of `workers` processes (spawned: a fresh interpreter each, nothing
+    inherited from this one's threads). A worker that dies breaks the whole pool and every run
+    in flight with it: those are flown again one at a time, each alone in a pool, and only a
+    run that kills its worker alone is recorded as failed."""
+    workers, fn = max(1, workers), fn or fly_run  # fn: what a worker runs (tests give one that dies)
+    queue, suspects = list(todo), []
+    while queue or suspects:
+        if suspects:
+            s, k = suspects.pop(0)
+            with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+                try:
+                    rec = pool.submit(fn, sdict, {"name": s.name, "overrides": s.overrides}, k).result()
+                except BrokenProcessPool:
+                    rec = _failure(s.name, k, int(sdict["seed"]) + k, "the worker process died during this run (flown alone)")
+            record(rec)
+            continue
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            running: dict[Future, tuple[Setting, int]] = {}
+            try:
+                while queue or running:
+                    while queue and len(running) < workers:
                         s, k = queue.pop(0)
-                        running[pool.submit(fly_run, sdict, {"name": s.name, "overrides": s.overrides}, k)] = (s, k)
+                        try:
+                            running[pool.submit(fn, sdict, {"name": s.name, "overrides": s.overrides}, k)] = (s, k)
+                        except BrokenProcessPool:
+                            queue.insert(0, (s, k))
+                            raise
                     finished, _ = wait(running, return_when=FIRST_COMPLETED)
                     for fut in finished:
-                        s, k = running.pop(fut)
-                        try:
-                            record(fut.result())
-                        except BrokenProcessPool:
-                            broken = True
-                            record({"setting": s.name, "run": k, "seed": spec.seed + k, "finished": False, "end": "error",
-                                    "end_detail": "the worker process died during this run"})
-                if broken:  # the others in flight died with it: fly them again in a new pool
-                    queue = [sk for sk in running.values()] + queue
-    return records
+                        rec = fut.result()  # BrokenProcessPool: this run and the others in flight become suspects
+                        running.pop(fut)
+                        record(rec)
+            except BrokenProcessPool:
+                suspects.extend(running.values())
 
 
 def _ray_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, address: str | None, record: Callable[[dict], None]) -> None:
@@ -287,8 +326,7 @@ def _ray_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, addres
                 try:
                     rec = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a task or its worker lost: a recorded failure
-                    rec = {"setting": s.name, "run": k, "seed": int(sdict["seed"]) + k, "finished": False, "end": "error",
-                           "end_detail": f"ray: {type(exc).__name__}: {str(exc)[:200]}"}
+                    rec = _failure(s.name, k, int(sdict["seed"]) + k, f"ray: {type(exc).__name__}: {str(exc)[:200]}")
                 record(rec)
     finally:
         if started:
@@ -305,8 +343,9 @@ def summarize(campaign: Campaign, records: list[dict], runs: int) -> list[dict]:
     """Per setting: runs, finishes with their 95 % Wilson interval, and over the finished
     runs the mean speed and lap time with 95 % bootstrap intervals."""
     rows = []
+    latest = {run_key(r): r for r in records}  # a run recorded twice (two resumes at once) counts once: its last line
     for s in campaign.settings:
-        rs = [r for r in records if r["setting"] == s.name and int(r["run"]) < runs]
+        rs = [r for key, r in latest.items() if key[0] == s.name and key[1] < runs]
         k = sum(bool(r.get("finished")) for r in rs)
         lo, hi = wilson(k, len(rs))
         fin = [r for r in rs if r.get("finished")]
@@ -338,7 +377,7 @@ def odometry_table(out_dir: Path, records: list[dict]) -> tuple[dict, str]:
     from racer.estimation.analysis import compare_odometry, read_flight
     from racer.estimation.params import EstimatorParams
 
-    paths = sorted({log_path(Path(out_dir), int(r["seed"])) for r in records if r.get("end") != "error"})
+    paths = sorted({log_path(Path(out_dir), str(r["setting"]), int(r["seed"])) for r in records if r.get("end") != "error"})
     paths = [p for p in paths if p.exists()]
     report = compare_odometry([read_flight(p) for p in paths], EstimatorParams.load())
     lines = ["", f"## Odometry over the {report['flights']} logs (after {report['window_s']} s of prediction before each gate; podium to each gate)", "",
@@ -376,6 +415,6 @@ def plot(rows: list[dict], path: Path, title: str) -> Path:
     axes[1].set_xlabel("mean speed of the finished runs, m/s (95 % bootstrap)")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    replace_output(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
     plt.close(fig)
     return path

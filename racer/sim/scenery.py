@@ -154,6 +154,11 @@ def environment(name: str) -> Environment:
     raise KeyError(f"no environment {name!r}; have {', '.join(e.name for e in ENVIRONMENTS)}")
 
 
+def track_hall(track_name: str) -> str:
+    """The hall a track flies in unless told: its own (named after it), else the warehouse."""
+    return next((e.name for e in ENVIRONMENTS if e.name.startswith(track_name.lower() + "_")), "warehouse")
+
+
 def environments(split: str, data_format: int | None = None) -> tuple[Environment, ...]:
     """The environments of a split (those a data-set format renders, or all)."""
     return tuple(e for e in ENVIRONMENTS if e.split == split and (data_format is None or e.since_format <= data_format))

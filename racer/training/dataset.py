@@ -67,13 +67,21 @@ def mask_shows(data_format: int) -> str:
 
 
 def data_mask_shows(root: Path | str) -> str:
-    """`mask_shows` of a data-set folder (from its dataset.json; a folder without one, or an
-    unreadable one, counts as the older convention, "silhouette")."""
+    """`mask_shows` of a data-set folder: from its dataset.json (before format 5 it has none:
+    "silhouette"); a folder of images/ and masks/ (hand-made masks, which mark the face's
+    band) is "face". An unreadable dataset.json is an error, never a guess."""
+    root = Path(root)
+    meta_path = root / "dataset.json"
+    if not meta_path.exists():
+        return "face" if (root / "images").is_dir() and (root / "masks").is_dir() else "silhouette"
     try:
-        meta = json.loads((Path(root) / "dataset.json").read_text())
-        return str(meta.get("mask_shows") or mask_shows(int(meta["format"])))
-    except (OSError, ValueError, KeyError, TypeError):
-        return "silhouette"
+        meta = json.loads(meta_path.read_text())
+        shows = str(meta.get("mask_shows") or mask_shows(int(meta["format"])))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DatasetError(f"{meta_path}: unreadable ({exc.__class__.__name__}); it says what the masks mark") from None
+    if shows not in ("silhouette", "face"):
+        raise DatasetError(f"{meta_path}: mask_shows {shows[:40]!r}: expected 'silhouette' or 'face'")
+    return shows
 SPLITS = ("train", "val", "test")
 BLOCK = 50  # samples that share a track, environment and hall dressing (default)
 

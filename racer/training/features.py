@@ -57,6 +57,8 @@ def study(runtime: GateNetRuntime, per_cell: int = 8, seed: int = 0) -> dict:
     crop_px = min(cam.width_px, cam.height_px)
     cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
     tilt = math.atan2(-cam.body_from_camera[2, 2], math.hypot(cam.body_from_camera[0, 2], cam.body_from_camera[1, 2]))
+    # the real look whose masks the model learnt: a silhouette model is scored on format 4's gates
+    real_version = 4 if runtime.config is not None and runtime.config.mask_shows == "silhouette" else 5
     poses = []
     for _ in range(per_cell):
         poses.append((rng.uniform(-0.1, 0.1, 2), math.radians(rng.uniform(-10, 10)), math.radians(rng.uniform(-8, 8)), HALLS[len(poses) % len(HALLS)],
@@ -66,7 +68,7 @@ def study(runtime: GateNetRuntime, per_cell: int = 8, seed: int = 0) -> dict:
         """Mean IoU at every scale for one print (each pose's hall built once)."""
         by_scale: list[list[float]] = [[] for _ in SCALES]
         for offset, roll, yaw, hall, hall_seed in poses:
-            renderer = Renderer(cam, build_scene(track, replace(environment(hall), art=art), seed=hall_seed, look="real"), seed=hall_seed)
+            renderer = Renderer(cam, build_scene(track, replace(environment(hall), art=art), seed=hall_seed, look="real", real_version=real_version), seed=hall_seed)
             for k, scale in enumerate(SCALES):
                 d = cam.fx_px * gate.outer_size_m / (scale * crop_px)  # the outer width across `scale` of the crop
                 n = gate.normal_ned
