@@ -626,7 +626,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 @click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**31), help="Seed of the first run.")
 @click.option("--model", default=None, help="GateNet ONNX model (default: racer's).")
-@click.option("--tuning", default="s5", show_default=True, help="Controller tuning where a setting names none (s1 … s5, s5-heights, or a YAML path).")
+@click.option("--tuning", default="s5", show_default=True, help="Controller tuning where a setting names none (s1 … s5, s5-heights, racer, or a YAML path).")
 @click.option("--workers", default=None, type=click.IntRange(min=1, max=256), help="Flights at once, each in its own process (default: the CPU count).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for runs.jsonl, campaign.json and table.md (default: racer-campaigns/NAME-TRACK-STATE).")
 @click.option("--backend", default="process", show_default=True, type=click.Choice(["process", "ray"]), help="A local process pool, or Ray (the extra 'ray').")

@@ -125,7 +125,8 @@ def test_risk_aware_speed_modes():
 def test_shipped_tunings_switch_additions():
     s1, s5 = load_tuning("s1").additions, load_tuning("s5").additions
     assert not any(s1.model_dump().values())
-    assert all(s5.model_dump().values())
+    assert all(v for k, v in s5.model_dump().items() if k != "lookahead_speed") and not s5.lookahead_speed  # the look-ahead is racer's, off in S.5
+    assert all(load_tuning("racer").additions.model_dump().values())
 
 
 def test_yaw_yields_to_thrust_while_it_saturates():
@@ -185,3 +186,35 @@ def test_the_heights_tuning_flies_each_gate_at_its_own_height():
         assert c.internals.target_ned_m[2] == pytest.approx(z)
     heights = fly_sim(trk, load_vehicle(), load_tuning("s5-heights"), 0)
     assert heights.finished, heights.end_detail
+
+
+def test_the_lookahead_cap_slows_for_the_s_turn_into_the_next_gate():
+    """The racer tuning's cap: over a leg x ahead and y aside, v <= x sqrt(a / 4|y|), and for
+    the turn between the gates' directions v^2 <= a x / angle; it lets the drone fly s-curves
+    that S.5 crashes on."""
+    import math
+
+    import numpy as np
+
+    from racer.control.controller import RaceController
+    from racer.control.tuning import load_tuning
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    trk = track_from_text(generate("s-curve", 8, 1), "s-curve")
+    c = RaceController(trk, load_tuning("racer"))
+    a, b = trk.gates[0], trk.gates[1]
+    x, y, _ = a.point_to_gate(b.center_ned_m)
+    la = c.tuning.lookahead
+    expect = min(x * math.sqrt(la.lateral_accel_mps2 / (4 * abs(y))),
+                 math.sqrt(la.lateral_accel_mps2 * x / abs(math.remainder(b.yaw_rad - a.yaw_rad, 2 * math.pi))))
+    near = a.center_ned_m - 2.0 * a.normal_ned  # 2 m before gate 1: within the window
+    assert c._lookahead_cap_mps(near) == pytest.approx(max(expect, la.min_speed_mps))
+    far = a.center_ned_m - 20.0 * a.normal_ned
+    assert c._lookahead_cap_mps(far) == math.inf  # outside the window: no cap
+    assert not load_tuning("s5").additions.lookahead_speed  # the paper's S.1-S.5 are as they were
+    veh = load_vehicle()
+    assert not fly_sim(trk, veh, load_tuning("s5"), 0).finished
+    assert fly_sim(trk, veh, load_tuning("racer"), 0).finished

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 
 from racer.atmosphere import SEA_LEVEL_DENSITY_KGPM3, isa_air_density_kgpm3
 from racer.control.loops import (
@@ -22,7 +24,7 @@ from racer.control.loops import (
     velocity_to_tilt,
 )
 from racer.control.planner import GateSequence, choose_camera_sign, plan
-from racer.control.speed import SpeedPolicy, predicted_pass_offset_m
+from racer.control.speed import SpeedDecision, SpeedPolicy, predicted_pass_offset_m
 from racer.control.tuning import Tuning
 from racer.messages import RateCommand, StateSample
 from racer.geometry import clamp, wrap_angle
@@ -103,6 +105,31 @@ class RaceController:
         self._flight_yaw_cmd = wrap_angle(self._flight_yaw_cmd + self._yaw_rate_cmd * self.dt_s)
         return self._flight_yaw_cmd
 
+    def _lookahead_cap_mps(self, position_ned_m: np.ndarray) -> float:
+        """The speed that leaves the S-turn from a gate into the next within the lateral
+        acceleration allowed: over a leg of x metres ahead and y aside, y <= a T^2 / 4 with
+        T = x / v; and the turn between their directions, v^2 <= a x / angle. It holds from
+        window_m before a gate to window_m after it (the leg from it, then the one into it)."""
+        la = self.tuning.lookahead
+        gates, k = self.track.gates, self.gates.index
+        cap = math.inf
+        for a_i in (k - 1, k):  # the leg from the gate just passed, and from the current one
+            if not 0 <= a_i < len(gates) - 1:
+                continue
+            a, b = gates[a_i], gates[a_i + 1]
+            near = abs(a.point_to_gate(position_ned_m)[0])
+            if near > la.window_m:
+                continue
+            x, y, _ = a.point_to_gate(b.center_ned_m)
+            if x <= 0.5:
+                continue
+            if abs(y) > 1e-3:
+                cap = min(cap, x * math.sqrt(la.lateral_accel_mps2 / (4 * abs(y))))
+            turn = abs(wrap_angle(b.yaw_rad - a.yaw_rad))
+            if turn > 1e-3:
+                cap = min(cap, math.sqrt(la.lateral_accel_mps2 * x / turn))
+        return max(cap, la.min_speed_mps)
+
     def step(self, state: StateSample) -> RateCommand:
         tu, add = self.tuning, self.tuning.additions
         self.gates.update(state.position_ned_m)
@@ -140,6 +167,10 @@ class RaceController:
         in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)
         offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
         speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, v_fx)
+        if add.lookahead_speed:
+            cap = self._lookahead_cap_mps(state.position_ned_m)
+            if cap < speed.speed_mps:
+                speed = SpeedDecision(cap, "lookahead", speed.predicted_offset_m)
 
         altitude_err = altitude_m + pz
         climb = -vz

@@ -25,6 +25,7 @@ class Additions(StrictModel):
     final_dive: bool = Field(True, description="S.3: saturating pitch down before the last gate when aligned")
     gate_centerline: bool = Field(True, description="S.4: target on the gate centre-line and alpha_center mixing")
     risk_aware_speed: bool = Field(True, description="S.5: speed from distance, alignment and visibility")
+    lookahead_speed: bool = Field(False, description="ours: the speed capped so that the S-turn from each gate into the next stays within lookahead.lateral_accel_mps2")
     yaw_yields_to_thrust: bool = Field(True, description="ours: while the thrust loop saturates high the yaw-rate command is scaled by heading.yaw_rate_when_saturated_frac (airmode otherwise pays for yaw torque with collective thrust)")
 
 
@@ -128,6 +129,12 @@ class FinalDive(StrictModel):
     distance_m: float = _p(4.0, 0.0, 30.0, "ours: dive when the last gate is this close and aligned")
 
 
+class LookAhead(StrictModel):
+    lateral_accel_mps2: float = _p(6.0, 1.0, 20.0, "ours: the sideways acceleration the cap leaves for the S-turn between two gates (45 deg of bank gives 9.8)")
+    window_m: float = _p(8.0, 0.0, 30.0, "ours: the cap holds from this far before a gate to this far past it")
+    min_speed_mps: float = _p(3.0, 0.5, 10.0, "ours: the cap never asks for less")
+
+
 class Tuning(StrictModel):
     name: SafeName = "custom"
     control_rate_hz: float = _p(50.0, 10.0, 500.0, "paper: commands to Betaflight at 50 Hz")
@@ -143,6 +150,7 @@ class Tuning(StrictModel):
     boost: Boost = Boost()
     takeoff: TakeOff = TakeOff()
     final_dive: FinalDive = FinalDive()
+    lookahead: LookAhead = LookAhead()
 
 
 def load_tuning(name_or_path: str | Path = "s5") -> Tuning:
