@@ -260,12 +260,8 @@ def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_textu
         # The truss shows the boards' backs through it: each face's bars seen from behind, in
         # the side colour, never in the mask (drawn first: from where they show, all else is nearer).
         for x, facing in ((-d, ex), (d, -ex)):
-            outer = [p(x, -o, -o), p(x, o, -o), p(x, o, o), p(x, -o, o)]
-            inner = [p(x, -i, -i), p(x, i, -i), p(x, i, i), p(x, -i, i)]
-            for k in range(4):
-                v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
-                n = np.cross(v[1] - v[0], v[3] - v[0])
-                q.add(v if n @ facing > 0 else v[::-1], side, QuadKind.BACKGROUND, True)
+            for v in _face_bars(x, o, i, facing):
+                q.add(v, side, QuadKind.BACKGROUND, True)
     # Sides of the frame solid: outer faces (normals outward) and inner faces of the opening
     # (normals towards the axis). Drawn before the faces, which may cover them.
     for (a, b, n_out) in (((-o, -o), (o, -o), -ez), ((o, -o), (o, o), ey), ((o, o), (-o, o), ez), ((-o, o), (-o, -o), -ey)):
@@ -279,18 +275,14 @@ def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_textu
 
     # The two faces: each as four bars (trapezoids), then what is printed on it.
     for x, facing in ((-d, -ex), (d, ex)):
-        outer = [p(x, -o, -o), p(x, o, -o), p(x, o, o), p(x, -o, o)]
-        inner = [p(x, -i, -i), p(x, i, -i), p(x, i, i), p(x, -i, i)]
         # the texture as read from the side it faces: left to right, top to bottom
         left = -o if x < 0 else o
         frame = np.array([p(x, left, -o), p(0.0, -2 * left, 0.0), p(0.0, 0.0, 2 * o)])
-        for k in range(4):
-            v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
-            n = np.cross(v[1] - v[0], v[3] - v[0])
+        for v in _face_bars(x, o, i, facing):
             if face_texture >= 0:
-                q.add(v if n @ facing > 0 else v[::-1], (255, 255, 255), QuadKind.GATE_FRAME, True, texture=face_texture, tex_frame=frame)
+                q.add(v, (255, 255, 255), QuadKind.GATE_FRAME, True, texture=face_texture, tex_frame=frame)
             else:
-                q.add(v if n @ facing > 0 else v[::-1], blue, QuadKind.GATE_FRAME, True)
+                q.add(v, blue, QuadKind.GATE_FRAME, True)
         if face_texture < 0:
             xe = x + (-0.002 if x < 0 else 0.002)  # printed a hair in front of the face
             _gate_print(q, xe, facing, o, i)
@@ -315,6 +307,19 @@ def _gate_quads(gate: Gate, env: Environment, face_texture: int = -1, sign_textu
             n = np.cross(v[1] - v[0], v[3] - v[0])
             q.add(v if n @ facing > 0 else v[::-1], (60, 60, 65), QuadKind.OCCLUDER, True, 8.0)
     return q
+
+
+def _face_bars(x: float, o: float, i: float, facing: np.ndarray) -> list[np.ndarray]:
+    """The four bars (trapezoids, top, right, bottom, left) of a gate face in the plane at x,
+    outer half-size o and inner i, each wound to face `facing`."""
+    outer = [np.array([x, -o, -o]), np.array([x, o, -o]), np.array([x, o, o]), np.array([x, -o, o])]
+    inner = [np.array([x, -i, -i]), np.array([x, i, -i]), np.array([x, i, i]), np.array([x, -i, i])]
+    bars = []
+    for k in range(4):
+        v = np.array([outer[k], outer[(k + 1) % 4], inner[(k + 1) % 4], inner[k]])
+        n = np.cross(v[1] - v[0], v[3] - v[0])
+        bars.append(v if n @ facing > 0 else v[::-1])
+    return bars
 
 
 TRUSS_GREY: Rgb = (200, 202, 208)  # the gates' aluminium truss
