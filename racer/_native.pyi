@@ -213,3 +213,7 @@ def mhe_fit(t_s: npt.NDArray[np.float64], value: npt.NDArray[np.float64], t_ref_
 def frame_silhouette_px(near_px: npt.NDArray[np.float64], far_px: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """The 8 corners a gate frame with depth shows, from its near and far faces' projected corners (rust/gate_prior)."""
 
+
+def speed_profile(curvature: npt.NDArray[np.float64], gravity_across: npt.NDArray[np.float64], gravity_along: npt.NDArray[np.float64],
+                  ds: float, force: float, drag_linear: float, drag_quadratic: float, max_speed: float, v_start: float) -> npt.NDArray[np.float64]:
+    """The fastest speed (N,) of a point mass along N path samples (rust/pointmass)."""

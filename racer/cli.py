@@ -95,7 +95,7 @@ def main() -> None:
 @click.option("--track", default="demo", show_default=True, help="Shipped track name (see `racer tracks`) or a track YAML path: the true track the simulator builds.")
 @click.option("--map", "map_track", default=None, help="The track the drone believes (a name or YAML path; default: the true track).")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of sensor noise, gusts and the podium placement.")
-@click.option("--tuning", default="s5", show_default=True, help="Controller tuning: s1 … s5 (the paper's S.1–S.5) or a YAML path.")
+@click.option("--tuning", default="s5", show_default=True, help="Controller tuning: s1 … s5 (the paper's S.1–S.5), s5-heights, s5-lookahead, racer (ours: a path through every gate, for generated tracks) or a YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
 @click.option("--state", "state_source", type=click.Choice(["vision", "truth"]), default="vision", show_default=True, help="State the controller flies on: the onboard estimator with the camera pipeline, or ground truth.")
 @click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters: shipped name or YAML path (see `racer fit-drag`).")
@@ -315,12 +315,13 @@ def report(log_path: Path, out_dir: Path | None) -> None:
 @main.command("bound")
 @click.option("--track", default="austin", show_default=True, help="Shipped track name or a track YAML path.")
 @click.option("--vehicle", default="racer_ai", show_default=True, help="Vehicle file: shipped name or YAML path.")
-@click.option("--json", "as_json", is_flag=True, help="One JSON object: lap_s, path_m, top_speed_mps, accel_horizontal_mps2, crossings_ned_m.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object: lap_s, path_m, top_speed_mps, crossings_ned_m, floor_s, floor_path_m, accel_horizontal_mps2.")
 @_fails_cleanly
 def bound(track: str, vehicle: str, as_json: bool) -> None:
-    """A reference lap far below any flight: a point mass on the shortest path through the
-    openings, at the motors' full thrust against gravity and the least drag, turning for free
-    (`racer fly` reports lap_over_bound; racer/bound.py says what it assumes)."""
+    """A reference lap for the vehicle's physical limits: a point mass at the motors' full
+    thrust with the least drag, along the fastest smooth path found through the openings,
+    turning charged (lap_s, what `racer fly` divides lap_over_bound by); and below it the
+    shortest polyline, turning free (floor_s). racer/bound.py says what they assume."""
     from racer.bound import lap_bound
     from racer.outputs import json_text
     from racer.sim.vehicle import load_vehicle
@@ -331,8 +332,8 @@ def bound(track: str, vehicle: str, as_json: bool) -> None:
     if as_json:
         click.echo(json_text({"track": trk.name, "vehicle": veh.name, **b.to_dict()}))
     else:
-        click.echo(f"{trk.name} with {veh.name}: bound {b.lap_s:.2f} s (shortest path {b.path_m:.1f} m through the openings, "
-                   f"top speed {b.top_speed_mps:.1f} m/s, {b.accel_horizontal_mps2:.1f} m/s^2 level)")
+        click.echo(f"{trk.name} with {veh.name}: bound {b.lap_s:.2f} s (a {b.path_m:.1f} m path, top speed {b.top_speed_mps:.1f} m/s); "
+                   f"floor {b.floor_s:.2f} s (the shortest path, {b.floor_path_m:.1f} m, turning free; {b.accel_horizontal_mps2:.1f} m/s^2 level)")
 
 
 @main.group()
@@ -626,7 +627,7 @@ def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_j
 @click.option("--state", default="vision", show_default=True, type=click.Choice(["vision", "truth"]), help="Fly on the onboard estimator with the camera, or on ground truth.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**31), help="Seed of the first run.")
 @click.option("--model", default=None, help="GateNet ONNX model (default: racer's).")
-@click.option("--tuning", default="s5", show_default=True, help="Controller tuning where a setting names none (s1 … s5, s5-heights, racer, or a YAML path).")
+@click.option("--tuning", default="s5", show_default=True, help="Controller tuning where a setting names none (s1 … s5, s5-heights, s5-lookahead, racer, or a YAML path).")
 @click.option("--workers", default=None, type=click.IntRange(min=1, max=256), help="Flights at once, each in its own process (default: the CPU count).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None, help="Folder for runs.jsonl, campaign.json and table.md (default: racer-campaigns/NAME-TRACK-STATE).")
 @click.option("--backend", default="process", show_default=True, type=click.Choice(["process", "ray"]), help="A local process pool, or Ray (the extra 'ray').")
@@ -658,11 +659,22 @@ def campaign(name: str, runs: int, track: str, state: str, seed: int, model: str
     load_tuning(tuning)  # a bad tuning: one clear error here
     spec = CampaignSpec(name, runs, track, state, seed, model, tuning)
     n_workers = workers or os.cpu_count() or 1
-    click.echo(f"campaign {name}: {len(c.settings)} settings x {runs} runs on {trk.name} ({state}), {n_workers} workers, into {out_dir}", err=True)
+    where = "generated tracks" if c.generated else trk.name
+    click.echo(f"campaign {name}: {len(c.settings)} settings x {runs} runs on {where} ({state}, tuning {tuning}), {n_workers} workers, into {out_dir}", err=True)
+
+    from racer.campaigns.runner import progress_bar
+
+    tty = sys.stderr.isatty()
 
     def progress(rec: dict, done: int, total: int, failed: int, eta_s: float) -> None:
         what = "finished" if rec.get("finished") else f"{rec.get('end')}: {str(rec.get('end_detail'))[:80]}"
-        click.echo(f"[{done}/{total}] {rec['setting']} run {rec['run']}: {what} · {failed} failed · about {eta_s / 60:.1f} min left", err=True)
+        line = f"{rec['setting']} run {rec['run']}: {what}"
+        if not tty:  # a log or a pipe: one line per run
+            click.echo(f"[{done}/{total}] {line} · {failed} failed · about {eta_s / 60:.1f} min left", err=True)
+            return
+        if not rec.get("finished"):  # a failure keeps its own line above the bar
+            click.echo("\r\033[K" + line, err=True)
+        click.echo("\r\033[K" + progress_bar(done, total, failed, eta_s), err=True, nl=done == total)
 
     records = run_campaign(spec, out_dir, n_workers, resume, progress, backend=backend, address=address)
     rows = summarize(c, records, runs)

@@ -6,6 +6,7 @@ mod arrays;
 mod errors;
 mod logrows;
 mod mhe;
+mod plan;
 mod pnp;
 mod prior;
 mod raster;
@@ -35,5 +36,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(prior::normalize_fisheye, m)?)?;
     m.add_function(wrap_pyfunction!(mhe::mhe_fit, m)?)?;
     m.add_function(wrap_pyfunction!(prior::frame_silhouette_px, m)?)?;
+    m.add_function(wrap_pyfunction!(plan::speed_profile, m)?)?;
     Ok(())
 }

@@ -101,6 +101,13 @@ def test_a_campaign_writes_as_it_goes_resumes_and_records_failures(small, tmp_pa
         run_campaign(CampaignSpec("small", 3, "demo", "truth", seed=5), tmp_path, workers=1, resume=True)
 
 
+def test_the_progress_bar_counts_runs_failures_and_time_left():
+    from racer.campaigns.runner import progress_bar
+
+    assert progress_bar(3, 12, 1, 90.0, width=12) == "[###.........] 3/12 runs · 1 failed · 1.5 min left"
+    assert progress_bar(12, 12, 0, 0.0, width=12) == "[############] 12/12 runs · 0 failed · done"
+
+
 def test_the_campaign_command_writes_its_table_and_refuses_what_cannot_be(tmp_path):
     racer = [sys.executable, "-m", "racer", "campaign"]
     res = subprocess.run([*racer, "latency", "--state", "truth", "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
@@ -183,8 +190,8 @@ def test_track_generate_writes_a_file_it_never_overwrites(tmp_path):
     assert res.returncode == 2 and "spiral" in res.stderr
 
 
-def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
-    from racer.bound import lap_bound
+def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap(tmp_path, monkeypatch):
+    from racer.bound import bound_lap_s, lap_bound, lap_over_bound
     from racer.sim.vehicle import load_vehicle
     from racer.simflight import fly_sim
     from racer.control.tuning import load_tuning
@@ -194,25 +201,37 @@ def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap():
     one = track_from_text("name: line\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
                           "altitude_m: 1.75\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "line")
     b = lap_bound(one, veh, drag=False)
-    # the shortest path: from the podium's jitter square's nearest point (0.3 m ahead) straight
-    # to the opening's lowest edge; from rest at the most thrust along it
-    end = np.array([30.0, 0.0, -1.75 + 1.2])
-    seg = end - (one.podium_ned_m + np.array([0.3, 0.0, 0.0]))
-    L = np.linalg.norm(seg)
     g = 9.80665
     t_over_m = 4 * 10.7656 / 3.0
-    ug = seg[2] / L * g
-    a = ug + math.sqrt(ug * ug - g * g + t_over_m * t_over_m)
-    assert b.path_m == pytest.approx(L, abs=1e-3)
-    assert b.lap_s == pytest.approx(math.sqrt(2 * L / a), rel=1e-4)
+
+    def straight_s(start, end):  # from rest along one line at the most thrust along it
+        seg = end - start
+        L = np.linalg.norm(seg)
+        ug = seg[2] / L * g
+        return L, math.sqrt(2 * L / (ug + math.sqrt(ug * ug - g * g + t_over_m * t_over_m)))
+
+    # the floor: from the podium's jitter square's nearest point (0.3 m ahead) straight to the
+    # opening's lowest edge; the bound: the same line to the lowest crossing with the arms clear
+    start = one.podium_ned_m + np.array([0.3, 0.0, 0.0])
+    floor_m, floor_s = straight_s(start, np.array([30.0, 0.0, -1.75 + 1.2]))
+    assert b.floor_path_m == pytest.approx(floor_m, abs=1e-3)
+    assert b.floor_s == pytest.approx(floor_s, rel=1e-4)
+    lap_m, lap_s = straight_s(start, np.array([30.0, 0.0, -1.75 + 1.2 - 0.35]))
+    assert b.path_m == pytest.approx(lap_m, abs=0.01)
+    assert b.lap_s == pytest.approx(lap_s, rel=1e-3)  # the search finds the straight line
     assert b.accel_horizontal_mps2 == pytest.approx(math.sqrt(t_over_m**2 - g * g))
     assert lap_bound(one, veh).lap_s > b.lap_s  # drag only slows it
     austin = load_track("austin")
-    bound_s = lap_bound(austin, veh).lap_s
-    assert bound_s < austin.length_m / 9.19  # faster than flying the whole lap at the championship run's top speed
+    ab = lap_bound(austin, veh)
+    assert ab.floor_s < ab.lap_s < austin.length_m / 9.19  # turning is charged, still faster than the championship run's top speed
+    assert ab.lap_s > 1.1 * ab.floor_s
     for seed in range(3):
         r = fly_sim(austin, veh, load_tuning("s5"), seed)
-        assert r.finished and r.lap_time_s > bound_s
+        assert r.finished and r.lap_time_s > ab.lap_s
+    monkeypatch.setenv("RACER_CACHE_DIR", str(tmp_path))
+    assert bound_lap_s(austin, veh) == pytest.approx(ab.lap_s)
+    assert len(list((tmp_path / "bounds").glob("*.json"))) == 1  # remembered on disk
+    assert lap_over_bound(2 * ab.lap_s, austin, veh) == pytest.approx(2.0)
     thin = track_from_text("name: high\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
                            "altitude_m: 1.75\ndensity_altitude_m: 4500\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "high")
     with pytest.raises(ConfigError, match="density_altitude_m"):

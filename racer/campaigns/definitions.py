@@ -26,6 +26,11 @@ class Campaign:
     settings: tuple[Setting, ...]
     vision_only: bool = False  # its settings change nothing on ground truth (latency, calibration, masks)
 
+    @property
+    def generated(self) -> bool:
+        """Each run flies a track generated from its seed, not the campaign's --track."""
+        return any("generated" in s.overrides for s in self.settings)
+
 
 CAMPAIGNS: dict[str, Campaign] = {c.name: c for c in (
     Campaign("controller", "the controller additions S.1-S.5 (paper Fig. 4C, austin)", (

@@ -169,6 +169,13 @@ def _fly(spec: dict, overrides: dict, seed: int, setting_name: str) -> dict:
     return {k: s[k] for k in keep}
 
 
+def progress_bar(done: int, total: int, failed: int, eta_s: float, width: int = 30) -> str:
+    """One line: a bar of the runs done, then done/total, the failures and the time left."""
+    filled = int(round(width * done / total)) if total else width
+    eta = f"{eta_s / 60:.1f} min left" if done < total else "done"
+    return f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs · {failed} failed · {eta}"
+
+
 def log_path(out_dir: Path, setting: str, seed: int) -> Path:
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in setting)
     return out_dir / "logs" / f"{safe}-seed{seed}.mcap"
@@ -362,7 +369,8 @@ def markdown(campaign: Campaign, spec: CampaignSpec, rows: list[dict]) -> str:
         return "—" if v is None else f"{v[0]:.2f} {unit} [{v[1]:.2f}, {v[2]:.2f}]"
 
     lines = [f"# Campaign `{campaign.name}`: {campaign.description}", "",
-             f"{spec.track}, on {spec.state}, {spec.runs} runs a setting (seeds {spec.seed}-{spec.seed + spec.runs - 1}, the same in every setting). "
+             f"{'generated tracks, a new one each run' if campaign.generated else spec.track}, on {spec.state}, tuning {spec.tuning} where a setting names none, "
+             f"{spec.runs} runs a setting (seeds {spec.seed}-{spec.seed + spec.runs - 1}, the same in every setting). "
              "Intervals: 95 %, Wilson for the finishes, bootstrap for the means over the finished runs.", "",
              "| setting | finished | 95 % interval | mean speed | lap time | lap / bound | errors | paper |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
