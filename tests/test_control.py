@@ -125,8 +125,9 @@ def test_risk_aware_speed_modes():
 def test_shipped_tunings_switch_additions():
     s1, s5 = load_tuning("s1").additions, load_tuning("s5").additions
     assert not any(s1.model_dump().values())
-    assert all(v for k, v in s5.model_dump().items() if k != "lookahead_speed") and not s5.lookahead_speed  # the look-ahead is racer's, off in S.5
-    assert all(load_tuning("racer").additions.model_dump().values())
+    ours = ("lookahead_speed", "path_following")  # racer's, off in S.5
+    assert all(v for k, v in s5.model_dump().items() if k not in ours) and not any(getattr(s5, k) for k in ours)
+    assert load_tuning("racer").additions.path_following and load_tuning("s5-lookahead").additions.lookahead_speed
 
 
 def test_yaw_yields_to_thrust_while_it_saturates():
@@ -189,7 +190,7 @@ def test_the_heights_tuning_flies_each_gate_at_its_own_height():
 
 
 def test_the_lookahead_cap_slows_for_the_s_turn_into_the_next_gate():
-    """The racer tuning's cap: over a leg x ahead and y aside, v <= x sqrt(a / 4|y|), and for
+    """The s5-lookahead tuning's cap: over a leg x ahead and y aside, v <= x sqrt(a / 4|y|), and for
     the turn between the gates' directions v^2 <= a x / angle; it lets the drone fly s-curves
     that S.5 crashes on."""
     import math
@@ -204,7 +205,7 @@ def test_the_lookahead_cap_slows_for_the_s_turn_into_the_next_gate():
     from racer.trackgen import generate
 
     trk = track_from_text(generate("s-curve", 8, 1), "s-curve")
-    c = RaceController(trk, load_tuning("racer"))
+    c = RaceController(trk, load_tuning("s5-lookahead"))
     a, b = trk.gates[0], trk.gates[1]
     x, y, _ = a.point_to_gate(b.center_ned_m)
     la = c.tuning.lookahead
@@ -217,4 +218,77 @@ def test_the_lookahead_cap_slows_for_the_s_turn_into_the_next_gate():
     assert not load_tuning("s5").additions.lookahead_speed  # the paper's S.1-S.5 are as they were
     veh = load_vehicle()
     assert not fly_sim(trk, veh, load_tuning("s5"), 0).finished
-    assert fly_sim(trk, veh, load_tuning("racer"), 0).finished
+    assert fly_sim(trk, veh, load_tuning("s5-lookahead"), 0).finished
+
+
+def test_the_reference_speed_is_the_point_mass_limit_on_a_line_and_a_circle():
+    """racer/control/reference.py: from rest along a level line the speed grows at what the
+    force leaves after gravity, v^2 = 2 a s; around a level circle of radius r it holds
+    v^2 = a r; drag lowers both; and it brakes in time for a turn."""
+    import math
+
+    import numpy as np
+
+    from racer.control.reference import PointMass, build_reference, hermite_path, speed_profile
+
+    pm = PointMass(14.0, 0.0, 0.0, 100.0)
+    a = math.sqrt(14.0**2 - 9.80665**2)
+    line = build_reference(np.zeros(3), np.array([[40.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]), pm, run_out_m=1.0)
+    i = line.index(30.0)
+    assert line.speed_mps[i] == pytest.approx(math.sqrt(2 * a * line.s_m[i]), rel=1e-3)
+    assert line.lap_s == pytest.approx(math.sqrt(2 * 40.0 / a), rel=2e-3)
+    r = 6.0
+    th = np.linspace(0, 2 * math.pi, 400)
+    t = np.column_stack([-np.sin(th), np.cos(th), 0 * th])
+    k = np.column_stack([-np.cos(th), -np.sin(th), 0 * th]) / r
+    v = speed_profile(t, k, 2 * math.pi * r / 399, pm, v_start_mps=math.sqrt(a * r))
+    assert v[200] == pytest.approx(math.sqrt(a * r), rel=1e-6)
+    slow = speed_profile(t, k, 2 * math.pi * r / 399, PointMass(14.0, 0.3, 0.02, 100.0), v_start_mps=math.sqrt(a * r))
+    assert slow[200] < v[200]
+    # a right angle after 30 m: the speed at the turn is its limit, and it is reached by braking
+    s, p, t2, k2, knots = hermite_path(np.array([[0, 0, 0], [30, 0, 0], [30, 30, 0.0]]), np.array([[1, 0, 0], [1, 0, 0], [0, 1, 0.0]]), 1.0, 0.05)
+    v2 = speed_profile(t2, k2, 0.05, pm)
+    w_cap = a / np.maximum(np.linalg.norm(k2, axis=1), 1e-9)
+    assert np.all(v2**2 <= w_cap * (1 + 1e-6))
+    assert np.all(np.abs(np.diff(v2**2)) <= 2 * 14.0 * 0.05 * 1.01)  # no jump: every change is one the force can make
+
+
+def test_the_path_follower_pulls_back_onto_the_path_and_slows_when_far_off():
+    """racer/control/follow.py: on the path it asks for the reference's speed along it; a metre
+    to one side it pulls back towards the path; beyond risk_full_m it slows to align_mps."""
+    import numpy as np
+
+    from racer.control.follow import PathFollower, controller_point_mass, track_reference
+
+    trk = load_track("demo")
+    tu = load_tuning("racer")
+    ref = track_reference(trk, controller_point_mass(tu, 0.67), tu.path.tangent_scale)
+    i = ref.index(8.0)
+    p, t = ref.p_ned_m[i], ref.tangent_ned[i]
+    side = np.array([-t[1], t[0], 0.0]) / np.hypot(t[0], t[1])  # left of the path
+    yaw = float(np.arctan2(t[1], t[0]))
+    on = PathFollower(ref, tu).step(p, t * 6.0, yaw)
+    assert on.mode == "path" and on.off_path_m < 0.05
+    assert on.speed_mps == pytest.approx(ref.speed_mps[ref.index(8.0 + 6.0 * tu.path.lookahead_s)], rel=0.05)
+    off = PathFollower(ref, tu).step(p + side * 1.0, t * 6.0, yaw)
+    assert off.off_path_m == pytest.approx(1.0, abs=0.05)
+    assert off.lateral_mps < -0.5  # flight-frame y points right: back to the right, onto the path
+    assert off.tilt.roll_rad < on.tilt.roll_rad  # banks right, towards it
+    far = PathFollower(ref, tu).step(p + side * (tu.path.risk_full_m + 0.5), t * 6.0, yaw)
+    assert far.mode == "risk" and far.speed_mps == pytest.approx(min(tu.speed.align_mps, on.speed_mps), rel=0.05)
+
+
+@pytest.mark.parametrize("kind", ["slalom", "hairpin", "climb"])
+def test_the_racer_tuning_flies_generated_tracks_the_paper_tuning_crashes_on(kind):
+    """The path follower finishes a slalom, a hairpin and a climb on ground truth (seed 0, the
+    kinds where the paper's S.5 crashes), each gate at its own height."""
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    trk = track_from_text(generate(kind, 8, 0), kind)
+    veh = load_vehicle()
+    r = fly_sim(trk, veh, load_tuning("racer"), 0)
+    assert r.finished, r.end_detail
+    assert not fly_sim(trk, veh, load_tuning("s5"), 0).finished

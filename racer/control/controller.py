@@ -23,6 +23,7 @@ from racer.control.loops import (
     rate_limit,
     velocity_to_tilt,
 )
+from racer.control.follow import PathFollower, controller_point_mass, track_reference
 from racer.control.planner import GateSequence, choose_camera_sign, plan
 from racer.control.speed import SpeedDecision, SpeedPolicy, predicted_pass_offset_m
 from racer.control.tuning import Tuning
@@ -64,6 +65,9 @@ class RaceController:
         density = isa_air_density_kgpm3(track.density_altitude_m)
         hover = tuning.thrust.hover_throttle_frac * SEA_LEVEL_DENSITY_KGPM3 / density
         self.thrust = ThrustLoop(tuning.thrust, hover_throttle_frac=hover)
+        self.follower: PathFollower | None = None
+        if tuning.additions.path_following:
+            self.follower = PathFollower(track_reference(track, controller_point_mass(tuning, hover), tuning.path.tangent_scale), tuning)
         self.p4a = PitchForAltitudeLoop(tuning.pitch_for_altitude, tuning.additions.pitch_for_altitude)
         self.altitude_m = track.altitude_m if tuning.planner.altitude_source == "track" else tuning.planner.fixed_altitude_m
         self._gate_altitude = tuning.planner.altitude_source == "gate"
@@ -130,25 +134,17 @@ class RaceController:
                 cap = min(cap, math.sqrt(la.lateral_accel_mps2 * x / turn))
         return max(cap, la.min_speed_mps)
 
-    def step(self, state: StateSample) -> RateCommand:
+    def _gate_by_gate(self, state: StateSample, gate, distance_m: float, flight_yaw: float, flight_yaw_cmd: float,  # noqa: ANN001 - a Gate
+                      offset: float) -> tuple[float, list[float], float, SpeedDecision, TiltCommand]:
+        """The paper's planner and speed (S.1-S.5): a target on the next gate's centre-line, a
+        lateral velocity towards it, the risk-aware forward speed; their tilt."""
         tu, add = self.tuning, self.tuning.additions
-        self.gates.update(state.position_ned_m)
-        gate = self.gates.gate
-        roll, pitch, yaw = state.euler_rad
-        flight_yaw = yaw + self.camera_yaw_rad
-        # plain floats below: numpy on 3-vectors costs ten times more at the control rate
-        px, py, pz = state.position_ned_m.tolist()
-        vx, vy, vz = state.velocity_ned_mps.tolist()
+        px, py, _pz = state.position_ned_m.tolist()
+        vx, vy, _vz = state.velocity_ned_mps.tolist()
         gx, gy = float(gate.center_ned_m[0]) - px, float(gate.center_ned_m[1]) - py
-        distance_m = math.sqrt(gx * gx + gy * gy)
-
-        if self._t_first_s is None:
-            self._t_first_s = state.t_s
-        if self._boosting and (state.t_s - self._t_first_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
-            self._boosting = False
         altitude_m = -float(gate.center_ned_m[2]) if self._gate_altitude else self.altitude_m
         target = plan(gate, state.position_ned_m, altitude_m, tu.planner, add.gate_centerline)
-        flight_yaw_cmd = self._heading(state, distance_m)
+
         # Velocities and tilts live in the commanded flight frame, so that a heading still
         # being reached does not turn forward speed into a lateral error.
         c, s = math.cos(flight_yaw_cmd), math.sin(flight_yaw_cmd)
@@ -165,18 +161,46 @@ class RaceController:
 
         bearing_off = abs(wrap_angle(math.atan2(gy, gx) - flight_yaw))
         in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)
-        offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
         speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, v_fx)
         if add.lookahead_speed:
             cap = self._lookahead_cap_mps(state.position_ned_m)
             if cap < speed.speed_mps:
                 speed = SpeedDecision(cap, "lookahead", speed.predicted_offset_m)
+        tilt = velocity_to_tilt((speed.speed_mps, v_lat), (v_fx, v_fy), tu.velocity)
+        return altitude_m, target.target_ned_m.tolist(), v_lat, speed, tilt
+
+    def step(self, state: StateSample) -> RateCommand:
+        tu, add = self.tuning, self.tuning.additions
+        self.gates.update(state.position_ned_m)
+        gate = self.gates.gate
+        roll, pitch, yaw = state.euler_rad
+        flight_yaw = yaw + self.camera_yaw_rad
+        # plain floats below: numpy on 3-vectors costs ten times more at the control rate
+        px, py, pz = state.position_ned_m.tolist()
+        vz = float(state.velocity_ned_mps[2])
+        gx, gy = float(gate.center_ned_m[0]) - px, float(gate.center_ned_m[1]) - py
+        distance_m = math.sqrt(gx * gx + gy * gy)
+
+        if self._t_first_s is None:
+            self._t_first_s = state.t_s
+        if self._boosting and (state.t_s - self._t_first_s >= tu.boost.max_duration_s or state.height_m >= tu.boost.end_height_m):
+            self._boosting = False
+        flight_yaw_cmd = self._heading(state, distance_m)
+        offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
+        if self.follower is not None:
+            follow = self.follower.step(state.position_ned_m, state.velocity_ned_mps, flight_yaw_cmd)
+            altitude_m = follow.altitude_m
+            target_ned_m = list(follow.target_ned_m)
+            v_lat = follow.lateral_mps
+            speed = SpeedDecision(follow.speed_mps, follow.mode, offset)
+            raw_tilt = follow.tilt
+        else:
+            altitude_m, target_ned_m, v_lat, speed, raw_tilt = self._gate_by_gate(state, gate, distance_m, flight_yaw, flight_yaw_cmd, offset)
 
         altitude_err = altitude_m + pz
         climb = -vz
         reduction = self.p4a.reduction_rad(self.thrust.saturated_high, altitude_err, climb, self.dt_s)
-        tilt = velocity_to_tilt((speed.speed_mps, v_lat), (v_fx, v_fy), tu.velocity)
-        tilt = limit_tilt(tilt, tu.velocity, add.coupled_saturation, reduction)
+        tilt = limit_tilt(raw_tilt, tu.velocity, add.coupled_saturation, reduction)
 
         phase = "race"
         if self.gates.done:
@@ -215,7 +239,7 @@ class RaceController:
             t_s=state.t_s,
             phase=phase,
             gate_index=self.gates.index,
-            target_ned_m=target.target_ned_m.tolist(),
+            target_ned_m=target_ned_m,
             speed_mode=speed.mode,
             speed_cmd_mps=speed.speed_mps,
             lateral_cmd_mps=v_lat,

@@ -34,8 +34,11 @@ def limit_tilt(tilt: TiltCommand, p: Velocity, coupled: bool, bank_reduction_rad
     pitch/roll ratio) or per axis (S.1). `bank_reduction_rad` comes from pitch-for-altitude."""
     max_down = math.radians(p.max_pitch_down_deg)
     # Pitch-for-altitude: pure pitch-up in forward flight, and the same reduction of the
-    # bank limit in turns; the minimum pitch-down gives way by as much.
-    min_down = max(math.radians(p.min_pitch_down_deg) - bank_reduction_rad, 0.0)
+    # bank limit in turns; the minimum pitch-down gives way by as much, at most to level
+    # down; a negative minimum (nose-up braking, which the paper's -14 deg never allows) stays.
+    min_down = math.radians(p.min_pitch_down_deg) - bank_reduction_rad
+    if p.min_pitch_down_deg >= 0.0:
+        min_down = max(min_down, 0.0)
     pitch = min(max(tilt.pitch_rad + bank_reduction_rad, -max_down), -min_down)
     roll = tilt.roll_rad
     if coupled:

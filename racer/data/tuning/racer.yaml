@@ -1,6 +1,6 @@
-# ours: S.5 with what racer adds for tracks unlike the AIRR ones (racer track generate): each
-# gate flown at its own height, and the speed capped so that the S-turn into the next gate
-# stays within a lateral acceleration. On austin-like tracks of one height it is S.5 but for the cap.
+# ours: S.5's loops and risk-aware idea on a path through every gate, with the speed planned for
+# the whole track from what the drone can do (racer/control/follow.py). Made for tracks unlike
+# the AIRR ones (racer track generate): turns either way, gates at their own heights.
 name: racer
-additions: {coupled_saturation: true, pitch_for_altitude: true, boost: true, final_dive: true, gate_centerline: true, risk_aware_speed: true, lookahead_speed: true}
-planner: {altitude_source: gate}
+additions: {coupled_saturation: true, pitch_for_altitude: true, boost: true, final_dive: false, gate_centerline: true, risk_aware_speed: true, lookahead_speed: false, path_following: true}
+velocity: {min_pitch_down_deg: -30.0, max_bank_deg: 40.0}
