@@ -256,6 +256,35 @@ def test_calibration_at_rest_takes_the_gyro_bias_and_the_tilt():
     assert not est.calibrate_at_rest(rows[:5])["calibrated"]
 
 
+def test_the_podium_heading_comes_from_fixes_turned_about_their_gate():
+    """A distant gate's PnP trades yaw for a turn of the drone about the gate: fixes from the
+    podium that are 1.5 m aside with their yaw 8.6 deg off give back the true heading, which
+    take-off then uses; too few fixes, or a heading past the limit, keep the map's yaw."""
+    from racer.estimation.estimator import podium_heading
+
+    gate = np.array([10.0, 0.0, -1.75])
+    true_yaw = math.radians(-3.0)
+    fixes = []
+    for turn_deg in (8.0, 9.0, 8.6, 7.5):  # each fix turned about the gate by some angle, yaw with it
+        a = math.radians(turn_deg)
+        c, s_ = math.cos(a), math.sin(a)
+        rel = np.array([-10.0, 0.0])
+        pos = gate[:2] + np.array([c * rel[0] - s_ * rel[1], s_ * rel[0] + c * rel[1]])
+        fixes.append((0.1 * len(fixes), np.array([pos[0], pos[1], -0.1]), true_yaw + a, gate, 10.0))
+    assert abs(fixes[0][1][1]) > 1.3  # far aside
+    assert podium_heading(np.zeros(2), 0.0, fixes, 10.0) == pytest.approx(true_yaw, abs=1e-9)
+    assert podium_heading(np.zeros(2), 0.0, fixes[:2], 10.0) is None  # too few
+    assert podium_heading(np.zeros(2), math.radians(20.0), fixes, 10.0) is None  # 23 deg from the map's: not trusted
+    est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -0.1]), 0.0)
+    rows = hover_imu(0.0, 1.0)
+    rows[:, 1:4] = np.array([0.0, 0.0, -G_MPS2])
+    rows[:, 4:7] = 0.0
+    out = est.calibrate_at_rest(rows, fixes)
+    assert out["yaw_from_fixes"] and est.state().euler_rad[2] == pytest.approx(true_yaw, abs=1e-6)
+    assert np.allclose(est.state().position_ned_m[:2], 0.0)  # the position stays the podium's
+    assert len(est.mhe.buffer) == 4 and all(abs(b[2]) < 1e-9 and abs(b[3]) < 1e-9 for b in est.mhe.buffer)  # the fixes, turned, agree with it
+
+
 def test_far_fixes_are_not_buffered():
     est = StateEstimator(EstimatorParams.load(), np.zeros(3), 0.0)
     est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))

@@ -27,6 +27,32 @@ COAST_CLIMB_DECAY_S = 0.5  # ours: time constant of the vertical speed while coa
 MAX_IMU_GAP_S = 0.1  # ours: a longer gap between IMU samples is not integrated over (the failsafe, silent after 0.08 s, coasts it)
 
 
+PodiumFix = tuple[float, np.ndarray, float, np.ndarray, float]  # t_s, fix position, fix yaw, gate centre, distance (map, NED)
+
+
+def _turn_to_podium(podium_xy: np.ndarray, position_ned_m: np.ndarray, centre_ned_m: np.ndarray) -> float:
+    """The turn about the gate's centre that brings a fix onto the podium's bearing from it."""
+    cx, cy = float(centre_ned_m[0]), float(centre_ned_m[1])
+    return math.atan2(float(podium_xy[1]) - cy, float(podium_xy[0]) - cx) - math.atan2(float(position_ned_m[1]) - cy, float(position_ned_m[0]) - cx)
+
+
+def podium_heading(podium_xy: np.ndarray, podium_yaw_rad: float, fixes: list[PodiumFix], max_deg: float, min_fixes: int = 3) -> float | None:
+    """The drone's heading on its podium from fixes seen there (ours). A distant gate pins its
+    bearing in the image well but its own foreshortening badly, so PnP trades yaw against a
+    turn of the drone about the gate (the generated tracks' first gates, 8-11 m ahead: fixes
+    1.5-2 m aside with their yaw 10 deg off). The podium's position, known to its placement,
+    takes that turn out: each fix turned about its gate onto the podium's bearing gives a
+    heading. None with fewer than `min_fixes`, or when their median is more than `max_deg`
+    from the podium's yaw (the placement's uncertainty): then the map's yaw stands."""
+    if len(fixes) < min_fixes or max_deg <= 0:
+        return None
+    offsets = [math.remainder(yaw + _turn_to_podium(podium_xy, pos, centre) - podium_yaw_rad, 2 * math.pi) for _t, pos, yaw, centre, _d in fixes]
+    d = float(np.median(offsets))
+    if not math.isfinite(d) or abs(d) > math.radians(max_deg):
+        return None
+    return podium_yaw_rad + d
+
+
 class StateEstimator:
     def __init__(self, params: EstimatorParams, start_ned_m: np.ndarray, start_yaw_rad: float, seed: int = 0) -> None:
         self.params = params
@@ -47,16 +73,21 @@ class StateEstimator:
         self.last_yaw_correction_rad = 0.0
 
     # ---- inputs -------------------------------------------------------------------------
-    def calibrate_at_rest(self, imu: np.ndarray) -> dict:
+    def calibrate_at_rest(self, imu: np.ndarray, podium_fixes: list[PodiumFix] | None = None) -> dict:
         """Before take-off, with the drone still on its podium (as Betaflight calibrates its
         gyroscope at arming): the mean gyroscope reading becomes the bias, the mean specific
-        force the roll and pitch (yaw from the map's podium); odometry and altitude restart
-        from the podium at rest. Returns what was calibrated, for the log."""
+        force the roll and pitch; the yaw is the map's podium's, or the one the fixes seen
+        from the podium give (`podium_heading`); odometry and altitude restart from the
+        podium at rest and the fixes so far are dropped. Returns what was calibrated, for the log."""
         if len(imu) < 10 or not np.isfinite(imu).all():
             return {"samples": int(len(imu)), "calibrated": False}
         accel = imu[:, 1:4].mean(axis=0)
         bias = imu[:, 4:7].mean(axis=0)
-        self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(accel, self.start_yaw_rad))
+        fixes = podium_fixes or []
+        yaw = podium_heading(self.start_ned_m[:2], self.start_yaw_rad, fixes, self.params.mhe.podium_heading_max_deg)
+        aligned = yaw is not None
+        yaw = self.start_yaw_rad if yaw is None else yaw
+        self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(accel, yaw))
         self.attitude.gyro_bias_radps = [float(b) for b in bias]
         self.t_s = float(imu[-1, 0])
         self._r = self.attitude.matrix()
@@ -65,7 +96,19 @@ class StateEstimator:
         self._hist_t.clear()
         self._hist.clear()
         self._remember(self.t_s)
-        return {"samples": int(len(imu)), "calibrated": True, "gyro_bias_radps": [float(b) for b in bias]}
+        if fixes:
+            # the podium's fixes, paired again with the podium and this heading; turned about
+            # their gates first when they gave the heading (they then agree with the podium)
+            self.mhe.reset()
+            sx, sy = float(self.start_ned_m[0]), float(self.start_ned_m[1])
+            for t, pos, fix_yaw, centre, dist in fixes:
+                turn = _turn_to_podium(self.start_ned_m[:2], pos, centre) if aligned else 0.0
+                c, s_ = math.cos(turn), math.sin(turn)
+                rx, ry = float(pos[0] - centre[0]), float(pos[1] - centre[1])
+                x, y = float(centre[0]) + c * rx - s_ * ry, float(centre[1]) + s_ * rx + c * ry
+                self.mhe.add(t, x - sx, y - sy, math.remainder(fix_yaw + turn - yaw, 2 * math.pi), dist)
+        return {"samples": int(len(imu)), "calibrated": True, "gyro_bias_radps": [float(b) for b in bias],
+                "yaw_rad": yaw, "yaw_from_fixes": aligned, "podium_fixes": len(podium_fixes or [])}
 
     def on_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
         """IMU rows (t, accel xyz, gyro xyz) and range rows (t, range, valid), in time order."""
