@@ -101,6 +101,28 @@ def test_a_campaign_writes_as_it_goes_resumes_and_records_failures(small, tmp_pa
         run_campaign(CampaignSpec("small", 3, "demo", "truth", seed=5), tmp_path, workers=1, resume=True)
 
 
+def test_a_folder_takes_one_campaign_at_a_time_and_a_resume_notices_an_edited_track(small, tmp_path):
+    import fcntl
+    import shutil
+
+    track = tmp_path / "line.yaml"
+    shutil.copy(load_track("demo").source, track)
+    spec = CampaignSpec("small", 1, str(track), "truth", seed=5)
+    out = tmp_path / "c"
+    out.mkdir()
+    with open(out / ".lock", "a") as held:  # another campaign writing into the folder
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(ConfigError, match="another racer campaign"):
+            run_campaign(spec, out, workers=1)
+        fcntl.flock(held.fileno(), fcntl.LOCK_UN)
+    assert not (out / "campaign.json").exists()  # refused before anything was written
+    assert len(run_campaign(spec, out, workers=1)) == 3
+    assert len(run_campaign(spec, out, workers=1, resume=True)) == 3  # the same file: resumes
+    track.write_text(track.read_text().replace("name: demo", "name: demo2"))
+    with pytest.raises(ConfigError, match="changed since this campaign began"):
+        run_campaign(spec, out, workers=1, resume=True)
+
+
 def test_the_progress_bar_counts_runs_failures_and_time_left():
     from racer.campaigns.runner import progress_bar
 
@@ -255,6 +277,9 @@ def test_a_campaign_on_a_local_ray_gives_the_runs_the_pool_gives(small, tmp_path
     pytest.importorskip("ray")
     spec = CampaignSpec("small", 2, "demo", "truth", seed=5)
     pool = {run_key(r): r.get("lap_time_s") for r in run_campaign(spec, tmp_path / "pool", workers=2)}
+    with pytest.raises(ConfigError, match="no Ray cluster"):
+        run_campaign(spec, tmp_path / "nowhere", workers=1, backend="ray", address="127.0.0.1:9")
+    assert not (tmp_path / "nowhere").exists()  # a bad address leaves no folder behind
     on_ray = run_campaign(spec, tmp_path / "ray", workers=2, backend="ray")  # starts a local Ray of 2 CPUs, and stops it
     assert {run_key(r): r.get("lap_time_s") for r in on_ray} == pool
     assert sum(r["end"] == "error" for r in on_ray) == 2 and len(read_runs(tmp_path / "ray" / "runs.jsonl")) == 6

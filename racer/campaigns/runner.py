@@ -12,6 +12,9 @@ line per run appended as it ends, and a table of the settings with intervals.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import json
 import math
 import os
@@ -32,6 +35,7 @@ from racer.outputs import OutputError, new_file
 
 RUNS_FILE = "runs.jsonl"
 SPEC_FILE = "campaign.json"
+LOCK_FILE = ".lock"
 TABLE_FILE = "table.md"
 PLOT_FILE = "plot.png"
 
@@ -197,6 +201,18 @@ def read_runs(path: Path) -> list[dict]:
     return out
 
 
+def _track_digest(spec: CampaignSpec) -> str | None:
+    """SHA-256 of the campaign's track file (None for generated tracks, drawn from the seeds)."""
+    if CAMPAIGNS[spec.campaign].generated:
+        return None
+    from racer.config import resolve
+
+    try:
+        return hashlib.sha256(resolve(spec.track, "tracks").read_bytes()).hexdigest()
+    except OSError as exc:
+        raise ConfigError(spec.track, "", f"cannot read the track file ({exc.strerror})") from None
+
+
 def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[dict], Path]:
     spec_path, runs_path = out_dir / SPEC_FILE, out_dir / RUNS_FILE
     if spec_path.exists() or runs_path.exists():
@@ -206,9 +222,13 @@ def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[di
             old = json.loads(spec_path.read_text())
         except (OSError, ValueError):
             raise ConfigError(str(spec_path), "", "unreadable; it says what the campaign in this folder was") from None
+        digest = old.pop("track_sha256", None) if isinstance(old, dict) else None
         if old != spec.to_dict():
             diff = ", ".join(f"{k} {old.get(k)!r} there, {v!r} asked" for k, v in spec.to_dict().items() if old.get(k) != v)
             raise ConfigError(str(spec_path), "", f"resuming needs the same campaign ({diff})")
+        if digest is not None and digest != _track_digest(spec):
+            raise ConfigError(str(spec_path), "track", f"the track file {spec.track} changed since this campaign began: its runs flew the old one; "
+                              "start a new campaign in another folder")
         done = read_runs(runs_path)
         size = runs_path.stat().st_size
         if size:
@@ -223,7 +243,8 @@ def _open_runs(out_dir: Path, spec: CampaignSpec, resume: bool) -> tuple[list[di
     for name in (TABLE_FILE, PLOT_FILE):  # what the campaign writes at its end: never over a file of someone else's
         new_file(out_dir / name, command="racer campaign")
     new_file(spec_path, command="racer campaign")
-    spec_path.write_text(json.dumps(spec.to_dict(), indent=1) + "\n")
+    digest = _track_digest(spec)
+    spec_path.write_text(json.dumps(spec.to_dict() | ({"track_sha256": digest} if digest else {}), indent=1) + "\n")
     new_file(runs_path, command="racer campaign")
     runs_path.touch()
     return [], runs_path
@@ -242,7 +263,34 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
     if backend not in BACKENDS:
         raise ConfigError("--backend", "", f"expected one of {', '.join(BACKENDS)}, got {backend!r}")
     campaign = CAMPAIGNS[spec.campaign]
-    done, runs_path = _open_runs(Path(out_dir), spec, resume)
+    ray, started = _ray_start(workers, address) if backend == "ray" else (None, False)
+    try:
+        with _folder_lock(Path(out_dir)):
+            return _run(campaign, spec, Path(out_dir), workers, resume, progress, ray)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+@contextlib.contextmanager
+def _folder_lock(out_dir: Path):  # noqa: ANN202 - a context manager
+    """One campaign at a time writes into a folder: a second `--resume` there is refused
+    (an advisory lock on .lock in the folder, released when the process ends, however)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / LOCK_FILE, "a") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ConfigError(str(out_dir), "--out", "another racer campaign is writing into this folder; wait for it, or choose another") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _run(campaign: Campaign, spec: CampaignSpec, out_dir: Path, workers: int, resume: bool,
+         progress: Callable[[dict, int, int, int, float], None] | None, ray) -> list[dict]:  # noqa: ANN001 - the ray module or None
+    done, runs_path = _open_runs(out_dir, spec, resume)
     have = {run_key(r) for r in done}
     todo = [(s, k) for s in campaign.settings for k in range(spec.runs) if (s.name, k) not in have]
     records = list(done)
@@ -250,7 +298,7 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
     failed = sum(not r.get("finished") for r in records)
     t0 = time.perf_counter()
     n_new = 0
-    sdict = spec.to_dict() | {"out": str(Path(out_dir).resolve())}  # absolute: a worker (or a Ray node) may start elsewhere
+    sdict = spec.to_dict() | {"out": str(out_dir.resolve())}  # absolute: a worker (or a Ray node) may start elsewhere
     with open(runs_path, "a", encoding="utf-8") as out:
         def record(rec: dict) -> None:
             nonlocal failed, n_new
@@ -263,10 +311,10 @@ def run_campaign(spec: CampaignSpec, out_dir: Path, workers: int, resume: bool =
                 left = len(todo) - n_new
                 progress(rec, total - left, total, failed, (time.perf_counter() - t0) / n_new * left)
 
-        if backend == "ray":
-            _ray_runs(todo, sdict, workers, address, record)
-            return records
-        _pool_runs(todo, sdict, workers, record)
+        if ray is not None:
+            _ray_runs(ray, todo, sdict, record)
+        else:
+            _pool_runs(todo, sdict, workers, record)
     return records
 
 
@@ -312,8 +360,9 @@ def _pool_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, recor
                 suspects.extend(running.values())
 
 
-def _ray_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, address: str | None, record: Callable[[dict], None]) -> None:
-    """The runs as Ray tasks of one CPU each, gathered as they end (in any order, as the pool's)."""
+def _ray_start(workers: int, address: str | None):  # noqa: ANN202 - (the ray module, whether this call started it)
+    """Connect to Ray (`address`, else RAY_ADDRESS, else a local Ray of `workers` CPUs) before
+    anything is written, so that a bad address leaves no half-made campaign folder."""
     try:
         import ray
     except ImportError:
@@ -322,22 +371,26 @@ def _ray_runs(todo: list[tuple[Setting, int]], sdict: dict, workers: int, addres
     started = not ray.is_initialized()
     if started:
         # a cluster's nodes need racer installed, as the local workers have it
-        ray.init(address=address, num_cpus=None if address else max(1, workers), include_dashboard=False, log_to_driver=False)
-    try:
-        task = ray.remote(num_cpus=1)(fly_run)
-        pending = {task.remote(sdict, {"name": s.name, "overrides": s.overrides}, k): (s, k) for s, k in todo}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                s, k = pending.pop(ref)
-                try:
-                    rec = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001 - a task or its worker lost: a recorded failure
-                    rec = _failure(s.name, k, int(sdict["seed"]) + k, f"ray: {type(exc).__name__}: {str(exc)[:200]}")
-                record(rec)
-    finally:
-        if started:
-            ray.shutdown()
+        try:
+            ray.init(address=address, num_cpus=None if address else max(1, workers), include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise ConfigError("--address", str(address or ""), f"no Ray cluster there ({type(exc).__name__}: {str(exc)[:200]})") from None
+    return ray, started
+
+
+def _ray_runs(ray, todo: list[tuple[Setting, int]], sdict: dict, record: Callable[[dict], None]) -> None:  # noqa: ANN001 - the ray module
+    """The runs as Ray tasks of one CPU each, gathered as they end (in any order, as the pool's)."""
+    task = ray.remote(num_cpus=1)(fly_run)
+    pending = {task.remote(sdict, {"name": s.name, "overrides": s.overrides}, k): (s, k) for s, k in todo}
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            s, k = pending.pop(ref)
+            try:
+                rec = ray.get(ref)
+            except Exception as exc:  # noqa: BLE001 - a task or its worker lost: a recorded failure
+                rec = _failure(s.name, k, int(sdict["seed"]) + k, f"ray: {type(exc).__name__}: {str(exc)[:200]}")
+            record(rec)
 
 
 def _finite(rec: dict) -> dict:
