@@ -5,16 +5,17 @@ in any direction and only the least aerodynamic drag the airframe has (body drag
 smallest area, in still air; no rotor drag), starting at rest:
 - `lap_s`, the bound `lap_over_bound` divides by: the fastest lap found for the point mass along
   smooth paths (racer/control/reference.py: Hermite segments, each gate crossed anywhere its
-  centre may pass with the frame's arms clear, in any direction within 60 deg of the gate's
-  normal), the speed along each path the exact fastest under the thrust limit, so that turning
-  is charged; the path is found by a coordinate search, a local optimum;
+  centre may pass with the frame's arms clear, in a direction up to 60 deg off the gate's
+  normal in yaw and 30 deg in pitch), the speed along each path the exact fastest under the
+  thrust limit, so that turning is charged; the path is found by a coordinate search, a local
+  optimum;
 - `floor_s`, below it by construction: the shortest polyline from anywhere the drone may stand
   on the podium (the simulator places it up to PODIUM_JITTER_M off in x and y) through every
   opening, turning at no cost, only the speed limited along each leg by |a u - g| <= T_max / m.
 Neither is a proof that no flight is faster: the search may miss the global optimum, the
 simulator's gusts (0.3 m/s) can lower the drag a little, and a real path could dive to gain
-speed. Against racer's laps both are far below (austin: 5.9 s and 4.6 s against 10-11 s; tested
-below every simulated lap), and both are exact for a point mass on a straight line (tested).
+speed. Against racer's laps both are far below (austin: 5.8 s and 4.6 s against 10-11 s; tested
+below S.5's laps there), and both are exact for a point mass on a straight line (tested).
 A lap's ratio to `lap_s`, `lap_over_bound`, says how much of a lap is left to planning and control.
 """
 
@@ -24,12 +25,14 @@ import hashlib
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from racer.atmosphere import isa_air_density_kgpm3
+from racer.control import reference
 from racer.control.reference import PointMass, Reference, build_reference
 from racer.errors import ConfigError
 from racer.sim.vehicle import Vehicle
@@ -123,14 +126,14 @@ def lap_bound(track: Track, vehicle: Vehicle, drag: bool = True, search_rounds: 
     floor_s, floor_m = _floor(track, t_over_m, g, k)
     pm = PointMass(t_over_m, 0.0, k, max_speed_mps=200.0, gravity_mps2=g)
     clear_m = float(vehicle.values["airframe"]["arm_length_m"])  # type: ignore[arg-type]  # the arms' reach from the centre
-    x, ref = _search(track, pm, clear_m, search_rounds)
+    ref = _search(track, pm, clear_m, search_rounds)
     last = ref.index(ref.gate_s_m[-1])
-    crossings = np.array([ref.p_ned_m[ref.index(s)] for s in ref.gate_s_m])
+    crossings = np.array([ref.p_ned_m[ref.index(s)] for s in ref.gate_s_m])  # the nearest samples, within 0.025 m
     return LapBound(ref.lap_s, ref.length_m, float(ref.speed_mps[: last + 1].max()), crossings, floor_s, floor_m,
                     math.sqrt(t_over_m * t_over_m - g * g))
 
 
-def _reference(track: Track, pm: PointMass, clear_m: float, x: np.ndarray, ds_m: float) -> Reference:
+def _reference(track: Track, pm: PointMass, x: np.ndarray, ds_m: float) -> Reference:
     """The path of parameters x: the start's (dx, dy) on the podium, then per gate its crossing
     (y, z) in the opening and its direction (yaw, pitch) off the normal, then per leg the
     tangent scale."""
@@ -146,7 +149,7 @@ def _reference(track: Track, pm: PointMass, clear_m: float, x: np.ndarray, ds_m:
     return build_reference(start, np.array(crossings), np.array(dirs), pm, scales, ds_m)
 
 
-def _search(track: Track, pm: PointMass, clear_m: float, rounds: int) -> tuple[np.ndarray, Reference]:
+def _search(track: Track, pm: PointMass, clear_m: float, rounds: int) -> Reference:
     """A coordinate search over the path's parameters (see _reference) from the gates' centres
     along their normals: each parameter tried a step either way, the steps halved when no
     trial gains. Bounds: the podium's jitter square, the opening less the arms, the angles."""
@@ -156,7 +159,7 @@ def _search(track: Track, pm: PointMass, clear_m: float, rounds: int) -> tuple[n
     hi = np.concatenate([[PODIUM_JITTER_M] * 2, np.column_stack([half, half, [MAX_OBLIQUE_RAD] * n, [MAX_CLIMB_RAD] * n]).ravel(), [2.0] * n])
     step0 = np.concatenate([[0.15] * 2, np.tile([0.4, 0.4, 0.25, 0.15], n), [0.3] * n])
     x = np.concatenate([[0.0, 0.0], np.zeros(4 * n), np.ones(n)])
-    best = _reference(track, pm, clear_m, x, SEARCH_DS_M).lap_s
+    best = _reference(track, pm, x, SEARCH_DS_M).lap_s
     step = step0.copy()
     for _ in range(rounds):
         gained = True
@@ -168,40 +171,52 @@ def _search(track: Track, pm: PointMass, clear_m: float, rounds: int) -> tuple[n
                     trial[i] = min(max(trial[i] + sign * step[i], lo[i]), hi[i])
                     if trial[i] == x[i]:
                         continue
-                    lap = _reference(track, pm, clear_m, trial, SEARCH_DS_M).lap_s
+                    lap = _reference(track, pm, trial, SEARCH_DS_M).lap_s
                     if lap < best - 1e-4:
                         x, best, gained = trial, lap, True
                         break
         step /= 2
-    return x, _reference(track, pm, clear_m, x, 0.05)
+    return _reference(track, pm, x, 0.05)
 
 
 def bound_lap_s(track: Track, vehicle: Vehicle) -> float:
     """`lap_bound(...).lap_s`, remembered on disk (the search takes seconds; every flight's summary
     asks): under $RACER_CACHE_DIR, else ~/.cache/racer, keyed by a digest of everything it
-    depends on. A cache that cannot be read or written is passed over, never an error."""
-    key = hashlib.sha256(json.dumps([BOUND_VERSION, [(g.center_ned_m.tolist(), g.world_from_gate.tolist(), g.inner_size_m) for g in track.gates],
+    depends on (the track's gates and podium, the vehicle, this module's and the reference's
+    code, BOUND_VERSION for the Rust passes). A cache that cannot be read or written, or holds
+    no positive lap, is passed over, never an error."""
+    code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], reference))  # type: ignore[arg-type]
+    key = hashlib.sha256(json.dumps([BOUND_VERSION, hashlib.sha256(code).hexdigest(),
+                                     [(g.center_ned_m.tolist(), g.world_from_gate.tolist(), g.inner_size_m) for g in track.gates],
                                      np.asarray(track.podium_ned_m).tolist(), track.density_altitude_m, vehicle.values],
                                     sort_keys=True, default=str).encode()).hexdigest()[:24]
     if key in _MEMO:
         return _MEMO[key]
-    path = Path(os.environ.get("RACER_CACHE_DIR") or Path.home() / ".cache" / "racer") / "bounds" / f"{key}.json"
     try:
-        lap = float(json.loads(path.read_text())["lap_s"])
-    except (OSError, ValueError, KeyError, TypeError):
-        lap = lap_bound(track, vehicle).lap_s
+        path = Path(os.environ.get("RACER_CACHE_DIR") or Path.home() / ".cache" / "racer") / "bounds" / f"{key}.json"
+    except RuntimeError:  # no home directory to be found
+        path = None
+    lap = math.nan
+    if path is not None:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(json.dumps({"lap_s": lap, "track": track.name}))
-            os.replace(tmp, path)
-        except OSError:
+            lap = float(json.loads(path.read_text())["lap_s"])
+        except (OSError, ValueError, KeyError, TypeError):
             pass
+    if not (math.isfinite(lap) and lap > 0):
+        lap = lap_bound(track, vehicle).lap_s
+        if path is not None:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(json.dumps({"lap_s": lap, "track": track.name}))
+                os.replace(tmp, path)
+            except OSError:
+                pass
     _MEMO[key] = lap
     return lap
 
 
-BOUND_VERSION = 2  # bump when the bound's method changes: the disk cache then misses
+BOUND_VERSION = 2  # bump when rust/pointmass changes what it computes (the Python code is in the key)
 _MEMO: dict[str, float] = {}
 
 

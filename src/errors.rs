@@ -17,6 +17,7 @@ pub enum NativeError {
     Raster(raster::RasterError),
     Pnp(pnp::PnpError),
     Mhe(mhe::MheError),
+    Profile(pointmass::ProfileError),
     Value(String),
 }
 
@@ -38,6 +39,7 @@ impl From<NativeError> for PyErr {
             NativeError::Pnp(e) => GeometryError::new_err(e.to_string()),
             NativeError::Mhe(e @ (mhe::MheError::TooFewSamples { .. } | mhe::MheError::NoFit)) => EstimationError::new_err(e.to_string()),
             NativeError::Mhe(e) => ParameterError::new_err(e.to_string()),
+            NativeError::Profile(e) => ParameterError::new_err(e.to_string()),
             NativeError::Value(msg) => ParameterError::new_err(msg),
         }
     }

@@ -43,6 +43,6 @@ pub fn speed_profile<'py>(
         })
         .collect();
     let limits = pointmass::Limits { force, drag_linear, drag_quadratic, max_speed };
-    let w = pointmass::speed_squared(&samples, &limits, ds, v_start * v_start).map_err(|e| NativeError::Value(e.to_string()))?;
+    let w = pointmass::speed_squared(&samples, &limits, ds, v_start * v_start).map_err(NativeError::Profile)?;
     Ok(w.into_iter().map(|x| x.sqrt()).collect::<Vec<f64>>().into_pyarray(py))
 }

@@ -1,9 +1,18 @@
 import copy
+import os
 
 import pytest
 
 from racer.sim.vehicle import load_vehicle, native_params
 from racer.track import load_track
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _bound_cache(tmp_path_factory):
+    """The lap bounds the flights' summaries remember (racer/bound.py) go to a folder of this
+    session, for the CLI's subprocesses too, never into the user's ~/.cache."""
+    os.environ["RACER_CACHE_DIR"] = str(tmp_path_factory.mktemp("racer-cache"))
+    yield
 
 
 @pytest.fixture(scope="session")

@@ -250,10 +250,25 @@ def test_the_lap_bound_is_exact_on_a_straight_line_and_below_every_lap(tmp_path,
     for seed in range(3):
         r = fly_sim(austin, veh, load_tuning("s5"), seed)
         assert r.finished and r.lap_time_s > ab.lap_s
+    import racer.bound
+
     monkeypatch.setenv("RACER_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(racer.bound, "_MEMO", {})
     assert bound_lap_s(austin, veh) == pytest.approx(ab.lap_s)
-    assert len(list((tmp_path / "bounds").glob("*.json"))) == 1  # remembered on disk
+    (cached,) = (tmp_path / "bounds").glob("*.json")  # remembered on disk
     assert lap_over_bound(2 * ab.lap_s, austin, veh) == pytest.approx(2.0)
+    cached.write_text('{"lap_s": 1.0}')  # read back from disk, not computed again
+    monkeypatch.setattr(racer.bound, "_MEMO", {})
+    assert bound_lap_s(austin, veh) == 1.0
+    for bad in ("{not json", '{"lap_s": -3}', '{"lap_s": "NaN"}', "[]"):  # a broken cache: computed again, never an error
+        cached.write_text(bad)
+        monkeypatch.setattr(racer.bound, "_MEMO", {})
+        assert bound_lap_s(austin, veh) == pytest.approx(ab.lap_s)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    monkeypatch.setenv("RACER_CACHE_DIR", str(blocked / "sub"))  # under a file: no folder can be made there, even by root
+    monkeypatch.setattr(racer.bound, "_MEMO", {})
+    assert bound_lap_s(one, veh) == pytest.approx(lap_bound(one, veh).lap_s)  # a cache that cannot be written: passed over
     thin = track_from_text("name: high\ngate: {inner_size_m: 2.4, outer_size_m: 3.3, depth_m: 0.2}\npodium: {position_ned_m: [0, 0, -0.1], yaw_deg: 0}\n"
                            "altitude_m: 1.75\ndensity_altitude_m: 4500\ngates:\n  - {name: g1, position_ned_m: [30, 0, -1.75], yaw_deg: 0}\n", "high")
     with pytest.raises(ConfigError, match="density_altitude_m"):

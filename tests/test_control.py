@@ -35,6 +35,25 @@ def test_pitch_stays_between_minus_45_and_minus_14_deg():
     assert limit_tilt(TiltCommand(-D(80), 0), p, False, 0).pitch_rad == pytest.approx(-D(45))
 
 
+def test_a_negative_minimum_pitch_down_lets_the_drone_brake_nose_up():
+    """The path follower's tuning (min_pitch_down_deg -30) may pitch up to brake; the paper's
+    +14 never lets the nose above level, even when pitch-for-altitude gives way."""
+    up = TiltCommand(math.radians(20.0), 0.0)
+    brake = limit_tilt(up, Velocity(min_pitch_down_deg=-30.0), True, 0.0)
+    assert brake.pitch_rad == pytest.approx(math.radians(20.0))
+    assert limit_tilt(TiltCommand(math.radians(40.0), 0.0), Velocity(min_pitch_down_deg=-30.0), True, 0.0).pitch_rad == pytest.approx(math.radians(30.0))
+    assert limit_tilt(up, Velocity(), True, math.radians(25.0)).pitch_rad == pytest.approx(0.0)  # S.1-S.5: at most level
+
+
+def test_the_path_following_tuning_refuses_a_risk_band_that_is_no_band():
+    from pydantic import ValidationError
+
+    from racer.control.tuning import PathFollowing
+
+    with pytest.raises(ValidationError, match="risk_full_m"):
+        PathFollowing(risk_free_m=2.0, risk_full_m=1.0)
+
+
 def test_coupled_saturation_keeps_ratio_and_bank():
     t = limit_tilt(TiltCommand(-D(40), D(40)), Velocity(), coupled=True, bank_reduction_rad=0.0)
     assert math.hypot(t.pitch_rad, t.roll_rad) == pytest.approx(D(45))
@@ -292,3 +311,19 @@ def test_the_racer_tuning_flies_generated_tracks_the_paper_tuning_crashes_on(kin
     r = fly_sim(trk, veh, load_tuning("racer"), 0)
     assert r.finished, r.end_detail
     assert not fly_sim(trk, veh, load_tuning("s5"), 0).finished
+
+
+def test_the_path_follower_keeps_flying_in_thin_air():
+    """At 1500 m the hover throttle is 0.78: the reference still asks for its weight plus a
+    share of the sideways acceleration that is left, and the drone finishes demo."""
+    from pathlib import Path
+
+    from racer.control.controller import RaceController
+    from racer.sim.vehicle import load_vehicle
+    from racer.simflight import fly_sim
+    from racer.track import track_from_text
+
+    thin = track_from_text(Path(load_track("demo").source).read_text() + "\ndensity_altitude_m: 1500\n", "thin")
+    c = RaceController(thin, load_tuning("racer"))
+    assert c.follower.ref.speed_mps.max() > 5.0
+    assert fly_sim(thin, load_vehicle(), load_tuning("racer"), 0).finished

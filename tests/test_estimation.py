@@ -279,7 +279,11 @@ def test_the_podium_heading_comes_from_fixes_turned_about_their_gate():
     rows = hover_imu(0.0, 1.0)
     rows[:, 1:4] = np.array([0.0, 0.0, -G_MPS2])
     rows[:, 4:7] = 0.0
-    out = est.calibrate_at_rest(rows, fixes)
+    est.watch_podium()
+    est.on_sensors(rows, np.zeros((0, 3)))
+    for t, pos, yaw, centre, dist in fixes:  # the fixes reach it on the podium, as the flight delivers them
+        assert est.on_gate_measurement(GateMeasurement(0.5 + t, 0, pos, yaw, 0.0, 8, 1.0, None, distance_m=dist), 0.52 + t, centre)
+    out = est.calibrate_at_rest(rows)
     assert out["yaw_from_fixes"] and est.state().euler_rad[2] == pytest.approx(true_yaw, abs=1e-6)
     assert np.allclose(est.state().position_ned_m[:2], 0.0)  # the position stays the podium's
     assert len(est.mhe.buffer) == 4 and all(abs(b[2]) < 1e-9 and abs(b[3]) < 1e-9 for b in est.mhe.buffer)  # the fixes, turned, agree with it

@@ -26,13 +26,16 @@ SEARCH_AHEAD_M = 5.0  # and jump ahead this far in one step
 
 
 def controller_point_mass(tuning: Tuning, hover_throttle_frac: float) -> PointMass:
-    """What the reference may ask of the drone: the force of level flight at the reference bank
-    (g / cos(bank)), and at most a fraction of the thrust the motors have (thrust is linear in
-    throttle, so T/m = g / hover throttle)."""
+    """What the reference may ask of the drone: weight plus `accel_frac` of the horizontal
+    acceleration the thrust gives in level flight (thrust is linear in throttle, so
+    T/m = g / hover throttle; thin air raises the hover throttle and lowers both), and no more
+    than level flight at the reference bank needs (g / cos(bank))."""
     p = tuning.path
-    thrust = p.thrust_frac * GRAVITY_MPS2 / hover_throttle_frac
-    bank = GRAVITY_MPS2 / math.cos(math.radians(p.reference_bank_deg))
-    return PointMass(min(thrust, bank), p.drag_linear_per_s, p.drag_quadratic_per_m, tuning.speed.full_mps)
+    g = GRAVITY_MPS2
+    thrust = g / hover_throttle_frac
+    level = p.accel_frac * math.sqrt(max(thrust * thrust - g * g, 0.0))
+    bank = g / math.cos(math.radians(p.reference_bank_deg))
+    return PointMass(min(math.hypot(g, level), bank), p.drag_linear_per_s, p.drag_quadratic_per_m, tuning.speed.full_mps)
 
 
 def track_reference(track: Track, pm: PointMass, tangent_scale: float) -> Reference:
@@ -83,6 +86,8 @@ class PathFollower:
         px, py, _pz = position_ned_m.tolist()
         vx, vy, _vz = velocity_ned_mps.tolist()
         speed = math.hypot(vx, vy)
+        if not math.isfinite(speed):
+            speed = 0.0  # (the estimator filters non-finite input; the progress must stay an index)
         s_m = float(ref.s_m[i])
         ia = ref.index(s_m + max(speed, 1.0) * p.lookahead_s)
         tx, ty, _ = ref.tangent_ned[i].tolist()

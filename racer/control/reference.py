@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from racer import _native
-from racer.errors import ConfigError
 
 GRAVITY_MPS2 = 9.80665
 
@@ -108,12 +107,11 @@ def hermite_path(points_ned_m: np.ndarray, directions_ned: np.ndarray, tangent_s
 
 def speed_profile(tangent: np.ndarray, curvature: np.ndarray, ds_m: float, pm: PointMass, v_start_mps: float = 0.0) -> np.ndarray:
     """The fastest speed at each sample for the point mass, starting at v_start (see the module;
-    the two passes run in rust/pointmass)."""
+    the two passes run in rust/pointmass, which raises ParameterError for a force below the
+    weight or a sample that is not finite)."""
     g = np.array([0.0, 0.0, pm.gravity_mps2])  # NED: gravity along +z
     g_along = np.ascontiguousarray(tangent @ g)
     g_across = np.ascontiguousarray(g - g_along[:, None] * tangent)
-    if np.any(np.sum(g_across * g_across, axis=1) > pm.force_mps2**2):
-        raise ConfigError("vehicle", "thrust", f"a specific force of {pm.force_mps2:.2f} m/s^2 cannot hold the path against gravity")
     return _native.speed_profile(np.ascontiguousarray(curvature, dtype=float), g_across, g_along, ds_m, pm.force_mps2,
                                  pm.drag_linear_per_s, pm.drag_quadratic_per_m, pm.max_speed_mps, v_start_mps)
 

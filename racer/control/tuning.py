@@ -139,18 +139,24 @@ class LookAhead(StrictModel):
 class PathFollowing(StrictModel):
     """The path follower of additions.path_following (ours, racer/control/follow.py)."""
 
-    thrust_frac: float = _p(0.75, 0.1, 1.0, "ours: the reference asks for this fraction of the motors' thrust, the rest is left to feedback and the drag it does not model (generated tracks on truth, 16 a kind: 0.75 finished 80/80, 0.78 71/80 with most hairpins lost)")
+    accel_frac: float = _p(0.454, 0.05, 1.0, "ours: the reference asks for this fraction of the horizontal acceleration the thrust has in level flight, the rest is left to feedback and the drag it does not model (generated tracks on truth, 16 a kind, at sea level: 0.454 (75 % of the thrust) finished 80/80, 0.54 (78 %) 70/80 with most hairpins lost)")
     reference_bank_deg: float = _p(40.0, 5.0, 60.0, "ours: and no more than level flight at this bank needs (g / cos); on the Racer AI the thrust binds first")
     tangent_scale: float = _p(1.0, 0.2, 2.0, "ours: each Hermite tangent this many times its segment's chord")
     drag_linear_per_s: float = _p(0.3, 0.0, 5.0, "ours: believed rotor drag per unit mass (the Racer AI: 0.9 kg/s over 3 kg)")
     drag_quadratic_per_m: float = _p(0.02, 0.0, 1.0, "ours: believed body drag 0.5 rho CdA / m (0.10 m^2 frontal, 3 kg)")
     speed_frac: float = _p(1.0, 0.1, 1.5, "ours: the reference speed is flown at this fraction")
     lookahead_s: float = _p(0.3, 0.0, 2.0, "ours: speed, turn and height are taken this far ahead along the path")
-    position_gain_per_s: float = _p(3.0, 0.0, 10.0, "ours: pull onto the path per metre off it (1.0 finished 17 of 40 generated tracks, 2.0 32, 3.0 37, 4.0 36, at thrust_frac 0.85)")
+    position_gain_per_s: float = _p(3.0, 0.0, 10.0, "ours: pull onto the path per metre off it (1.0 finished 17 of 40 generated tracks, 2.0 32, 3.0 37, 4.0 36, at 85 % of the thrust)")
     max_pull_mps: float = _p(3.0, 0.0, 10.0, "ours: bound on the pull")
     velocity_gain_per_s: float = _p(2.5, 0.0, 20.0, "ours: acceleration per m/s of velocity error")
     risk_free_m: float = _p(0.5, 0.0, 10.0, "ours: off the path by up to this, the reference speed is flown")
     risk_full_m: float = _p(1.5, 0.0, 20.0, "ours: off by this or more, the speed falls to speed.align_mps")
+
+    @model_validator(mode="after")
+    def _risk_range(self) -> PathFollowing:
+        if self.risk_full_m <= self.risk_free_m:
+            raise ValueError(f"risk_full_m {self.risk_full_m} must be above risk_free_m {self.risk_free_m}")
+        return self
 
 
 class Tuning(StrictModel):

@@ -27,7 +27,7 @@ COAST_CLIMB_DECAY_S = 0.5  # ours: time constant of the vertical speed while coa
 MAX_IMU_GAP_S = 0.1  # ours: a longer gap between IMU samples is not integrated over (the failsafe, silent after 0.08 s, coasts it)
 
 
-PodiumFix = tuple[float, np.ndarray, float, np.ndarray, float]  # t_s, fix position, fix yaw, gate centre, distance (map, NED)
+PodiumFix = tuple[float, np.ndarray, float, np.ndarray, float]  # t paired at, fix position, fix yaw, gate centre, distance (map, NED)
 
 
 def _turn_to_podium(podium_xy: np.ndarray, position_ned_m: np.ndarray, centre_ned_m: np.ndarray) -> float:
@@ -71,19 +71,25 @@ class StateEstimator:
         self._reset_t_s = -math.inf
         self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "fixes_far": 0, "passages": 0}
         self.last_yaw_correction_rad = 0.0
+        self._podium_fixes: list[PodiumFix] | None = None  # buffered on the podium (watch_podium)
 
     # ---- inputs -------------------------------------------------------------------------
-    def calibrate_at_rest(self, imu: np.ndarray, podium_fixes: list[PodiumFix] | None = None) -> dict:
+    def watch_podium(self) -> None:
+        """Keep the fixes buffered from now until `calibrate_at_rest` (the drone on its podium)."""
+        self._podium_fixes = []
+
+    def calibrate_at_rest(self, imu: np.ndarray) -> dict:
         """Before take-off, with the drone still on its podium (as Betaflight calibrates its
         gyroscope at arming): the mean gyroscope reading becomes the bias, the mean specific
         force the roll and pitch; the yaw is the map's podium's, or the one the fixes seen
-        from the podium give (`podium_heading`); odometry and altitude restart from the
-        podium at rest and the fixes so far are dropped. Returns what was calibrated, for the log."""
+        from the podium give (`podium_heading`, with `watch_podium` called before); odometry
+        and altitude restart from the podium at rest, and the MHE from those fixes, paired
+        with the podium and that heading. Returns what was calibrated, for the log."""
+        fixes, self._podium_fixes = self._podium_fixes or [], None
         if len(imu) < 10 or not np.isfinite(imu).all():
             return {"samples": int(len(imu)), "calibrated": False}
         accel = imu[:, 1:4].mean(axis=0)
         bias = imu[:, 4:7].mean(axis=0)
-        fixes = podium_fixes or []
         yaw = podium_heading(self.start_ned_m[:2], self.start_yaw_rad, fixes, self.params.mhe.podium_heading_max_deg)
         aligned = yaw is not None
         yaw = self.start_yaw_rad if yaw is None else yaw
@@ -99,16 +105,17 @@ class StateEstimator:
         if fixes:
             # the podium's fixes, paired again with the podium and this heading; turned about
             # their gates first when they gave the heading (they then agree with the podium)
-            self.mhe.reset()
             sx, sy = float(self.start_ned_m[0]), float(self.start_ned_m[1])
+            rows = []
             for t, pos, fix_yaw, centre, dist in fixes:
                 turn = _turn_to_podium(self.start_ned_m[:2], pos, centre) if aligned else 0.0
                 c, s_ = math.cos(turn), math.sin(turn)
                 rx, ry = float(pos[0] - centre[0]), float(pos[1] - centre[1])
                 x, y = float(centre[0]) + c * rx - s_ * ry, float(centre[1]) + s_ * rx + c * ry
-                self.mhe.add(t, x - sx, y - sy, math.remainder(fix_yaw + turn - yaw, 2 * math.pi), dist)
+                rows.append((t, x - sx, y - sy, fix_yaw + turn - yaw, dist))
+            self.mhe.refill(rows)
         return {"samples": int(len(imu)), "calibrated": True, "gyro_bias_radps": [float(b) for b in bias],
-                "yaw_rad": yaw, "yaw_from_fixes": aligned, "podium_fixes": len(podium_fixes or [])}
+                "yaw_rad": yaw, "yaw_from_fixes": aligned, "podium_fixes": len(fixes)}
 
     def on_sensors(self, imu: np.ndarray, rng: np.ndarray) -> None:
         """IMU rows (t, accel xyz, gyro xyz) and range rows (t, range, valid), in time order."""
@@ -195,8 +202,9 @@ class StateEstimator:
             k -= 1
         return self._hist[k]
 
-    def on_gate_measurement(self, m: GateMeasurement, t_arrival_s: float) -> bool:
-        """A PnP fix; True when it entered the MHE buffers."""
+    def on_gate_measurement(self, m: GateMeasurement, t_arrival_s: float, gate_centre_ned_m: np.ndarray | None = None) -> bool:
+        """A PnP fix of the gate centred at `gate_centre_ned_m` (the map's); True when it
+        entered the MHE buffers."""
         p = self.params.mhe
         self.counts["fixes_in"] += 1
         if not (m.residual_px <= p.max_residual_px):
@@ -212,6 +220,8 @@ class StateEstimator:
             return False
         px, py, yaw = pred[:3]
         self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - yaw, 2 * math.pi), m.distance_m)
+        if self._podium_fixes is not None and gate_centre_ned_m is not None:
+            self._podium_fixes.append((t_pair, np.asarray(m.position_ned_m, dtype=float), float(m.yaw_rad), np.asarray(gate_centre_ned_m, dtype=float), m.distance_m))
         return True
 
     def on_gate_passed(self, t_s: float) -> None:

@@ -75,6 +75,21 @@ class MovingHorizon:
         self.fit(t_s)
         return True
 
+    def refill(self, fixes: list[tuple[float, float, float, float, float]]) -> None:
+        """Start again from these fixes, each (t, d_px, d_py, d_yaw, distance) as `add` takes
+        them, in time order, and fit once on them all (a fit per fix would cost a RANSAC each)."""
+        self.reset()
+        for t, dx, dy, dyaw, distance in fixes:
+            self.counts["fixes"] += 1
+            if not all(math.isfinite(v) for v in (t, dx, dy, dyaw)):
+                self.counts["nonfinite"] += 1
+                continue
+            self.buffer.append((t, dx, dy, math.remainder(dyaw, 2 * math.pi), self.weight(distance)))
+        while self.buffer and self.buffer[0][0] < self.buffer[-1][0] - self.params.buffer_s:
+            self.buffer.popleft()
+        if len(self.buffer) >= self.params.min_fixes_to_jump:
+            self.fit(self.buffer[-1][0])
+
     def fit(self, t_ref_s: float) -> None:
         p = self.params
         b = np.asarray(self.buffer, dtype=float)

@@ -30,7 +30,7 @@ from racer.camera import FisheyeCamera
 from racer.control.controller import RaceController
 from racer.control.safe import SafeController
 from racer.control.tuning import Tuning
-from racer.estimation.estimator import PodiumFix, StateEstimator
+from racer.estimation.estimator import StateEstimator
 from racer.estimation.params import EstimatorParams
 from racer.flight.failsafe import FailsafeMonitor, FailsafeParams, track_bounds
 from racer.messages import CameraFrame, FailsafeAction, FailsafeEvent, LinkStatus, RateCommand, SensorPacket, StateSample
@@ -111,7 +111,8 @@ class OnboardProgram:
         self.calibration: dict = {"calibrated": False}
         self._at_rest: list[np.ndarray] | None = [] if self.takeoff_tick > 0 and truth_state is None else None
         self._took_off = False
-        self._podium_fixes: list[PodiumFix] | None = [] if self._at_rest is not None else None  # seen before take-off
+        if self._at_rest is not None:
+            self.estimator.watch_podium()  # its fixes give the heading at take-off
         self._gate = (0, 0.0)  # (next gate index, time it became next): the vision resets its prior on a change
         self._prior_gate = 0
         self._last_command = RateCommand(0.0, 0.0, 0.0, 0.0, 0.0, armed=False)
@@ -159,9 +160,7 @@ class OnboardProgram:
             if m.gate_index != self._gate[0]:
                 return
             self.stats.measurements += 1
-            buffered = self.estimator.on_gate_measurement(m, t_s)
-            if buffered and not self._took_off and self._podium_fixes is not None:
-                self._podium_fixes.append((m.t_frame_s, m.position_ned_m, m.yaw_rad, self.track.gates[m.gate_index].center_ned_m, m.distance_m))
+            buffered = self.estimator.on_gate_measurement(m, t_s, self.track.gates[m.gate_index].center_ned_m)
             self.stats.fixes_buffered += buffered
         self.recorder.fix(t_s, result, buffered)
 
@@ -261,9 +260,8 @@ class OnboardProgram:
 
     def _take_off(self) -> None:
         if self._at_rest:
-            self.calibration = self.estimator.calibrate_at_rest(np.vstack(self._at_rest), self._podium_fixes)
+            self.calibration = self.estimator.calibrate_at_rest(np.vstack(self._at_rest))
         self._at_rest = None
-        self._podium_fixes = None
         self._took_off = True
 
     def _gate_passed(self, t_s: float) -> None:

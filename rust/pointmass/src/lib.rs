@@ -24,6 +24,8 @@ pub struct Limits {
 pub enum ProfileError {
     /// The force cannot even hold the path against gravity at this sample.
     TooWeak { sample: usize },
+    /// A sample's curvature or gravity is not finite.
+    NotFinite { sample: usize },
     BadSetting(&'static str),
 }
 
@@ -31,6 +33,7 @@ impl std::fmt::Display for ProfileError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ProfileError::TooWeak { sample } => write!(f, "the specific force cannot hold the path against gravity at sample {sample}"),
+            ProfileError::NotFinite { sample } => write!(f, "path sample {sample} has a curvature or gravity that is not finite"),
             ProfileError::BadSetting(what) => write!(f, "{what}"),
         }
     }
@@ -67,10 +70,18 @@ fn accel(s: &Sample, l: &Limits, w: f64, sign: f64) -> f64 {
 
 /// Speed squared at every sample, `ds` apart, starting at `w0` (speed squared).
 pub fn speed_squared(samples: &[Sample], limits: &Limits, ds: f64, w0: f64) -> Result<Vec<f64>, ProfileError> {
-    if !(ds > 0.0) || !(limits.force > 0.0) || !(limits.max_speed > 0.0) {
-        return Err(ProfileError::BadSetting("ds, force and max_speed must be positive"));
+    // (negated comparisons: NaN fails them too)
+    if !(ds > 0.0 && ds.is_finite()) || !(limits.force > 0.0 && limits.force.is_finite()) || !(limits.max_speed > 0.0) {
+        return Err(ProfileError::BadSetting("ds, force and max_speed must be positive and finite"));
+    }
+    if !(limits.drag_linear >= 0.0 && limits.drag_linear.is_finite()) || !(limits.drag_quadratic >= 0.0 && limits.drag_quadratic.is_finite()) {
+        return Err(ProfileError::BadSetting("drag_linear and drag_quadratic must be finite and not negative"));
     }
     for (i, s) in samples.iter().enumerate() {
+        let finite = s.curvature.iter().chain(s.gravity_across.iter()).all(|v| v.is_finite()) && s.gravity_along.is_finite();
+        if !finite {
+            return Err(ProfileError::NotFinite { sample: i });
+        }
         if dot(s.gravity_across, s.gravity_across) > limits.force * limits.force {
             return Err(ProfileError::TooWeak { sample: i });
         }
@@ -131,20 +142,35 @@ mod tests {
     }
 
     #[test]
-    fn a_turn_that_takes_all_the_force_is_entered_slowly_enough_even_downhill() {
-        // a straight descent into a tight level turn: at the turn's speed no braking is left,
-        // and gravity along the descent speeds it up, so it must arrive slower still
+    fn a_descending_turn_is_flown_below_its_turn_limit() {
+        // a helix: a level curvature of 0.5 1/m while the path descends at 10 deg. At the turn's
+        // own limit no force is left along the path, and gravity would speed it up past the
+        // limit; the speed through it must be where the braking that is left holds gravity
+        let (b, g) = (10f64.to_radians(), 9.81);
+        let turn = Sample { curvature: [0.5, 0.0, 0.0], gravity_across: [0.0, -g * b.sin() * b.cos(), g * b.cos() * b.cos()], gravity_along: g * b.sin() };
         let l = Limits { force: 14.0, drag_linear: 0.0, drag_quadratic: 0.0, max_speed: 100.0 };
-        let down = Sample { curvature: [0.0; 3], gravity_across: [0.0, 0.0, 9.81 * 0.99], gravity_along: 9.81 * 0.14 };
-        let turn = Sample { curvature: [0.5, 0.0, 0.0], gravity_across: [0.0, 0.0, 9.81], gravity_along: 0.0 };
-        let mut path = vec![down; 400];
-        path.extend(vec![turn; 100]);
-        let w = speed_squared(&path, &l, 0.05, 0.0).unwrap();
-        let cap = (14.0f64 * 14.0 - 9.81 * 9.81).sqrt() / 0.5;
-        assert!(w[400] <= cap + 1e-9 && w[399] <= w[400] + 1e-9, "{} {} {}", w[399], w[400], cap);
-        for k in 0..499 {
-            assert!(w[k + 1] - w[k] <= 2.0 * 14.0 * 0.05 * 1.2 + 1e-9 && w[k] - w[k + 1] <= 2.0 * 14.0 * 0.05 * 1.2 + 1e-9, "a jump at {k}");
+        let w = speed_squared(&vec![turn; 2000], &l, 0.05, 0.0).unwrap();
+        let cap = turn_limit(&turn, &l);
+        // where the force left after the turn just balances gravity along the path
+        let (mut lo, mut hi) = (0.0, cap);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if accel(&turn, &l, mid, -1.0) < 0.0 { lo = mid } else { hi = mid }
         }
+        // (the speed at the limit itself, what skipping the negative braking gave, is 1.4 % higher)
+        assert!(w[1000] < cap - 0.1, "{} against the limit {}", w[1000], cap);
+        assert!((w[1000] - lo).abs() < 0.002 * lo, "{} against {}", w[1000], lo);
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_nan() {
+        let l = Limits { force: 14.0, drag_linear: 0.0, drag_quadratic: 0.0, max_speed: 100.0 };
+        let mut path = straight(3);
+        path[1].curvature[0] = f64::NAN;
+        assert_eq!(speed_squared(&path, &l, 0.1, 0.0), Err(ProfileError::NotFinite { sample: 1 }));
+        assert!(speed_squared(&straight(3), &Limits { drag_linear: -0.1, ..l }, 0.1, 0.0).is_err());
+        assert!(speed_squared(&straight(3), &Limits { force: f64::NAN, ..l }, 0.1, 0.0).is_err());
+        assert!(speed_squared(&straight(3), &l, f64::NAN, 0.0).is_err());
     }
 
     #[test]
