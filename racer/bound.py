@@ -21,6 +21,7 @@ A lap's ratio to `lap_s`, `lap_over_bound`, says how much of a lap is left to pl
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -185,8 +186,7 @@ def bound_lap_s(track: Track, vehicle: Vehicle) -> float:
     depends on (the track's gates and podium, the vehicle, this module's and the reference's
     code, BOUND_VERSION for the Rust passes). A cache that cannot be read or written, or holds
     no positive lap, is passed over, never an error."""
-    code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], reference))  # type: ignore[arg-type]
-    key = hashlib.sha256(json.dumps([BOUND_VERSION, hashlib.sha256(code).hexdigest(),
+    key = hashlib.sha256(json.dumps([BOUND_VERSION, _code_digest(),
                                      [(g.center_ned_m.tolist(), g.world_from_gate.tolist(), g.inner_size_m) for g in track.gates],
                                      np.asarray(track.podium_ned_m).tolist(), track.density_altitude_m, vehicle.values],
                                     sort_keys=True, default=str).encode()).hexdigest()[:24]
@@ -214,6 +214,12 @@ def bound_lap_s(track: Track, vehicle: Vehicle) -> float:
                 pass
     _MEMO[key] = lap
     return lap
+
+
+@functools.cache
+def _code_digest() -> str:
+    """SHA-256 of this module's and the reference's source, read once a process."""
+    return hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], reference))).hexdigest()  # type: ignore[arg-type]
 
 
 BOUND_VERSION = 2  # bump when rust/pointmass changes what it computes (the Python code is in the key)

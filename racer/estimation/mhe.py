@@ -63,11 +63,8 @@ class MovingHorizon:
     def add(self, t_s: float, d_px_m: float, d_py_m: float, d_yaw_rad: float, distance_m: float = math.nan) -> bool:
         """One fix minus the prediction at its time, from a gate `distance_m` away. Returns True
         when the axes were refitted."""
-        self.counts["fixes"] += 1
-        if not all(math.isfinite(v) for v in (t_s, d_px_m, d_py_m, d_yaw_rad)):
-            self.counts["nonfinite"] += 1
+        if not self._append(t_s, d_px_m, d_py_m, d_yaw_rad, distance_m):
             return False
-        self.buffer.append((t_s, d_px_m, d_py_m, math.remainder(d_yaw_rad, 2 * math.pi), self.weight(distance_m)))
         while self.buffer and self.buffer[0][0] < t_s - self.params.buffer_s:
             self.buffer.popleft()
         if len(self.buffer) < self.params.min_fixes_to_jump:
@@ -75,16 +72,21 @@ class MovingHorizon:
         self.fit(t_s)
         return True
 
+    def _append(self, t_s: float, d_px_m: float, d_py_m: float, d_yaw_rad: float, distance_m: float) -> bool:
+        """One fix into the buffer, counted; False (not kept) when it is not finite."""
+        self.counts["fixes"] += 1
+        if not all(math.isfinite(v) for v in (t_s, d_px_m, d_py_m, d_yaw_rad)):
+            self.counts["nonfinite"] += 1
+            return False
+        self.buffer.append((t_s, d_px_m, d_py_m, math.remainder(d_yaw_rad, 2 * math.pi), self.weight(distance_m)))
+        return True
+
     def refill(self, fixes: list[tuple[float, float, float, float, float]]) -> None:
         """Start again from these fixes, each (t, d_px, d_py, d_yaw, distance) as `add` takes
         them, in time order, and fit once on them all (a fit per fix would cost a RANSAC each)."""
         self.reset()
-        for t, dx, dy, dyaw, distance in fixes:
-            self.counts["fixes"] += 1
-            if not all(math.isfinite(v) for v in (t, dx, dy, dyaw)):
-                self.counts["nonfinite"] += 1
-                continue
-            self.buffer.append((t, dx, dy, math.remainder(dyaw, 2 * math.pi), self.weight(distance)))
+        for fix in fixes:
+            self._append(*fix)
         while self.buffer and self.buffer[0][0] < self.buffer[-1][0] - self.params.buffer_s:
             self.buffer.popleft()
         if len(self.buffer) >= self.params.min_fixes_to_jump:
