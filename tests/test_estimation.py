@@ -228,6 +228,46 @@ def test_estimator_corrects_a_start_offset_from_fixes():
     assert not est.on_gate_measurement(GateMeasurement(t - 0.1, 0, true_pos, 0.1, 0.1, 8, 2.0, None), t)
 
 
+def _fly_fixes_of_a_turned_gate(params, yaw_rad, seconds=1.0, speed_mps=3.0):
+    """Hover at speed along x while fixes at 60 Hz say the heading is `yaw_rad` (a believed
+    gate turned against the true one); the heading and the velocity's bearing each IMU batch."""
+    est = StateEstimator(params, np.zeros(3), 0.0)
+    est.on_sensors(hover_imu(0.0, 0.05), np.zeros((0, 3)))
+    est.odometry.vx = speed_mps
+    t, seen = 0.05, []
+    for _ in range(int(seconds * 60)):
+        est.on_sensors(hover_imu(t, t + 1 / 60), np.zeros((0, 3)))
+        t += 1 / 60
+        s = est.state()
+        est.on_gate_measurement(GateMeasurement(t - 0.02, 0, s.position_ned_m.copy(), yaw_rad, yaw_rad, 8, 1.0, None, distance_m=4.0), t)
+        seen.append((est.state().euler_rad[2], math.atan2(est.odometry.vy, est.odometry.vx)))
+    return est, t, np.array(seen)
+
+
+def test_the_heading_turns_towards_the_fixes_between_gates_at_a_bounded_rate():
+    """A believed gate turned 0.3 rad: the heading follows its fixes before the gate, at most
+    `yaw_rate_max_dps`, the velocity turning with it; the passage then adds only what is left,
+    never the whole correction again. With the gain at 0 it all waits for the passage (the paper)."""
+    base = EstimatorParams.load()
+    assert base.mhe.yaw_gain_per_s > 0  # the default turns in flight
+    est, t, seen = _fly_fixes_of_a_turned_gate(base, 0.3)
+    assert seen[-1, 0] == pytest.approx(0.3, abs=0.02)
+    assert seen[-1, 1] == pytest.approx(seen[-1, 0], abs=0.02)  # the velocity turned with the heading
+    est.on_gate_passed(t)
+    assert est.state().euler_rad[2] == pytest.approx(0.3, abs=0.01)
+    assert abs(est.last_yaw_correction_rad) < 0.02
+    slow = base.model_copy(update={"mhe": base.mhe.model_copy(update={"yaw_rate_max_dps": 6.0})})
+    _, _, seen = _fly_fixes_of_a_turned_gate(slow, 0.3)
+    steps = np.diff(seen[:, 0])
+    assert steps.max() <= math.radians(6.0) / 60 * 1.05 + 1e-9  # per 1/60 s batch, at most the limit
+    assert seen[-1, 0] == pytest.approx(math.radians(6.0) * (1.0 - 8 / 60), abs=0.02)  # limited from the jump on
+    paper = base.model_copy(update={"mhe": base.mhe.model_copy(update={"yaw_gain_per_s": 0.0})})
+    est, t, seen = _fly_fixes_of_a_turned_gate(paper, 0.3)
+    assert np.abs(seen[:, 0]).max() < 1e-6
+    est.on_gate_passed(t)
+    assert est.state().euler_rad[2] == pytest.approx(0.3, abs=0.01)
+
+
 def test_poor_fixes_are_not_buffered():
     est = StateEstimator(EstimatorParams.load(), np.zeros(3), 0.0)
     est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))

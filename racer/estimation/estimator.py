@@ -67,10 +67,11 @@ class StateEstimator:
         self._r = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
         # prediction history for pairing fixes with the odometry: t, px, py, yaw
         self._hist_t: list[float] = []
-        self._hist: list[tuple[float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z
+        self._hist: list[tuple[float, float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z, yaw applied
         self._reset_t_s = -math.inf
         self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "fixes_far": 0, "passages": 0}
         self.last_yaw_correction_rad = 0.0
+        self._yaw_applied_rad = 0.0  # of the MHE's yaw correction, turned in since the last passage (`_turn_towards_fit`)
         self._podium_fixes: list[PodiumFix] | None = None  # buffered on the podium (watch_podium)
 
     # ---- inputs -------------------------------------------------------------------------
@@ -101,6 +102,7 @@ class StateEstimator:
         self.altitude = AltitudeFilter(self.params.altitude, -float(self.start_ned_m[2]))
         self._hist_t.clear()
         self._hist.clear()
+        self._yaw_applied_rad = 0.0
         self._remember(self.t_s)
         if fixes:
             # the podium's fixes, paired again with the podium and this heading; turned about
@@ -147,6 +149,7 @@ class StateEstimator:
             self._remember(t)
             return
         self.attitude.step(dt, accel, gyro)
+        self._turn_towards_fit(dt)
         self._r = self.attitude.matrix()
         self.odometry.step(dt, self._r, accel)
         # vertical: the whole measured specific force turned into the world (the drag model
@@ -177,6 +180,26 @@ class StateEstimator:
         self.t_s = t_s
         self._remember(t_s)
 
+    def _turn_towards_fit(self, dt_s: float) -> None:
+        """Between passages, turn the heading a step towards the MHE's yaw fit (ours: the paper
+        applies it only at a passage). A believed gate turned against the true one turns every
+        fix of it; the position fixes follow it at once, and a heading that does not makes the
+        odometry run askew of them by the turn (a 12 deg turn: 1.5 m/s at 7 m/s, into the gate's
+        post). The velocity turns with the heading; the step is at most `yaw_rate_max_dps`."""
+        p = self.params.mhe
+        if p.yaw_gain_per_s <= 0 or not self.mhe.active or self.t_s is None:
+            return
+        remaining = self.mhe.correction["yaw"].at(self.t_s) - self._yaw_applied_rad
+        limit = math.radians(p.yaw_rate_max_dps) * dt_s
+        d = max(-limit, min(limit, remaining * min(1.0, p.yaw_gain_per_s * dt_s)))
+        if abs(d) < 1e-7:
+            return
+        self.attitude.rotate_yaw(d)
+        o = self.odometry
+        c, s_ = math.cos(d), math.sin(d)
+        o.vx, o.vy = c * o.vx - s_ * o.vy, s_ * o.vx + c * o.vy
+        self._yaw_applied_rad += d
+
     def _range(self, row: list[float]) -> None:
         self.counts["range"] += 1
         self.altitude.update_range(row[0], row[1], bool(row[2]), self._r[2][2])
@@ -186,15 +209,16 @@ class StateEstimator:
         r = self._r
         roll = math.atan2(r[2][1], r[2][2])
         pitch = -math.asin(max(-1.0, min(1.0, r[2][0])))
-        self._hist.append((self.odometry.px, self.odometry.py, self.attitude.yaw_rad, roll, pitch, -self.altitude.h))
+        self._hist.append((self.odometry.px, self.odometry.py, self.attitude.yaw_rad, roll, pitch, -self.altitude.h, self._yaw_applied_rad))
         keep_from = t - self.params.mhe.buffer_s - HISTORY_MARGIN_S
         if self._hist_t[0] < keep_from - 1.0:  # trim in chunks
             k = bisect.bisect_left(self._hist_t, keep_from)
             del self._hist_t[:k], self._hist[:k]
 
-    def prediction_at(self, t_s: float) -> tuple[float, float, float, float, float, float] | None:
-        """(px, py, yaw, roll, pitch, pz) the odometry predicted at t_s (nearest sample), or
-        None outside the history."""
+    def prediction_at(self, t_s: float) -> tuple[float, float, float, float, float, float, float] | None:
+        """(px, py, yaw, roll, pitch, pz, yaw applied) the odometry predicted at t_s (nearest
+        sample), or None outside the history; the yaw includes what was applied of the MHE's
+        correction by then."""
         if not self._hist_t or t_s < self._hist_t[0] - 0.01 or t_s > self._hist_t[-1] + 0.01:
             return None
         k = bisect.bisect_left(self._hist_t, t_s)
@@ -218,21 +242,25 @@ class StateEstimator:
         if pred is None:
             self.counts["fixes_stale"] += 1
             return False
-        px, py, yaw = pred[:3]
-        self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - yaw, 2 * math.pi), m.distance_m)
+        px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
+        # the yaw fit is against the heading before any of it was applied (it stays one fit)
+        self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - (yaw - applied), 2 * math.pi),
+                     m.distance_m)
         if self._podium_fixes is not None and gate_centre_ned_m is not None:
             self._podium_fixes.append((t_pair, np.asarray(m.position_ned_m, dtype=float), float(m.yaw_rad), np.asarray(gate_centre_ned_m, dtype=float), m.distance_m))
         return True
 
     def on_gate_passed(self, t_s: float) -> None:
-        """The controller counted a passage: the yaw correction is applied once, the prediction
-        takes the corrected state and the buffers start again."""
+        """The controller counted a passage: what `_turn_towards_fit` has not yet turned of the
+        yaw correction is applied at once, the prediction takes the corrected state and the
+        buffers start again."""
         self.counts["passages"] += 1
         if self.attitude is None:
             return
         s = self.state()
-        dyaw = self.mhe.take_yaw(t_s)
+        dyaw = self.mhe.take_yaw(t_s) - self._yaw_applied_rad
         self.last_yaw_correction_rad = dyaw
+        self._yaw_applied_rad = 0.0
         if dyaw:
             self.attitude.rotate_yaw(dyaw)
             self._r = self.attitude.matrix()
@@ -265,7 +293,7 @@ class StateEstimator:
         if pred is None:
             return None
         c = self.mhe.correction
-        px, py, yaw, roll, pitch, pz = pred
+        px, py, yaw, roll, pitch, pz, _applied = pred
         return np.array([px + c["px"].at(t_s), py + c["py"].at(t_s), pz]), (roll, pitch, yaw)
 
     def internals(self) -> dict:

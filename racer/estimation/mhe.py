@@ -5,7 +5,8 @@ Per axis (px, py, yaw) the buffer holds vision fixes paired with the odometry's 
 the same instant: at most `buffer_samples` of them and none older than `buffer_s`. Once at
 least `min_fixes_to_jump` fixes are in (counted from the last reset), each new fix refits the
 axis; the position corrections apply at once (offset + velocity x time since the fit's
-reference), the yaw correction is handed out once per gate passage (`take_yaw`).
+reference); the yaw correction is the heading's error, which the estimator turns in gradually
+between passages and in full at a passage (`take_yaw`).
 """
 
 from __future__ import annotations
