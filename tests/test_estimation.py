@@ -255,7 +255,16 @@ def test_the_heading_turns_towards_the_fixes_between_gates_at_a_bounded_rate():
     assert seen[-1, 1] == pytest.approx(seen[-1, 0], abs=0.02)  # the velocity turned with the heading
     est.on_gate_passed(t)
     assert est.state().euler_rad[2] == pytest.approx(0.3, abs=0.01)
-    assert abs(est.last_yaw_correction_rad) < 0.02
+    assert abs(est.last_yaw_correction_rad) < 0.02 and est.internals()["yaw_applied_rad"] == 0.0
+    # a gate with no fixes at all: its passage turns nothing back
+    est.on_sensors(hover_imu(t, t + 0.5), np.zeros((0, 3)))
+    est.on_gate_passed(t + 0.5)
+    assert est.state().euler_rad[2] == pytest.approx(0.3, abs=0.01) and est.last_yaw_correction_rad == 0.0
+    # on the podium the heading may turn before take-off; the calibration starts it again
+    est, _, _ = _fly_fixes_of_a_turned_gate(base, 0.3, seconds=0.5)
+    assert est.internals()["yaw_applied_rad"] > 0.1
+    est.calibrate_at_rest(hover_imu(0.0, 0.5))
+    assert est.internals()["yaw_applied_rad"] == 0.0 and est.state().euler_rad[2] == pytest.approx(0.0, abs=1e-9)
     slow = base.model_copy(update={"mhe": base.mhe.model_copy(update={"yaw_rate_max_dps": 6.0})})
     _, _, seen = _fly_fixes_of_a_turned_gate(slow, 0.3)
     steps = np.diff(seen[:, 0])

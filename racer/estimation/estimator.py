@@ -65,7 +65,7 @@ class StateEstimator:
         self.attitude: ComplementaryFilter | None = None
         self.t_s: float | None = None
         self._r = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
-        # prediction history for pairing fixes with the odometry: t, px, py, yaw
+        # prediction history for pairing fixes with the odometry: times, and (px, py, yaw, roll, pitch, z, yaw applied)
         self._hist_t: list[float] = []
         self._hist: list[tuple[float, float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z, yaw applied
         self._reset_t_s = -math.inf
@@ -243,7 +243,9 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
-        # the yaw fit is against the heading before any of it was applied (it stays one fit)
+        # the yaw fit is against the heading before any of it was applied, so the yaw is not
+        # counted twice (the position fit's velocity term still holds the askew odometry's
+        # drift for up to a buffer after a turn: it falls out as the buffer refills)
         self.mhe.add(t_pair, float(m.position_ned_m[0]) - px, float(m.position_ned_m[1]) - py, math.remainder(m.yaw_rad - (yaw - applied), 2 * math.pi),
                      m.distance_m)
         if self._podium_fixes is not None and gate_centre_ned_m is not None:
@@ -307,4 +309,5 @@ class StateEstimator:
             "altitude": {"updates": self.altitude.updates, "invalid": self.altitude.invalid, "rejected": self.altitude.rejected},
             "counts": dict(self.counts, **{f"mhe_{k}": v for k, v in self.mhe.counts.items()}),
             "last_yaw_correction_rad": self.last_yaw_correction_rad,
+            "yaw_applied_rad": self._yaw_applied_rad,
         }

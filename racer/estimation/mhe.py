@@ -6,7 +6,7 @@ the same instant: at most `buffer_samples` of them and none older than `buffer_s
 least `min_fixes_to_jump` fixes are in (counted from the last reset), each new fix refits the
 axis; the position corrections apply at once (offset + velocity x time since the fit's
 reference); the yaw correction is the heading's error, which the estimator turns in gradually
-between passages and in full at a passage (`take_yaw`).
+between passages and what is left of it at a passage (`take_yaw`).
 """
 
 from __future__ import annotations
@@ -116,5 +116,6 @@ class MovingHorizon:
         self.active = True
 
     def take_yaw(self, t_s: float) -> float:
-        """The yaw correction now, handed out once (at a gate passage)."""
+        """The whole yaw correction now (0 before the first fit); the estimator takes it at a gate
+        passage, less what it has already turned in."""
         return self.correction["yaw"].at(t_s) if self.active else 0.0
