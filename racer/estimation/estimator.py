@@ -19,6 +19,7 @@ from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.mhe import MovingHorizon
 from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
 from racer.estimation.params import EstimatorParams
+from racer.geometry import clamp
 from racer.messages import StateSample
 from racer.vision.pnp import GateMeasurement
 
@@ -191,13 +192,11 @@ class StateEstimator:
             return
         remaining = self.mhe.correction["yaw"].at(self.t_s) - self._yaw_applied_rad
         limit = math.radians(p.yaw_rate_max_dps) * dt_s
-        d = max(-limit, min(limit, remaining * min(1.0, p.yaw_gain_per_s * dt_s)))
-        if abs(d) < 1e-7:
+        d = clamp(remaining * min(1.0, p.yaw_gain_per_s * dt_s), -limit, limit)
+        if not abs(d) >= 1e-7:  # nothing to turn (or a fit that is not a number)
             return
         self.attitude.rotate_yaw(d)
-        o = self.odometry
-        c, s_ = math.cos(d), math.sin(d)
-        o.vx, o.vy = c * o.vx - s_ * o.vy, s_ * o.vx + c * o.vy
+        self.odometry.turn_velocity(d)
         self._yaw_applied_rad += d
 
     def _range(self, row: list[float]) -> None:

@@ -67,6 +67,11 @@ class Odometry:
     def reset(self, px: float, py: float, vx: float, vy: float) -> None:
         self.px, self.py, self.vx, self.vy = px, py, vx, vy
 
+    def turn_velocity(self, yaw_rad: float) -> None:
+        """Turns the velocity about the vertical (with a heading correction)."""
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        self.vx, self.vy = c * self.vx - s * self.vy, s * self.vx + c * self.vy
+
     def step(self, dt_s: float, r_world_from_body, accel_body_mps2) -> tuple[float, float, float]:  # noqa: ANN001
         """Advances by dt_s; returns the world acceleration used (the vertical one feeds the
         altitude filter)."""
