@@ -171,7 +171,8 @@ def _print_flight(summary: dict) -> None:
             continue
         f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
         click.echo(f"thread:       {name:10s} {t['rate_hz']:6.1f} Hz, period p50 {f(t['period_ms_p50'])} p99 {f(t['period_ms_p99'])} ms, "
-                   f"processing p50 {f(t['processing_ms_p50'])} p99 {f(t['processing_ms_p99'])} ms, dropped {t['dropped']}")
+                   f"processing p50 {f(t['processing_ms_p50'])} p99 {f(t['processing_ms_p99'])} ms, dropped {t['dropped']}"
+                   + (f", priority {t['priority']}" if t.get("priority") else ""))
     click.echo(f"simulated:    {summary['sim_time_s']:.2f} s in {summary['wall_time_s']:.2f} s wall ({summary['mode']})")
     click.echo(f"log:          {summary['log'] or '(none)'}")
 

@@ -2,6 +2,9 @@
 own process with sane thread figures; against the fake camera and IMU its failsafes act within
 0.2 s of wall time; lockstep and real time run the same components to the same estimate."""
 
+import os
+import threading
+
 import numpy as np
 import pytest
 
@@ -13,6 +16,7 @@ from racer.flight.lockstep import run_lockstep
 from racer.flight.onboard import OnboardProgram
 from racer.flight.realtime import run_realtime
 from racer.messages import FailsafeKind
+from racer.priority import CONTROL_RT_PRIORITY, raise_thread_priority
 from racer.sim.scenery import environment
 from racer.simflight import fly_sim
 from racer.track import load_track
@@ -34,12 +38,32 @@ def test_the_threaded_program_flies_demo_in_real_time_against_the_simulator(vehi
     assert {"control", "estimator", "sensors", "vision"} <= set(th)
     c = th["control"]
     assert 45 <= c["rate_hz"] <= 51 and 19.0 <= c["period_ms_p50"] <= 21.0 and c["processing_ms_p50"] < 5.0
+    assert c["priority"] in (f"rr{CONTROL_RT_PRIORITY}", "unchanged") and "priority" not in th["vision"]
     assert th["vision"]["rate_hz"] > 20 and 2 < th["vision"]["processing_ms_p50"] < 60
     assert th["sensors"]["rate_hz"] > 100 and th["estimator"]["samples"] >= th["sensors"]["samples"] - th["sensors"]["dropped"]
     assert all(isinstance(t["dropped"], int) and t["dropped"] >= 0 for k, t in th.items() if k != "end_to_end")
     e2e = th["end_to_end"]
     assert e2e["fixes"] > 50 and 30 < e2e["exposure_to_command_ms_p50"] < 300
     assert s["wall_time_s"] == pytest.approx(s["sim_time_s"], abs=3.0)
+
+
+def test_a_thread_that_raises_its_priority_gets_round_robin_or_stays_as_it_was():
+    seen = {}
+
+    def body():
+        before = os.sched_getscheduler(0)
+        seen["got"] = raise_thread_priority()
+        seen["before"], seen["after"] = before, os.sched_getscheduler(0)
+        seen["param"] = os.sched_getparam(0).sched_priority
+
+    t = threading.Thread(target=body)
+    t.start()
+    t.join()
+    if seen["got"] == "unchanged":  # no CAP_SYS_NICE or RLIMIT_RTPRIO here
+        assert seen["after"] == seen["before"]
+    else:
+        assert seen["got"] == f"rr{CONTROL_RT_PRIORITY}" and seen["after"] == os.SCHED_RR and seen["param"] == CONTROL_RT_PRIORITY
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # only the calling thread changed
 
 
 def _program(track, runtime, pipeline=True):

@@ -15,7 +15,7 @@ rasteriser (src/sim.rs, src/raster.rs; in the simulator's own process here anywa
 (~20 us) and the gate-prior's judgement (~40 us) keep it: releasing costs about as much.
 Priorities (racer/priority.py): GateNet's compute, the log's encoding threads and the
 simulator's renderer run at the OS's idle priority, so a flight thread that wakes gets a core
-at once.
+at once; the control thread asks for SCHED_RR where the OS grants it.
 The main thread watches the control thread (a control thread that stops answering is a
 failsafe the autopilot's own RX-loss failsafe answers) and the end of the race.
 
@@ -40,6 +40,7 @@ from racer.flight.faults import FaultPlan
 from racer.flight.onboard import OnboardProgram
 from racer.messages import disarmed
 from racer.ports import AutopilotLink, CameraSource, SensorSource
+from racer.priority import raise_thread_priority
 
 SWITCH_INTERVAL_S = 0.0005  # ours: the GIL changes hands at least this often (Python's default 5 ms would be the control jitter)
 CONTROL_STALL_S = 0.15
@@ -77,6 +78,7 @@ class ThreadStats:
     dropped: int = 0
     fix_drops: int = 0
     errors: int = 0
+    priority: str | None = None  # what the thread asked the OS for and got (racer/priority.py)
     last_wake: float = 0.0
     _batch: list = field(default_factory=list)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -103,6 +105,8 @@ class ThreadStats:
             out["jitter_ms_p99"] = float(np.percentile(np.abs(period - self.nominal_period_s * 1e3), 99))
         if self.errors:
             out["errors"] = int(self.errors)
+        if self.priority is not None:
+            out["priority"] = self.priority
         return out
 
     def take_batch(self) -> tuple[list[float], list[float]]:
@@ -151,8 +155,10 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
     pending_fix: list[float] = []  # exposure times of fixes delivered, awaiting the next command
     errors: list[str] = []
 
-    def guarded(name: str, body: Callable[[], None]) -> Callable[[], None]:
+    def guarded(name: str, body: Callable[[], None], init: Callable[[], None] | None = None) -> Callable[[], None]:
         def run() -> None:
+            if init is not None:
+                init()
             while not done.is_set():
                 try:
                     body()
@@ -250,9 +256,12 @@ def run_realtime(world: World | None, program: OnboardProgram, sensors: SensorSo
 
     old_switch = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    threads = [threading.Thread(target=guarded(n, b), name=n, daemon=True) for n, b in
-               [("sensors", sensors_body), ("estimator", estimator_body),
-                ("vision", vision_body), ("control", control_body)]]
+    def control_init() -> None:
+        st("control", program.dt_s).priority = raise_thread_priority()
+
+    threads = [threading.Thread(target=guarded(n, b, i), name=n, daemon=True) for n, b, i in
+               [("sensors", sensors_body, None), ("estimator", estimator_body, None),
+                ("vision", vision_body, None), ("control", control_body, control_init)]]
     next_batch = TIMING_BATCH_S
     control_stalled = False
     try:
