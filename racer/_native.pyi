@@ -86,6 +86,19 @@ def mcap_row_records(
     """MCAP message records of every row, one compact JSON object each (non-finite numbers as
     null), and each record's (log time ns, offset). Releases the GIL."""
 
+class RefereeScreen:
+    """A track's gates and hall as the referee screens truth samples against them
+    (rust/referee): gates are (centre (3,), world_from_gate (3, 3), box centres (6, 3), box
+    halves (6, 3), reach along x); limits (podium height, airborne height, floor clearance,
+    ceiling, hall north-east lo (2,), hi (2,), collision radius), metres."""
+
+    def __init__(self, gates: list[tuple], limits: tuple) -> None: ...
+    def screen(
+        self, positions_ned_m: npt.NDArray[np.float64], airborne: bool, last_x_m: npt.NDArray[np.float64] | None = None
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """Every sample in every gate's frame (N, G, 3), airborne by each (N,), and which may
+        end the run or pass a gate (N,): the rest need no sample-by-sample rule."""
+
 def base64(data: bytes) -> bytes:
     """Standard base64 with padding (rust/logrows), the GIL released."""
 

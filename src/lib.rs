@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 mod arrays;
 mod errors;
 mod logrows;
+mod referee;
 mod mhe;
 mod plan;
 mod pnp;
@@ -24,6 +25,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(raster::blur_passes, m)?)?;
     m.add_function(wrap_pyfunction!(raster::vignette_and_noise, m)?)?;
     m.add_class::<logrows::PyRowLayout>()?;
+    m.add_class::<referee::PyRefereeScreen>()?;
     m.add_function(wrap_pyfunction!(logrows::mcap_row_records, m)?)?;
     m.add_function(wrap_pyfunction!(logrows::base64, m)?)?;
     m.add_class::<snake::PyDetection>()?;

@@ -214,6 +214,28 @@ def test_sample_rows_read_back_exactly_with_null_for_non_finite_and_in_time_orde
     assert len(got["/sensors/range"]) == 34 and got["/sensors/range"][0] == {"t_s": imu[0, 0], "range_m": 1.5, "valid": True}
 
 
+def test_the_control_state_and_command_read_back_as_their_records(tmp_path):
+    from racer.messages import RateCommand, StateSample
+
+    rng = np.random.default_rng(5)
+    log = McapFlightLog(tmp_path / "control.mcap", flush_s=0.0)
+    sent = []
+    for k in range(60):
+        t = 0.02 * (k + 1)
+        state = StateSample(t, rng.normal(size=3), rng.normal(size=3), rng.normal(size=4), rng.normal(size=3) * 1e-7)
+        if k == 11:
+            state = StateSample(t, np.array([np.nan, 1.0, 2.0]), state.velocity_ned_mps, state.attitude_world_from_body, state.rate_body_radps)
+        command = RateCommand(t + 1e-4, *rng.normal(size=3), float(rng.random()), armed=k % 7 != 3)
+        log.control(state, command, None)
+        sent.append((state.to_record(), command.to_record()))
+    log.close({"finished": True, "end": "test"})
+    got = read_topics(tmp_path / "control.mcap", ["/control/state_used", "/control/command"])
+    want_states = [json.loads(json.dumps(s).replace("NaN", "null")) for s, _ in sent]
+    assert got["/control/state_used"] == want_states  # every bit, null where not finite
+    assert got["/control/command"] == [c for _, c in sent]
+    assert got["/control/state_used"][11]["position_ned_m"][0] is None and got["/control/command"][3]["armed"] is False
+
+
 def test_log_info_is_not_fooled_by_a_damaged_chunk_and_recover_refuses_an_empty_cut(tmp_path):
     log = tmp_path / "f.mcap"
     r = fly_sim(load_track("demo"), load_vehicle(), load_tuning("s5"), 1, log=(rec := McapFlightLog(log)))

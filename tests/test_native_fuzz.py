@@ -226,3 +226,23 @@ def test_the_renderer_the_log_and_the_simulator_bindings_end_on_any_input():
                            ((0.0, 0.0, 1.0), np.eye(3), [math.inf, 0.0, 0.0])):
         with pytest.raises(RacerError):  # a pose that is not a number gives no judgement, never NaN corners called usable
             n.judge_gate_in_image(det, gate, rot, cam, LENS, crop)
+
+
+def test_the_referee_screen_ends_on_any_batch_and_odd_marks_every_sample_that_is_not_a_number():
+    rng = np.random.default_rng(9)
+    for k in rounds(300):
+        g = int(rng.integers(0, 5))
+        gates = [(tuple(odd(rng, (3,), 10.0)), odd(rng, (3, 3), 1.0).tolist(), odd(rng, (6, 3), 2.0).tolist(), np.abs(odd(rng, (6, 3), 0.5)).tolist(),
+                  float(rng.choice(ODD))) for _ in range(g)]
+        limits = (*(float(v) for v in rng.choice(ODD, 4)), tuple(odd(rng, (2,), 20.0)), tuple(odd(rng, (2,), 20.0)), float(rng.choice(ODD)))
+        screen = n.RefereeScreen(gates, limits)
+        p = odd(rng, (int(rng.integers(0, 9)), 3), 30.0)
+        last = None if k % 3 == 0 else odd(rng, (g + (k % 7 == 1),), 1.0)
+        CALLS["RefereeScreen.screen"] += 1
+        try:
+            q, air, flagged = screen.screen(p, bool(k % 2), last)
+        except RacerError:
+            assert last is not None and len(last) != g  # the one refusal: a last_x of the wrong length
+            continue
+        assert q.shape == (len(p), g, 3) and air.shape == flagged.shape == (len(p),)
+        assert flagged[~np.isfinite(p).all(axis=1)].all()  # a sample that is not a number always goes to the rules

@@ -106,9 +106,12 @@ FOXGLOVE_TOPICS: dict[str, str] = {
     "/camera/annotations": "ImageAnnotations",
     "/log": "Log",
 }
-# Topics logged straight from sample rows, one JSON object a row encoded natively (these
-# three are 750 messages a simulated second: a dict and an encoder call each cost lockstep
-# about 4 ms a simulated second). (key, first column, kind, count); keys as in RACER_TOPICS.
+# Topics logged straight from sample rows, one JSON object a row encoded natively (the
+# sensors and the truth are 750 messages a simulated second, the control state and command
+# 100 more: a dict and an encoder call each cost lockstep about 4 ms a simulated second
+# a hundred). (key, first column, kind, count); keys as in RACER_TOPICS.
+STATE_ROW_WIDTH = 14  # t, position 3, velocity 3, attitude 4, rate 3: StateSample.to_record's order
+COMMAND_ROW_WIDTH = 6  # t, roll, pitch, yaw rate, throttle, armed
 ROW_TOPICS: dict[str, tuple[int, list[tuple[str, int, str, int]]]] = {
     "/sensors/imu": (ImuSamples.WIDTH, [("t_s", 0, "number", 1), ("accel_body_mps2", 1, "array", 3), ("gyro_body_radps", 4, "array", 3)]),
     "/sensors/range": (RangeSamples.WIDTH, [("t_s", 0, "number", 1), ("range_m", 1, "number", 1), ("valid", 2, "bool", 1)]),
@@ -116,6 +119,10 @@ ROW_TOPICS: dict[str, tuple[int, list[tuple[str, int, str, int]]]] = {
                                    ("attitude_world_from_body", QUAT.start, "array", 4), ("rate_body_radps", RATE.start, "array", 3),
                                    ("motor_thrust_n", MOTORS.start, "array", 4), ("specific_force_body_mps2", SPECIFIC_FORCE.start, "array", 3),
                                    ("on_ground", ON_GROUND, "bool", 1)]),
+    "/control/state_used": (STATE_ROW_WIDTH, [("t_s", 0, "number", 1), ("position_ned_m", 1, "array", 3), ("velocity_ned_mps", 4, "array", 3),
+                                              ("attitude_world_from_body", 7, "array", 4), ("rate_body_radps", 11, "array", 3)]),
+    "/control/command": (COMMAND_ROW_WIDTH, [("t_s", 0, "number", 1), ("roll_rate_radps", 1, "number", 1), ("pitch_rate_radps", 2, "number", 1),
+                                            ("yaw_rate_radps", 3, "number", 1), ("throttle_frac", 4, "number", 1), ("armed", 5, "bool", 1)]),
 }
 WRITER_BATCH_S = 0.01  # the threaded writer's wake-up period: ~25 records a batch in flight
 CHUNK_SPAN_S = 1.0  # ours: a chunk holds at most about this much flight time, so a cut file (or a damaged chunk) loses about a second, also in lockstep's fast runs
@@ -365,8 +372,9 @@ class McapFlightLog(OnboardRecorder):
 
     def _write_control(self, state: StateSample, command: RateCommand, internals) -> None:  # noqa: ANN001
         t = state.t_s
-        self._add("/control/state_used", t, dumps(state.to_record()))
-        self._add("/control/command", command.t_s, dumps(command.to_record()))
+        self._add_rows("/control/state_used", np.concatenate(((t,), state.position_ned_m, state.velocity_ned_mps, state.attitude_world_from_body, state.rate_body_radps))[None])
+        c = command
+        self._add_rows("/control/command", np.array([[c.t_s, c.roll_rate_radps, c.pitch_rate_radps, c.yaw_rate_radps, c.throttle_frac, float(c.armed)]]))
         if internals is not None:
             self._add("/control/internals", internals.t_s, dumps(internals.to_record()))
         if state.is_finite():

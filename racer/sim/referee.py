@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from racer._native import RefereeScreen
 from racer.track import HALL_CEILING_M, Gate, Track
 
 
@@ -117,6 +118,10 @@ class Referee:
         self._hi = pts[:, :2].max(axis=0) + self.params.hall_margin_m
         self._podium_height_m = -float(self.track.podium_ned_m[2])
         self._gates = GateSet(self.track.gates)
+        g, prm = self._gates, self.params
+        self._screen = RefereeScreen(
+            [(g.centres[i].tolist(), g.world_from_gate[i].tolist(), g.box_centres[i].tolist(), g.box_halves[i].tolist(), float(g.reach_x_m[i])) for i in range(len(g.centres))],
+            (self._podium_height_m, prm.airborne_height_m, prm.floor_clearance_m, prm.ceiling_m, self._lo.tolist(), self._hi.tolist(), prm.collision_radius_m))
         self._last_q: np.ndarray | None = None  # (G, 3) of the previous sample
         self._last_t = 0.0
 
@@ -131,26 +136,12 @@ class Referee:
         """Judges consecutive truth samples; returns the end of the run once there is one."""
         if len(t_s) == 0 or self.end is not None:
             return self.end
-        q_all = self._gates.to_gates(positions_ned_m)
-        # Vectorised over the batch: only the samples where something may happen (a bound, a
-        # floor, a frame or a gate plane crossed) go through the sample-by-sample rules.
-        prm = self.params
-        p = np.asarray(positions_ned_m, dtype=float)
-        h = -p[:, 2]
-        with np.errstate(invalid="ignore"):
-            air = self.airborne | np.maximum.accumulate(h > self._podium_height_m + prm.airborne_height_m)
-            odd = ~np.isfinite(p).all(axis=1)
-            odd |= (air & (h < prm.floor_clearance_m)) | (h < self._podium_height_m - 0.05)
-            odd |= (h > prm.ceiling_m) | (p[:, :2] < self._lo).any(axis=1) | (p[:, :2] > self._hi).any(axis=1)
-            x = q_all[:, :, 0]
-            # the box test only for samples within a frame's reach along some gate's normal
-            near = (np.abs(x) < self._gates.reach_x_m + prm.collision_radius_m).any(axis=1)
-            if near.any():
-                odd[near] |= self._gates.frame_distance(q_all[near]).min(axis=1) < prm.collision_radius_m
-            x_prev = np.empty_like(x)
-            x_prev[0] = self._last_q[:, 0] if self._last_q is not None else np.nan
-            x_prev[1:] = x[:-1]
-            odd |= ((x_prev < 0.0) & (x >= 0.0)).any(axis=1)
+        # Screened natively over the batch (rust/referee): only the samples where something may
+        # happen (a bound, a floor, a frame or a gate plane crossed) go through the
+        # sample-by-sample rules.
+        p = np.ascontiguousarray(positions_ned_m, dtype=float)
+        last_x = None if self._last_q is None else np.ascontiguousarray(self._last_q[:, 0])
+        q_all, air, odd = self._screen.screen(p, self.airborne, last_x)
         for k in np.flatnonzero(odd):
             if k > 0:
                 self.airborne = bool(air[k - 1])
