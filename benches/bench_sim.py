@@ -70,7 +70,7 @@ def main() -> None:
     rows.append(("austin flight, controller + referee, no log", [bench_flight(vehicle, track, tuning, False) for _ in range(args.repeats)]))
     rows.append(("austin flight, controller + referee, MCAP log", [bench_flight(vehicle, track, tuning, True) for _ in range(args.repeats)]))
     if not args.no_vision:
-        vision = {"environment": environment("austin_center"), "runtime": GateNetRuntime(threads=2)}
+        vision = {"environment": environment("austin_center"), "runtime": GateNetRuntime()}
         rows.append(("austin on vision (render, GateNet, estimator), no log", [bench_flight(vehicle, track, tuning, False, vision) for _ in range(args.repeats)]))
         rows.append(("austin on vision, full MCAP log (frames as JPEG)", [bench_flight(vehicle, track, tuning, True, vision) for _ in range(args.repeats)]))
     print(f"lockstep simulator speed, {args.repeats} runs each (targets with the log: 50x on truth, 2x on vision)")

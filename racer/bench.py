@@ -85,10 +85,8 @@ def corner_errors(corners: np.ndarray, valid: np.ndarray, truth: np.ndarray | No
     return [float(x) for x in e[valid & np.isfinite(e)]]
 
 
-def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads: int = 2) -> dict:
-    from racer.vision.runtime import DEFAULT_MODEL
-
-    runtime = GateNetRuntime(model or DEFAULT_MODEL, threads=threads)
+def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads: int | None = None) -> dict:
+    runtime = GateNetRuntime(model, threads=threads)
     cam = load_camera_set().active("right")
     track = load_track("austin")
     pipeline = PerceptionPipeline(runtime, cam)

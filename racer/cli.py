@@ -104,7 +104,7 @@ def main() -> None:
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
               help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
-@click.option("--model", default=None, help="GateNet ONNX model (default: models/gatenet-lite-effnet.onnx, version 6; version 4: models/gatenet-lite.onnx).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: version 6, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU; version 4: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
@@ -512,6 +512,28 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
     click.echo(f"{result.onnx_path}: {result.input_size_px}x{result.input_size_px} input, onnxruntime vs torch max |diff| {result.max_abs_diff:.1e}")
 
 
+@main.command("quantize")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Float GateNet ONNX model (from `racer export`).")
+@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Rendered data set (`racer dataset make`): frames of its training split calibrate the int8 ranges.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="int8 ONNX file to write (models/gatenet-lite-effnet-int8.onnx flies on the CPU, with --force).")
+@click.option("--frames", default=256, show_default=True, type=click.IntRange(min=1, max=100000), help="Calibration frames, spread evenly over the training split.")
+@click.option("--force", is_flag=True, help="Overwrite --out when it is there.")
+@_fails_cleanly
+def quantize_cmd(model: Path, data: Path, out: Path, frames: int, force: bool) -> None:
+    """Quantise a GateNet model to int8 for the CPU (onnxruntime, static, per channel).
+
+    Decide on the rendered validation split (`racer eval gatenet --split val`), never on the
+    real images."""
+    from racer.outputs import new_file
+    from racer.training.quantize import quantize_model
+
+    if Path(model).resolve() == Path(out).resolve():
+        raise RacerError("quantize: --model and --out must be different files")
+    out = new_file(out, force, "quantize", has_force=True)
+    r = quantize_model(model, data, out, frames)
+    click.echo(f"{r.out_path}: int8, calibrated on {r.frames} frames; {r.bytes_in / 1e6:.2f} MB -> {r.bytes_out / 1e6:.2f} MB")
+
+
 @main.group("eval")
 def eval_group() -> None:
     """Measure racer's parts on data sets."""
@@ -519,7 +541,7 @@ def eval_group() -> None:
 
 @eval_group.command("gatenet")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="A racer data set or a folder with images/ and masks/.")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: racer's, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU).")
 @click.option("--split", default="test", show_default=True, type=click.Choice(["train", "val", "test"]), help="Split of a racer data set.")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--by", "by", type=click.Choice(["scale"]), default=None, help="Also the mean IoU by the largest gate's height in the 360 px frame.")
@@ -528,9 +550,9 @@ def eval_group() -> None:
 def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, by: str | None, as_json: bool) -> None:
     """Mean IoU of GateNet's masks on a data set."""
     from racer.training.evaluate import by_scale, evaluate
-    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+    from racer.vision.runtime import GateNetRuntime
 
-    runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
+    runtime = GateNetRuntime(model, backend=backend)
     result = evaluate(runtime, data, split)
     if as_json:
         echo_json(result.to_dict())
@@ -545,16 +567,16 @@ def eval_gatenet(data: Path, model: Path | None, split: str, backend: str, by: s
 @eval_group.command("pipeline")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="A real-gate folder: images/img_N.png, masks/mask_N.png and corners.csv (inner corners).")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: racer's, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU).")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: the figures on GateNet's masks (gatenet) and on the hand-made ones (hand_masks).")
 @_fails_cleanly
 def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -> None:
     """GateNet then snake-gate on every labelled image, inner corners scored against corners.csv."""
     from racer.vision.real_corners import evaluate_pipeline
-    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+    from racer.vision.runtime import GateNetRuntime
 
-    runtime = GateNetRuntime(model or DEFAULT_MODEL, backend=backend)
+    runtime = GateNetRuntime(model, backend=backend)
     result = evaluate_pipeline(data, runtime)
     if as_json:
         echo_json(result)
@@ -569,7 +591,7 @@ def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -
 
 
 @eval_group.command("features")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: racer's, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU).")
 @click.option("--per-cell", default=8, show_default=True, type=click.IntRange(min=1, max=1000), help="Rendered views per setting.")
 @click.option("--backend", default="auto", show_default=True, type=click.Choice(["auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"]))
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: IoU by scale and transparency, and by print variant and scale.")
@@ -577,9 +599,9 @@ def eval_pipeline(data: Path, model: Path | None, backend: str, as_json: bool) -
 def eval_features(model: Path | None, per_cell: int, backend: str, as_json: bool) -> None:
     """The paper's feature study (Fig. S1): IoU of one rendered gate by scale, print transparency and print variant."""
     from racer.training.features import study
-    from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+    from racer.vision.runtime import GateNetRuntime
 
-    result = study(GateNetRuntime(model or DEFAULT_MODEL, backend=backend), per_cell)
+    result = study(GateNetRuntime(model, backend=backend), per_cell)
     if as_json:
         echo_json(result)
         return
@@ -602,13 +624,13 @@ def bench_group() -> None:
 
 
 @bench_group.command("latency")
-@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: models/gatenet-lite-effnet.onnx).")
+@click.option("--model", type=click.Path(dir_okay=False, path_type=Path), default=None, help="ONNX model (default: racer's, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU).")
 @click.option("--frames", default=200, show_default=True, type=click.IntRange(min=1), help="Rendered frames to run.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1))
-@click.option("--threads", default=2, show_default=True, type=click.IntRange(min=1, max=256), help="onnxruntime CPU threads.")
+@click.option("--threads", default=None, type=click.IntRange(min=1, max=256), help="onnxruntime CPU threads (default: 2 for a float model, 1 for an int8 one).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object: stages, rate_hz, pixels_read_pct, backend, baseline.")
 @_fails_cleanly
-def bench_latency(model: Path | None, frames: int, seed: int, threads: int, as_json: bool) -> None:
+def bench_latency(model: Path | None, frames: int, seed: int, threads: int | None, as_json: bool) -> None:
     """Time the perception pipeline stage by stage on rendered frames."""
     from racer.bench import latency, print_table
 

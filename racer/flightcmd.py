@@ -128,11 +128,11 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         raise ConfigError("--environment", "", f"expected one of {', '.join(names)}, got {o.environment[:80]!r}")
     if o.state == "vision":
         from racer.sim.scenery import track_hall
-        from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+        from racer.vision.runtime import GateNetRuntime
 
         env_name = o.environment or track_hall(trk.name)
         env = replace(environment(env_name), look=o.look)
-        runtime = GateNetRuntime(o.model or DEFAULT_MODEL, threads=2, yield_cpu=o.realtime)
+        runtime = GateNetRuntime(o.model, yield_cpu=o.realtime)
     elif o.model is not None:  # flying on truth uses no model, but a bad --model is still an error, never ignored
         from racer.vision.runtime import GateNetRuntime
 
@@ -171,6 +171,8 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
         result.log = str(log.path) if log is not None else None
         summary = result.summary()
         summary["lap_over_bound"] = lap_over_bound(summary["lap_time_s"], trk, veh)  # the physical bound of the true track (racer bound)
+        if runtime is not None:  # which GateNet file flew, on what (racer's default differs by backend)
+            summary["gatenet"] = {"model": str(runtime.path), "backend": runtime.backend, "threads": runtime.threads}
         if stopped.is_set():
             summary["end"], summary["end_detail"] = "stopped", f"stopped by {signal.Signals(stop_signal[0]).name} before the end of the race"
     finally:

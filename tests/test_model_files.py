@@ -85,3 +85,53 @@ def test_a_graph_that_outputs_integers_is_refused(tmp_path):
     onnx.save(model, str(path))
     with pytest.raises(ModelError, match="int64 probabilities, expected float32"):
         GateNetRuntime(path, threads=1)
+
+
+def test_the_shipped_int8_model_is_the_float_one_quantised_and_flies_by_default_on_the_cpu():
+    import hashlib
+    import json
+
+    from racer.vision.runtime import DEFAULT_CPU_MODEL, QUANTIZED_KEY
+
+    proto = onnx.load(str(DEFAULT_CPU_MODEL))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta[WEIGHTS_DIGEST_KEY] == weights_digest(proto)  # its own weights' checksum
+    q = json.loads(meta[QUANTIZED_KEY])
+    assert q["format"] == "QOperator" and q["source_sha256"] == hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest()
+    assert any(t.data_type == TensorProto.INT8 for t in proto.graph.initializer)
+    default = GateNetRuntime(backend="onnxruntime-cpu")
+    assert default.path == DEFAULT_CPU_MODEL and default.quantized and default.threads == 1
+    float_rt = GateNetRuntime(DEFAULT_MODEL, backend="onnxruntime-cpu")
+    assert not float_rt.quantized and float_rt.threads == 2 and float_rt.config == default.config
+    # the same masks to within the quantisation's error on rendered frames of an unseen hall
+    from racer.bench import render_cases
+
+    a = np.array([float_rt.probabilities(c.frame_rgb) for c in render_cases(6, seed=3)])
+    b = np.array([default.probabilities(c.frame_rgb) for c in render_cases(6, seed=3)])
+    assert (a > 0.5).sum() > 1000  # gates are seen
+    assert np.abs(a - b).mean() < 0.02 and ((a > 0.5) != (b > 0.5)).mean() < 0.02
+
+
+def test_quantize_writes_an_int8_model_that_loads_and_refuses_to_overwrite(tmp_path):
+    import subprocess
+    import sys
+
+    from racer.training.dataset import make_dataset
+    from racer.training.quantize import QuantizeError, calibration_inputs
+
+    data = tmp_path / "data"
+    make_dataset(data, 40, seed=3, block=10)
+    assert len(calibration_inputs(data, 160, 8)) == 8
+    out = tmp_path / "int8.onnx"
+    cmd = [sys.executable, "-m", "racer", "quantize", "--model", str(DEFAULT_MODEL), "--data", str(data), "--out", str(out), "--frames", "8"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-500:]
+    rt = GateNetRuntime(out, threads=1)
+    assert rt.quantized and rt.config == GateNetRuntime(DEFAULT_MODEL, threads=1).config
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "already there" in again.stderr and "Traceback" not in again.stderr
+    real_like = tmp_path / "real"
+    for sub in ("images", "masks"):
+        (real_like / sub).mkdir(parents=True)
+    with pytest.raises(QuantizeError, match="never on real images"):
+        calibration_inputs(real_like, 160)  # the real-gate layout is for evaluation only

@@ -11,7 +11,7 @@ import pytest
 
 from racer.training.dataset import make_dataset
 from racer.training.evaluate import evaluate
-from racer.vision.runtime import DEFAULT_MODEL, LITE_MODEL, GateNetRuntime
+from racer.vision.runtime import DEFAULT_CPU_MODEL, DEFAULT_MODEL, LITE_MODEL, GateNetRuntime
 
 REAL_GATES = Path(__file__).resolve().parents[2] / "shared" / "eval" / "real-gates"
 
@@ -57,9 +57,10 @@ def test_the_pretrained_encoder_model_file():
 
 def test_the_default_model_segments_format_5_s_unseen_halls(tmp_path):
     make_dataset(tmp_path, 200, seed=4242, block=10)  # format 5; two blocks of test halls (20 scenes to build, not 200)
-    result = evaluate(GateNetRuntime(EFFNET_MODEL), tmp_path, "test")
-    assert result.n_images == 20
-    assert result.mean_iou >= 0.75  # the model card: 0.849 on format 5's 800 test images
+    for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):  # the float file and its int8 quantisation
+        result = evaluate(rt, tmp_path, "test")
+        assert result.n_images == 20
+        assert result.mean_iou >= 0.75, rt.path  # the model card: 0.849 float, 0.848 int8 on format 5's test images
 
 
 @pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
@@ -69,7 +70,8 @@ def test_the_pretrained_encoder_model_on_real_gates():
     # 0.331, 23.5 %, 52 px and 12.8 %
     from racer.vision.real_corners import evaluate_pipeline
 
-    rt = GateNetRuntime(EFFNET_MODEL)
-    assert evaluate(rt, REAL_GATES).mean_iou >= 0.50
-    d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
-    assert d["corners_valid_pct"] >= 42 and d["median_px"] <= 10 and d["within_5px_pct"] >= 30
+    # (int8: 0.533; 47.5 %, 6.4 px, 38.9 %)
+    for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):
+        assert evaluate(rt, REAL_GATES).mean_iou >= 0.50, rt.path
+        d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
+        assert d["corners_valid_pct"] >= 42 and d["median_px"] <= 10 and d["within_5px_pct"] >= 30, (rt.path, d)

@@ -76,9 +76,9 @@ _CACHE: dict = {}
 def _runtime(model: str | None):  # noqa: ANN202 - a GateNetRuntime, one per worker process
     key = ("runtime", model)
     if key not in _CACHE:
-        from racer.vision.runtime import DEFAULT_MODEL, GateNetRuntime
+        from racer.vision.runtime import GateNetRuntime
 
-        _CACHE[key] = GateNetRuntime(model or DEFAULT_MODEL, threads=1)  # one thread: the workers share the cores
+        _CACHE[key] = GateNetRuntime(model, threads=1)  # one thread: the workers share the cores
     return _CACHE[key]
 
 

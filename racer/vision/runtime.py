@@ -29,9 +29,12 @@ from racer.vision.preprocess import to_network
 log = logging.getLogger("racer.vision")
 
 MODELS_DIR = Path(__file__).resolve().parent.parent.parent / "models"
-# Version 5 (pretrained encoder, trained on the real look) flies by default: better on every
-# rendered set and on the real images, and faster (models/README.md); version 4 stays beside it.
+# The pretrained-encoder network flies by default (models/README.md; version 4 stays beside
+# it): on a GPU the float file, on the CPU its int8 quantisation (racer quantize), which loses
+# 0.001 of validation IoU and takes half the float model's time on one core.
 DEFAULT_MODEL = MODELS_DIR / "gatenet-lite-effnet.onnx"
+DEFAULT_CPU_MODEL = MODELS_DIR / "gatenet-lite-effnet-int8.onnx"
+QUANTIZED_KEY = "racer.gatenet.quantized"
 LITE_MODEL = MODELS_DIR / "gatenet-lite.onnx"
 BACKENDS = ("auto", "tensorrt", "onnxruntime-cuda", "onnxruntime-cpu")
 
@@ -61,9 +64,9 @@ def weights_digest(proto) -> str:  # noqa: ANN001 - an onnx.ModelProto
     return h.hexdigest()
 
 
-def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int]:
-    """The ONNX bytes, the config from its metadata (if any) and the input size; every
-    problem becomes a ModelError naming the file."""
+def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int, bool]:
+    """The ONNX bytes, the config from its metadata (if any), the input size and whether it
+    is a quantised model; every problem becomes a ModelError naming the file."""
     import onnx
 
     if not path.is_file():
@@ -95,7 +98,7 @@ def _read_model(path: Path) -> tuple[bytes, GateNetConfig | None, int]:
             raise ModelError(f"{path}: metadata racer.gatenet.config is unreadable ({exc})") from None
         if config.input_size_px != dims[2]:
             raise ModelError(f"{path}: metadata says input {config.input_size_px} px, the graph takes {dims[2]} px")
-    return data, config, int(dims[2])
+    return data, config, int(dims[2]), QUANTIZED_KEY in meta
 
 
 class _OrtBackend:
@@ -283,33 +286,53 @@ class GateNetRuntime:
     """GateNet from an ONNX file on the best backend present; `backend` names it, `fallbacks`
     says why faster ones were not used."""
 
-    def __init__(self, model_path: str | Path = DEFAULT_MODEL, backend: str = "auto", threads: int = 2, cache_dir: Path | None = None,
+    def __init__(self, model_path: str | Path | None = None, backend: str = "auto", threads: int | None = None, cache_dir: Path | None = None,
                  yield_cpu: bool = False) -> None:
-        """`yield_cpu`: the CPU backend computes at the OS's idle priority (real-time flight:
-        every flight thread preempts it at once)."""
+        """`model_path` None: racer's default, the float model on a GPU backend and its int8
+        file on the CPU (DEFAULT_CPU_MODEL, where it is shipped). `threads` None: onnxruntime's
+        intra-op threads on the CPU, 2 for a float model, 1 for an int8 one (its kernels gain
+        nothing from a second core here: 2.9 ms on one, 3.6 ms on two). `yield_cpu`: the CPU
+        backend computes at the OS's idle priority (real-time flight: every flight thread
+        preempts it at once)."""
         if backend not in BACKENDS:
             raise ModelError(f"unknown backend {backend!r} (have: {', '.join(BACKENDS)})")
-        self.path = Path(model_path)
         self.frame_time_s = 0.0  # exposure time of the frame being inferred (set by the caller; for logs and fault injection)
-        data, self.config, self.input_size_px = _read_model(self.path)
-        cache_dir = Path(cache_dir) if cache_dir is not None else self.path.parent / ".engine-cache"
+        read: dict[Path, tuple] = {}
+
+        def model_for(name: str) -> Path:
+            if model_path is not None:
+                return Path(model_path)
+            return DEFAULT_CPU_MODEL if name == "onnxruntime-cpu" and DEFAULT_CPU_MODEL.is_file() else DEFAULT_MODEL
+
+        def load(path: Path) -> tuple:
+            if path not in read:
+                read[path] = _read_model(path)
+            return read[path]
+
         self.fallbacks: list[str] = []
         wanted = ["tensorrt", "onnxruntime-cuda", "onnxruntime-cpu"] if backend == "auto" else [backend]
+        if model_path is not None:
+            load(Path(model_path))  # a bad file is a ModelError before any backend is tried
         self._impl = None
         for name in wanted:
+            self.path = model_for(name)
+            data, self.config, self.input_size_px, self.quantized = load(self.path)
+            cpu_threads = threads if threads is not None else (1 if self.quantized else 2)
+            cache_dir_used = Path(cache_dir) if cache_dir is not None else self.path.parent / ".engine-cache"
             try:
                 if name == "tensorrt":
-                    self._impl = _TensorRTBackend(data, self.path, cache_dir, self.input_size_px)
+                    self._impl = _TensorRTBackend(data, self.path, cache_dir_used, self.input_size_px)
                 elif name == "onnxruntime-cuda":
                     import onnxruntime as ort
 
                     if "CUDAExecutionProvider" not in ort.get_available_providers():
                         raise BackendUnavailable("this onnxruntime has no CUDAExecutionProvider")
-                    self._impl = _OrtBackend(data, ["CUDAExecutionProvider", "CPUExecutionProvider"], threads)
+                    self._impl = _OrtBackend(data, ["CUDAExecutionProvider", "CPUExecutionProvider"], cpu_threads)
                 elif yield_cpu:
-                    self._impl = _IdleOrtBackend(data, threads)
+                    self._impl = _IdleOrtBackend(data, cpu_threads)
                 else:
-                    self._impl = _OrtBackend(data, ["CPUExecutionProvider"], threads)
+                    self._impl = _OrtBackend(data, ["CPUExecutionProvider"], cpu_threads)
+                self.threads: int | None = None if name == "tensorrt" else cpu_threads  # onnxruntime's intra-op threads
                 self.backend = name
                 break
             except BackendUnavailable as exc:
