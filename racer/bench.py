@@ -137,6 +137,7 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
         "frames": len(cases),
         "backend": runtime.backend,
         "model": str(runtime.path),
+        "threads": runtime.threads,
         "stages": {s: _stats(timings[s]) for s in STAGES},
         "rate_hz": 1000.0 / total["mean_ms"],
         "pixels_read_pct": float(np.median(reads)),
@@ -156,7 +157,8 @@ def latency(model: str | None = None, frames: int = 200, seed: int = 0, threads:
 
 
 def print_table(r: dict, echo=print) -> None:  # noqa: ANN001
-    echo(f"perception pipeline on {r['frames']} rendered frames, GateNet on {r['backend']} ({r['model']})")
+    threads = f", {r['threads']} thread{'s' if r['threads'] != 1 else ''}" if r.get("threads") else ""
+    echo(f"perception pipeline on {r['frames']} rendered frames, GateNet on {r['backend']}{threads} ({r['model']})")
     echo(f"{'stage':12s} {'median ms':>10s} {'p99 ms':>8s} {'mean ms':>8s} {'frames':>7s} {'paper (Xavier)':>15s}")
     for s in STAGES:
         st = r["stages"][s]

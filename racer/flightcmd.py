@@ -162,7 +162,8 @@ def fly_command(o: FlyOptions, say: Callable[[str], None], argv: Sequence[str] =
     say(f"flying {trk.name} ({len(trk.gates)} gates, {trk.length_m:.0f} m) with {tun.name}, seed {o.seed}, state from {o.state}, {mode}"
         + (f", map {believed.source}" if believed is not trk else ""))
     # which file each name became (racer.config.is_path's rule), so a user sees what flew
-    say(f"files: track {trk.source}, tuning {resolve(o.tuning, 'tuning')}, vehicle {veh.source}, estimator {resolve(o.estimator, 'estimators')}, calibration {cams.source}")
+    say(f"files: track {trk.source}, tuning {resolve(o.tuning, 'tuning')}, vehicle {veh.source}, estimator {resolve(o.estimator, 'estimators')}, calibration {cams.source}"
+        + (f", GateNet {runtime.path} on {runtime.backend}" if runtime is not None else ""))
     summary: dict | None = None
     try:
         result = fly_sim(trk, veh, tun, o.seed, state=o.state, believed_track=believed, cameras=cams, believed_cameras=believed_cams,

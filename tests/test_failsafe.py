@@ -141,7 +141,7 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def runtime():
-    return GateNetRuntime(threads=2)
+    return GateNetRuntime()
 
 
 @pytest.mark.parametrize("kind", sorted(EXPECTED))

@@ -64,7 +64,7 @@ def vision_log(tmp_path_factory):
     trk = load_track("demo")
     log.scene(trk.gates, None)
     r = fly_sim(trk, load_vehicle(), load_tuning("s5"), 1, state="vision",
-                environment=environment("warehouse"), runtime=GateNetRuntime(threads=2), log=log)
+                environment=environment("warehouse"), runtime=GateNetRuntime(), log=log)
     log.close(r.summary())
     return path, r
 
@@ -228,6 +228,9 @@ def test_the_control_state_and_command_read_back_as_their_records(tmp_path):
         command = RateCommand(t + 1e-4, *rng.normal(size=3), float(rng.random()), armed=k % 7 != 3)
         log.control(state, command, None)
         sent.append((state.to_record(), command.to_record()))
+        if k == 20:  # a malformed state is one dropped record, never its topic's pending batch
+            log.control(StateSample(t, np.zeros(2), state.velocity_ned_mps, state.attitude_world_from_body, state.rate_body_radps), command, None)
+    assert log.dropped == 1
     log.close({"finished": True, "end": "test"})
     got = read_topics(tmp_path / "control.mcap", ["/control/state_used", "/control/command"])
     want_states = [json.loads(json.dumps(s).replace("NaN", "null")) for s, _ in sent]

@@ -374,6 +374,8 @@ COMMANDS = [
     ("train --data {tmp}/a-folder --out {tmp}/run-{name} --resume {f} --epochs 1", ["empty", "random", "pickle-with-code", "missing"]),
     ("eval gatenet --data {tmp}/a-folder --model {f}", ["empty", "text", "random", "folder", "missing"]),
     ("bench latency --frames 1 --model {f}", ["empty", "random", "missing"]),
+    ("quantize --model {f} --data {tmp}/a-folder --out {tmp}/q-{name}.onnx", ["empty", "text", "random", "folder", "missing"]),
+    ("quantize --model models/gatenet-lite-effnet.onnx --data {f} --out {tmp}/q-{name}.onnx", ["empty", "text", "folder", "missing"]),
     ("fly --state truth --no-log --map {f}", ["empty", "random", "folder", "missing"]),
     ("fly --state truth --no-log --believed-calibration {f}", ["empty", "text", "random", "missing"]),
 ]

@@ -61,7 +61,7 @@ def test_a_runtime_that_yields_the_cpu_computes_the_same_at_idle_priority(tmp_pa
     import os
     import sys
 
-    plain, idle = GateNetRuntime(threads=2), GateNetRuntime(threads=2, yield_cpu=True)
+    plain, idle = GateNetRuntime(), GateNetRuntime(yield_cpu=True)
     x = np.random.default_rng(0).random((1, 3, plain.input_size_px, plain.input_size_px), dtype=np.float32)
     np.testing.assert_array_equal(plain.infer(x), idle.infer(x))
     if sys.platform.startswith("linux"):
@@ -130,8 +130,37 @@ def test_quantize_writes_an_int8_model_that_loads_and_refuses_to_overwrite(tmp_p
     assert rt.quantized and rt.config == GateNetRuntime(DEFAULT_MODEL, threads=1).config
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 2 and "already there" in again.stderr and "Traceback" not in again.stderr
+    int8_again = subprocess.run(cmd[:5] + [str(out)] + cmd[6:8] + ["--out", str(tmp_path / "twice.onnx")], capture_output=True, text=True, timeout=300)
+    assert int8_again.returncode == 2 and "already quantised" in int8_again.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "int8.onnx"]  # no temporary file left behind
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "dataset.json").write_text("{not json")
+    with pytest.raises(QuantizeError, match="unreadable"):
+        calibration_inputs(broken, 160)
     real_like = tmp_path / "real"
     for sub in ("images", "masks"):
         (real_like / sub).mkdir(parents=True)
     with pytest.raises(QuantizeError, match="never on real images"):
         calibration_inputs(real_like, 160)  # the real-gate layout is for evaluation only
+
+
+def test_a_gpu_gets_the_float_file_and_an_int8_file_is_kept_off_it(monkeypatch):
+    import racer.vision.runtime as rt_mod
+    from racer.vision.runtime import DEFAULT_CPU_MODEL
+
+    class FakeEngine:  # stands in for TensorRT: records what it was given
+        def __init__(self, data, path, cache_dir, size):
+            self.path, self.size = path, size
+
+        def run(self, x):
+            return np.zeros((1, 1, self.size, self.size), np.float32)
+
+    monkeypatch.setattr(rt_mod, "_TensorRTBackend", FakeEngine)
+    gpu = GateNetRuntime()
+    assert gpu.backend == "tensorrt" and gpu.path == DEFAULT_MODEL and not gpu.quantized and gpu.threads is None
+    int8 = GateNetRuntime(DEFAULT_CPU_MODEL)
+    assert int8.backend == "onnxruntime-cpu" and int8.threads == 1
+    assert any(f.startswith("tensorrt skipped") for f in int8.fallbacks)
+    with pytest.raises(ModelError, match="int8 model for the CPU"):
+        GateNetRuntime(DEFAULT_CPU_MODEL, backend="tensorrt")

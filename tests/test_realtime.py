@@ -26,7 +26,7 @@ from racer.vision.runtime import GateNetRuntime
 
 @pytest.fixture(scope="module")
 def runtime():
-    return GateNetRuntime(threads=2)
+    return GateNetRuntime()
 
 
 @pytest.mark.slow
@@ -56,6 +56,7 @@ def test_a_thread_that_raises_its_priority_gets_round_robin_or_stays_as_it_was()
         seen["before"], seen["after"] = before, os.sched_getscheduler(0)
         seen["param"] = os.sched_getparam(0).sched_priority
 
+    main_policy = os.sched_getscheduler(0)
     t = threading.Thread(target=body)
     t.start()
     t.join()
@@ -63,7 +64,7 @@ def test_a_thread_that_raises_its_priority_gets_round_robin_or_stays_as_it_was()
         assert seen["after"] == seen["before"]
     else:
         assert seen["got"] == f"rr{CONTROL_RT_PRIORITY}" and seen["after"] == os.SCHED_RR and seen["param"] == CONTROL_RT_PRIORITY
-    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # only the calling thread changed
+    assert os.sched_getscheduler(0) == main_policy  # only the calling thread changed
 
 
 def _program(track, runtime, pipeline=True):

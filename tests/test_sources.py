@@ -64,7 +64,7 @@ def test_frames_from_a_folder_come_at_the_set_rate_and_delay(tmp_path):
 @pytest.mark.slow
 def test_a_logged_flight_replays_through_the_onboard_program_to_the_same_estimate(tmp_path, vehicle):
     trk = load_track("demo")
-    runtime = GateNetRuntime(threads=2)
+    runtime = GateNetRuntime()
     log = McapFlightLog(tmp_path / "flight.mcap")
     r = fly_sim(trk, vehicle, load_tuning("s5"), 1, state="vision", environment=environment("warehouse"), runtime=runtime, log=log)
     log.close(r.summary())

@@ -15,7 +15,7 @@ from racer.simflight import fly_sim
 from racer.sim.scenery import environment
 from racer.sim.vehicle import load_vehicle
 from racer.track import load_track
-from racer.vision.runtime import GateNetRuntime
+from racer.vision.runtime import DEFAULT_CPU_MODEL, GateNetRuntime
 
 RACER = [sys.executable, "-m", "racer"]
 
@@ -38,7 +38,7 @@ def truth_logs(tmp_path_factory):
 
 def test_demo_on_vision_for_several_seeds():
     trk = load_track("demo")
-    cams, params, runtime = load_camera_set(), EstimatorParams.load(), GateNetRuntime(threads=2)
+    cams, params, runtime = load_camera_set(), EstimatorParams.load(), GateNetRuntime()
     results = []
     for seed in range(6):
         r = fly_sim(trk, load_vehicle(), load_tuning("s5"), seed, state="vision", cameras=cams, params=params, environment=environment("warehouse"), runtime=runtime)
@@ -102,6 +102,8 @@ def test_vision_flight_logs_the_estimator_and_reports_gate_errors(tmp_path):
     assert res.returncode == 0, res.stderr
     s = json.loads(res.stdout)
     assert s["state_source"] == "vision" and len(s["estimate_error_at_gates_m"]) == s["gates_passed"]
+    assert s["gatenet"] == {"model": str(DEFAULT_CPU_MODEL), "backend": "onnxruntime-cpu", "threads": 1}  # no GPU here: the int8 file
+    assert f"GateNet {DEFAULT_CPU_MODEL} on onnxruntime-cpu" in res.stderr
     info = json.loads(run("log", "info", str(log), "--json").stdout)
     assert info["topics"]["/estimation/internals"] == info["topics"]["/control/command"]
 
@@ -114,7 +116,7 @@ def test_a_failing_pipeline_does_not_end_the_flight(monkeypatch):
 
     monkeypatch.setattr(PerceptionPipeline, "process", broken)
     trk = load_track("demo")
-    r = fly_sim(trk, load_vehicle(), load_tuning("s5"), 1, state="vision", environment=environment("warehouse"), runtime=GateNetRuntime(threads=2))
+    r = fly_sim(trk, load_vehicle(), load_tuning("s5"), 1, state="vision", environment=environment("warehouse"), runtime=GateNetRuntime())
     s = r.summary()
     assert s["vision"]["reasons"].get("pipeline error (RuntimeError)", 0) > 50 and s["vision"]["measurements"] == 0
     assert s["end"] in ("finished", "crashed-gate", "missed-gate", "crashed-floor", "out-of-bounds", "timeout")

@@ -35,7 +35,7 @@ def shifted_map(tmp_path, east_m: float):
 @pytest.mark.slow
 def test_a_believed_map_1_m_off_the_true_one_still_flies_on_vision(tmp_path, vehicle):
     believed = shifted_map(tmp_path, 1.0)
-    runtime = GateNetRuntime(threads=2)
+    runtime = GateNetRuntime()
     results = [fly_sim(DEMO, vehicle, load_tuning("s5"), seed, state="vision", believed_track=believed, environment=environment("warehouse"),
                        runtime=runtime) for seed in range(3)]
     assert sum(r.finished for r in results) >= 2, [r.end_detail for r in results]

@@ -170,7 +170,10 @@ def _fly(spec: dict, overrides: dict, seed: int, setting_name: str) -> dict:
     s = r.summary()
     s["lap_over_bound"] = lap_over_bound(s["lap_time_s"], track, vehicle)
     keep = ("lap_over_bound", "track", "finished", "end", "end_detail", "gates_passed", "gates_total", "lap_time_s", "mean_speed_mps", "top_speed_mps", "sim_time_s")
-    return {k: s[k] for k in keep}
+    out = {k: s[k] for k in keep}
+    if on_vision:  # which GateNet file flew: racer's default is the float file on a GPU, the int8 one on the CPU
+        out["gatenet"] = Path(kwargs["runtime"].path).name
+    return out
 
 
 def progress_bar(done: int, total: int, failed: int, eta_s: float, width: int = 30) -> str:

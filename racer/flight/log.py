@@ -241,6 +241,8 @@ class McapFlightLog(OnboardRecorder):
         (or once PENDING_ROWS_MAX are held), so a kill loses no more than it would anyway."""
         if not len(rows):
             return
+        if rows.ndim != 2 or rows.shape[1] != self._layouts[topic].width:  # one bad record is dropped alone, never its topic's batch
+            raise ValueError(f"{topic}: rows of {rows.shape}, expected (N, {self._layouts[topic].width})")
         with self._lock:
             if self._closed:
                 return

@@ -7,13 +7,14 @@ for this (ReLU6, no squeeze-excite); on one core with AVX512-VNNI it runs in abo
 float model's time. The file keeps the float model's configuration, says what it is
 (`racer.gatenet.quantized`) and carries the checksum of its own weights, as every load checks.
 TensorRT takes QDQ graphs, not QOperator ones: a GPU keeps the float model
-(racer/vision/runtime.py's `default_model`).
+(racer/vision/runtime.py, GateNetRuntime with no model path).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +46,10 @@ def calibration_inputs(data: Path, size_px: int, n_frames: int = CALIBRATION_FRA
     over it (every environment and block), as the flight pre-processes a frame."""
     if not (Path(data) / "dataset.json").is_file():  # a folder of images/ and masks/ (the real gates') is evaluation only
         raise QuantizeError(f"{data}: not a rendered racer data set (no dataset.json); calibrate on `racer dataset make` output, never on real images")
+    try:
+        json.loads((Path(data) / "dataset.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise QuantizeError(f"{Path(data) / 'dataset.json'}: unreadable ({exc.__class__.__name__}); expected the JSON `racer dataset make` writes") from None
     pairs = list_pairs(Path(data), "train")
     if not pairs:
         raise QuantizeError(f"{data}: the training split holds no frames to calibrate on")
@@ -62,6 +67,8 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
 
     model, out = Path(model), Path(out)
     source = GateNetRuntime(model, backend="onnxruntime-cpu")  # the same checks as a flight's load
+    if source.quantized:
+        raise QuantizeError(f"{model}: already quantised; give the float model it came from")
     inputs = calibration_inputs(data, source.input_size_px, n_frames)
     name = onnx.load(str(model)).graph.input[0].name
 
@@ -75,10 +82,13 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
 
     with tempfile.TemporaryDirectory() as d:
         pre, raw = Path(d) / "pre.onnx", Path(d) / "int8.onnx"
-        quant_pre_process(str(model), str(pre), skip_symbolic_shape=True)  # the shapes are static; and no sympy needed
-        quantize_static(str(pre), str(raw), Frames(), quant_format=QuantFormat.QOperator, activation_type=QuantType.QUInt8,
-                        weight_type=QuantType.QInt8, per_channel=True)
-        proto = onnx.load(str(raw))
+        try:
+            quant_pre_process(str(model), str(pre), skip_symbolic_shape=True)  # the shapes are static; and no sympy needed
+            quantize_static(str(pre), str(raw), Frames(), quant_format=QuantFormat.QOperator, activation_type=QuantType.QUInt8,
+                            weight_type=QuantType.QInt8, per_channel=True)
+            proto = onnx.load(str(raw))
+        except Exception as exc:  # noqa: BLE001 - onnxruntime's quantiser fails in many ways; say so in one line
+            raise QuantizeError(f"{model}: onnxruntime could not quantise it ({exc.__class__.__name__}: {str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
     meta = {p.key: p.value for p in onnx.load(str(model)).metadata_props if p.key != WEIGHTS_DIGEST_KEY}
     meta[QUANTIZED_KEY] = json.dumps({"format": "QOperator", "weights": "int8 per channel", "activations": "uint8", "calibration_frames": len(inputs),
                                       "source_sha256": hashlib.sha256(model.read_bytes()).hexdigest()})
@@ -87,12 +97,13 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
     for k, v in sorted(meta.items()):
         p = proto.metadata_props.add()
         p.key, p.value = k, v
-    tmp = out.with_name(out.name + ".part")
-    tmp.write_bytes(proto.SerializeToString())
+    fd, name = tempfile.mkstemp(dir=out.parent, prefix=out.name + ".", suffix=".part")  # a new file: never through a link
+    tmp = Path(name)
     try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(proto.SerializeToString())
         GateNetRuntime(tmp, backend="onnxruntime-cpu", threads=1)  # loads, checks its checksum, one finite trial inference
-    except Exception:
-        tmp.unlink(missing_ok=True)
-        raise
-    tmp.replace(out)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)  # gone once replaced; else what failed leaves nothing behind
     return QuantizeResult(out, len(inputs), model.stat().st_size, out.stat().st_size)

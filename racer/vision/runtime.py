@@ -319,6 +319,9 @@ class GateNetRuntime:
             data, self.config, self.input_size_px, self.quantized = load(self.path)
             cpu_threads = threads if threads is not None else (1 if self.quantized else 2)
             cache_dir_used = Path(cache_dir) if cache_dir is not None else self.path.parent / ".engine-cache"
+            if self.quantized and name != "onnxruntime-cpu":  # QOperator int8: TensorRT cannot parse it, CUDA would run it node by node on the CPU
+                self.fallbacks.append(f"{name} skipped: {self.path.name} is an int8 model for the CPU")
+                continue
             try:
                 if name == "tensorrt":
                     self._impl = _TensorRTBackend(data, self.path, cache_dir_used, self.input_size_px)
