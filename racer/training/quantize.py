@@ -70,7 +70,8 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
     if source.quantized:
         raise QuantizeError(f"{model}: already quantised; give the float model it came from")
     inputs = calibration_inputs(data, source.input_size_px, n_frames)
-    name = onnx.load(str(model)).graph.input[0].name
+    source_proto = onnx.load(str(model))
+    input_name = source_proto.graph.input[0].name
 
     class Frames(CalibrationDataReader):
         def __init__(self) -> None:
@@ -78,7 +79,7 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
 
         def get_next(self) -> dict | None:
             x = next(self._it, None)
-            return None if x is None else {name: x}
+            return None if x is None else {input_name: x}
 
     with tempfile.TemporaryDirectory() as d:
         pre, raw = Path(d) / "pre.onnx", Path(d) / "int8.onnx"
@@ -89,7 +90,7 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
             proto = onnx.load(str(raw))
         except Exception as exc:  # noqa: BLE001 - onnxruntime's quantiser fails in many ways; say so in one line
             raise QuantizeError(f"{model}: onnxruntime could not quantise it ({exc.__class__.__name__}: {str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
-    meta = {p.key: p.value for p in onnx.load(str(model)).metadata_props if p.key != WEIGHTS_DIGEST_KEY}
+    meta = {p.key: p.value for p in source_proto.metadata_props if p.key != WEIGHTS_DIGEST_KEY}
     meta[QUANTIZED_KEY] = json.dumps({"format": "QOperator", "weights": "int8 per channel", "activations": "uint8", "calibration_frames": len(inputs),
                                       "source_sha256": hashlib.sha256(model.read_bytes()).hexdigest()})
     meta[WEIGHTS_DIGEST_KEY] = weights_digest(proto)
@@ -97,8 +98,8 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
     for k, v in sorted(meta.items()):
         p = proto.metadata_props.add()
         p.key, p.value = k, v
-    fd, name = tempfile.mkstemp(dir=out.parent, prefix=out.name + ".", suffix=".part")  # a new file: never through a link
-    tmp = Path(name)
+    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=out.name + ".", suffix=".part")  # a new file: never through a link
+    tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(proto.SerializeToString())
