@@ -171,6 +171,44 @@ def test_yaw_yields_to_thrust_while_it_saturates():
     assert yaw_rates["yields"] == pytest.approx(0.2 * yaw_rates["classic"], rel=0.05)
 
 
+def test_close_to_a_gate_the_racer_tuning_turns_the_camera_to_the_gate_after_it():
+    """Within no_realign_distance_m of a gate the paper's tuning holds the heading; with
+    next_gate_when_close (the racer tuning) the camera turns to the gate after it, here the
+    hairpin's next gate, 38 deg aside from here, at the heading loop's acceleration limit."""
+    from racer.control.controller import RaceController
+    from racer.geometry import wrap_angle
+    from racer.messages import StateSample
+    from racer.track import track_from_text
+    from racer.trackgen import generate
+
+    trk = track_from_text(generate("hairpin", 8, 2000), "hairpin")
+    gate, after = trk.gates[2], trk.gates[3]
+    normal = gate.world_from_gate[:, 0]
+    p = gate.center_ned_m - 1.5 * normal
+    to_after = math.atan2(after.center_ned_m[1] - p[1], after.center_ned_m[0] - p[0])
+    turned = {}
+    for on in (False, True):
+        tun = load_tuning("racer")
+        tun = tun.model_copy(update={"additions": tun.additions.model_copy(update={"boost": False}),
+                                     "heading": tun.heading.model_copy(update={"next_gate_when_close": on})})
+        ctl = RaceController(trk, tun)
+        ctl.gates.index = 2
+        ctl._taking_off = False
+        body_yaw = gate.yaw_rad - ctl.camera_yaw_rad  # the camera on the gate
+        q = np.array([math.cos(body_yaw / 2), 0.0, 0.0, math.sin(body_yaw / 2)])
+        state = StateSample(5.0, p, 5.0 * normal, q, np.zeros(3))
+        for _ in range(15):  # 0.3 s
+            ctl.step(state)
+            flight_yaw = ctl.internals.attitude_cmd_rad[2] + ctl.camera_yaw_rad
+        turned[on] = (wrap_angle(flight_yaw - gate.yaw_rad), wrap_angle(to_after - gate.yaw_rad))
+    held, (turn, wanted) = turned[False][0], turned[True]
+    assert abs(held) < 1e-9
+    assert abs(wanted) > D(30)
+    # 0.3 s at 360 deg/s^2 from rest: 0.5 a t^2 = 16 deg towards the gate after it
+    assert math.copysign(1.0, turn) == math.copysign(1.0, wanted)
+    assert D(10) < abs(turn) < D(20)
+
+
 @pytest.mark.parametrize("rate_hz", [25.0, 200.0, 500.0])
 def test_the_controller_flies_at_any_allowed_control_rate(rate_hz, tmp_path):
     """k_p is a rate per 20 ms step: a 200 or 500 Hz loop has the same feedback as 50 Hz (it

@@ -91,7 +91,13 @@ class RaceController:
         bearing = math.atan2(float(gate.center_ned_m[1] - state.position_ned_m[1]), float(gate.center_ned_m[0] - state.position_ned_m[0]))
         if self._flight_yaw_cmd is None:
             self._flight_yaw_cmd = state.euler_rad[2] + self.camera_yaw_rad
-        if distance_m < t.no_realign_distance_m or self._boosting or self._taking_off:
+        close = distance_m < t.no_realign_distance_m
+        if close and t.next_gate_when_close and self.gates.index + 1 < len(self.track.gates) and not (self._boosting or self._taking_off):
+            # Ours: the gate is too close to be measured, so the camera turns now to the gate
+            # after it, which a sharp turn would otherwise keep out of the crop for a second.
+            after = self.track.gates[self.gates.index + 1]
+            bearing = math.atan2(float(after.center_ned_m[1] - state.position_ned_m[1]), float(after.center_ned_m[0] - state.position_ned_m[0]))
+        elif close or self._boosting or self._taking_off:
             # Close to the gate, and during the open-loop boost, the heading is held.
             self._yaw_rate_cmd = 0.0
             return self._flight_yaw_cmd

@@ -47,6 +47,7 @@ class Heading(StrictModel):
     max_yaw_accel_degps2: float = _p(360.0, 1.0, 100000.0, "ours: heading command's yaw acceleration bound; yaw torque is the weakest axis and saturating it costs thrust")
     yaw_rate_when_saturated_frac: float = _p(0.2, 0.0, 1.0, "ours: yaw-rate command scale while thrust saturates high; measured on austin S.5 (10 seeds): 1.0 -> 6.87 m/s, 0.5 -> 7.04, 0.2 -> 7.07, 0.1 -> 7.09, 0 -> 7.04")
     no_realign_distance_m: float = _p(2.2, 0.0, 20.0, "paper: stop aligning the camera closer than 2.2 m")
+    next_gate_when_close: bool = False  # ours: closer than no_realign_distance_m the camera turns to the gate after this one instead of holding (paper: holds)
     camera_half_fov_deg: float = _p(45.0, 5.0, 90.0, "ours: half field of view of the 720x720 crop, for 'out of sight'")
 
 

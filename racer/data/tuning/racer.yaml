@@ -4,3 +4,6 @@
 name: racer
 additions: {coupled_saturation: true, pitch_for_altitude: true, boost: true, final_dive: false, gate_centerline: true, risk_aware_speed: true, lookahead_speed: false, path_following: true}
 velocity: {min_pitch_down_deg: -30.0, max_bank_deg: 40.0}
+# ours: closer than 2.2 m to a gate the camera turns to the gate after it (the paper holds it there): on
+# generated tracks on vision, seeds 3000-3015, 71/80 finish against 52/80 holding
+heading: {next_gate_when_close: true}
