@@ -1,6 +1,7 @@
 """Snake-gate, the gate-prior and PnP on rendered masks with known corners."""
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -233,6 +234,22 @@ def test_gate_prior_accepts_rejects_corrects_and_recovers():
     assert prior.counts.rejected > 0 and prior.counts.corrected >= 1
 
 
+def test_on_the_way_to_the_first_gate_the_prior_rejects_the_right_shape_in_the_wrong_place():
+    """A gate of the first gate's size and shape two gate sizes aside in the image (a hairpin's
+    return leg seen from the podium) is rejected before the first gate, half a size aside it
+    is accepted, and after the first gate the place is not checked (map errors move gates)."""
+    truth = np.array([[100, 100], [200, 100], [200, 200], [100, 200], [120, 120], [180, 120], [180, 180], [120, 180]], float)
+    front = np.ones(8, bool)
+    prior = GatePrior()
+    r = prior.step(0.0, truth + [200.0, 0.0], np.ones(8, bool), truth, front, gate_index=0)
+    assert not r.usable.any() and r.accepted_bits == 0 and prior.counts.misplaced == 1
+    r = prior.step(0.1, truth + [50.0, 0.0], np.ones(8, bool), truth, front, gate_index=0)
+    assert r.usable.all() and prior.counts.misplaced == 1
+    r = prior.step(0.2, truth + [200.0, 0.0], np.ones(8, bool), truth, front, gate_index=1)
+    assert r.usable.all() and prior.counts.misplaced == 1
+    assert GatePrior(position_tolerance=0.0).step(0.0, truth + [200.0, 0.0], np.ones(8, bool), truth, front, gate_index=0).usable.all()
+
+
 def test_gate_prior_in_one_call_judges_as_the_two_step_path(world):
     """The pipeline's fused call (mask pixels in, projection inside) against project_gate +
     step, frame by frame, through a wrong detection, a flagged corner and a recovery."""
@@ -250,13 +267,18 @@ def test_gate_prior_in_one_call_judges_as_the_two_step_path(world):
         valid[k % 8] = k % 3 != 0
         if 10 <= k < 36:
             est_c = gate.center_ned_m + 0.4 * (pos_c - gate.center_ned_m)  # the estimate jumps close: rejections, then a recovery
+        if k in (3, 7):
+            gate = replace(gate, index=0)  # the position check holds on the way to the first gate
+            size = np.linalg.norm(truth_mask[:4] - np.roll(truth_mask[:4], -1, axis=0), axis=1).mean()
+            truth_mask = truth_mask + [(0.5 if k == 3 else 2.5) * size, 0.0]  # the gate's shape half a size aside, and another gate 2.5 sizes aside
         a = fused.step_in_image(0.1 * k, SnakeGateDetection(truth_mask, valid), gate, cam, rot_c, est_c, crop.as_tuple)
         uv, front = project_gate(gate, cam, rot_c, est_c)
-        b = plain.step(0.1 * k, crop.to_full(truth_mask), valid, uv, front)
+        b = plain.step(0.1 * k, crop.to_full(truth_mask), valid, uv, front, gate.index)
         assert np.array_equal(a.usable, b.usable) and a.accepted_bits == b.accepted_bits and a.corrected_bits == b.corrected_bits, k
         assert np.allclose(a.corners_px, b.corners_px, equal_nan=True) and a.recovering == b.recovering, k
         agreed += a.accepted.any()
     assert fused.counts == plain.counts and fused.counts.recoveries == 1 and fused.counts.corrected > 0
+    assert fused.counts.misplaced >= 1
     assert agreed > 10
 
 

@@ -9,6 +9,15 @@ prior's corners moved by the similarity transform that best maps the prior's acc
 onto the detected ones. After `recovery_s` (2 s) without any accepted corner, detections are
 taken without the prior (the estimate may simply be wrong) until the prior agrees with what is
 seen again.
+
+Ours, beyond the paper: on the way to the first gate the accepted corners must also sit where
+the prior expects the gate in the image, within `position_tolerance` gate sizes of the
+projection (the paper checks the shape alone, so a gate of the same size elsewhere in view
+passes: on a hairpin's start the return leg's gates, 7 m aside, were taken for the first
+gate). Only there: the estimate is then the podium's, good to a metre, while after a passage
+it carries the map's errors, which the fixes must be free to correct (a gate yawed 40 deg
+moves the next one 6 m in the estimate's frame; checked everywhere, gate yaw +-40 deg on
+austin fell from 4/16 to 0/16). Off while recovering, as the shape check is.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ class PriorCounts:
     rejected: int = 0
     recoveries: int = 0
     frames: int = 0
+    misplaced: int = 0  # frames whose corners had the gate's shape but not its place in the image
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -64,6 +74,8 @@ class PriorResult:
 @dataclass
 class GatePrior:
     tolerance: float = 0.25
+    position_tolerance: float = 1.5  # ours: gate sizes (mean outer side in the image) between where the corners are and where the prior projects them; 0: no check
+    position_check_gates: int = 1  # ours: the position check holds for the first this many gates
     recovery_s: float = 2.0
     counts: PriorCounts = field(default_factory=PriorCounts)
     _last_accept_s: float | None = None
@@ -89,13 +101,18 @@ class GatePrior:
             self._recovering = False  # the estimate agrees with what is seen again
             self._last_accept_s = t_s
 
-    def step(self, t_s: float, detected_px: np.ndarray, detected_valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray) -> PriorResult:
-        """One frame on given pixels (full frame): detected corners against the prior's."""
+    def step(self, t_s: float, detected_px: np.ndarray, detected_valid: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray,
+             gate_index: int | None = None) -> PriorResult:
+        """One frame on given pixels (full frame): detected corners against the prior's.
+        `gate_index`: the gate's place in the track, for the position check (None: none)."""
         recovering = self._clock(t_s)
         det = np.ascontiguousarray(detected_px, dtype=float)
         valid = np.asarray(detected_valid, dtype=bool) & np.isfinite(det).all(axis=1)
-        corners, checked, _, corrected = judge_gate_corners(det, valid, np.ascontiguousarray(prior_px, dtype=float),
-                                                            np.ascontiguousarray(prior_in_front, dtype=bool), self.tolerance)
+        prior_px = np.ascontiguousarray(prior_px, dtype=float)
+        prior_in_front = np.ascontiguousarray(prior_in_front, dtype=bool)
+        corners, checked, _, corrected = judge_gate_corners(det, valid, prior_px, prior_in_front, self.tolerance)
+        if checked.any() and not recovering and self._misplaced(corners, checked | corrected, prior_px, prior_in_front, gate_index):
+            checked, corrected = np.zeros(8, dtype=bool), np.zeros(8, dtype=bool)
         if recovering and not checked.any():  # (a frame the prior agrees with ends the recovery)
             accepted, corrected, corners = valid.copy(), np.zeros(8, dtype=bool), det
         else:
@@ -115,11 +132,30 @@ class GatePrior:
         corners, usable, acc, cor, val, agreed = judge_gate_in_image(
             detection, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
             camera.lens, crop, self.tolerance, recovering)
+        if agreed and not recovering and gate.index < self.position_check_gates:
+            prior_px, front = project_gate(gate, camera, world_from_camera, camera_ned_m)
+            if self._misplaced(corners, usable, prior_px, front, gate.index):
+                usable, acc, cor, agreed = np.zeros(8, dtype=bool), 0, 0, 0
         self._agreed(t_s, agreed != 0)
         self.counts.accepted += acc.bit_count()
         self.counts.corrected += cor.bit_count()
         self.counts.rejected += (val & ~acc).bit_count()
         return PriorResult(corners, usable, acc, cor, self._recovering)
+
+
+    def _misplaced(self, corners_px: np.ndarray, usable: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray, gate_index: int | None) -> bool:
+        """The usable corners' centroid farther than position_tolerance gate sizes from the
+        same corners' centroid in the projection (counted); False where the check is off."""
+        if self.position_tolerance <= 0 or gate_index is None or gate_index >= self.position_check_gates or not usable.any():
+            return False
+        if not prior_in_front.all():
+            return False  # the projection is cut by the camera plane: no size to measure by
+        size_px = float(np.mean(np.linalg.norm(prior_px[:4] - np.roll(prior_px[:4], -1, axis=0), axis=1)))
+        offset_px = float(np.linalg.norm(corners_px[usable].mean(axis=0) - prior_px[usable].mean(axis=0)))
+        if offset_px > self.position_tolerance * size_px:
+            self.counts.misplaced += 1
+            return True
+        return False
 
 
 def _bits(flags: np.ndarray) -> int:
