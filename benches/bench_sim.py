@@ -1,16 +1,22 @@
-"""Lockstep simulator speed: simulated seconds per wall-clock second, on one core.
+"""Lockstep simulator speed: simulated seconds per wall-clock second.
 
-Two rows: the simulator alone (rust/quadsim: 2 kHz physics, 1 kHz rate loop, 430 Hz IMU,
-120 Hz range finder, 200 Hz truth samples, commands at 50 Hz from Python), and a whole
-closed-loop flight on ground-truth state (controller and referee in Python), with and
-without the MCAP log. A table, not a timed test.
+Rows: the simulator alone (rust/quadsim: 2 kHz physics, 1 kHz rate loop, 430 Hz IMU, 120 Hz
+range finder, 200 Hz truth samples, commands at 50 Hz from Python); a closed-loop flight on
+ground-truth state (controller and referee in Python) with and without the MCAP log; the same
+on vision (render, GateNet, estimator) with and without the log. A table, not a timed test.
 
-    .venv/bin/python benches/bench_sim.py [--repeats N]
+    .venv/bin/python benches/bench_sim.py [--repeats N] [--one-core]
+
+`--one-core` pins the process, and every thread it starts, to one CPU: run both ways to see
+what the second CPU gives. On a 2-vCPU cloud machine that varies with the host; where the
+two vCPUs share a core's vector units, lockstep vision runs no faster on both than on one,
+and its speed is bound by its total work.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -62,7 +68,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-vision", action="store_true", help="Skip the flights on vision (seconds each).")
+    ap.add_argument("--one-core", action="store_true", help="Pin the process, and so every thread it starts, to one CPU.")
     args = ap.parse_args()
+    if args.one_core:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # before any thread starts: they inherit it
     vehicle, track, tuning = load_vehicle(), load_track("austin"), load_tuning("s5")
     rows = []
     sim = [bench_simulator(vehicle) for _ in range(args.repeats)]
@@ -73,7 +82,8 @@ def main() -> None:
         vision = {"environment": environment("austin_center"), "runtime": GateNetRuntime()}
         rows.append(("austin on vision (render, GateNet, estimator), no log", [bench_flight(vehicle, track, tuning, False, vision) for _ in range(args.repeats)]))
         rows.append(("austin on vision, full MCAP log (frames as JPEG)", [bench_flight(vehicle, track, tuning, True, vision) for _ in range(args.repeats)]))
-    print(f"lockstep simulator speed, {args.repeats} runs each (targets with the log: 50x on truth, 2x on vision)")
+    cpus = "one CPU" if args.one_core else f"{len(os.sched_getaffinity(0))} CPUs"
+    print(f"lockstep simulator speed on {cpus}, {args.repeats} runs each (targets with the log: 50x on truth, 2x on vision)")
     print(f"{'what':55s} {'median':>9s} {'min':>9s} {'max':>9s}")
     for name, xs in rows:
         print(f"{name:55s} {statistics.median(xs):8.1f}x {min(xs):8.1f}x {max(xs):8.1f}x")
