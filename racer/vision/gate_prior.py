@@ -16,8 +16,7 @@ projection (the paper checks the shape alone, so a gate of the same size elsewhe
 passes: on a hairpin's start the return leg's gates, 7 m aside, were taken for the first
 gate). Only there: the estimate is then the podium's, good to a metre, while after a passage
 it carries the map's errors, which the fixes must be free to correct (a gate yawed 40 deg
-moves the next one 6 m in the estimate's frame; checked everywhere, gate yaw +-40 deg on
-austin fell from 4/16 to 0/16). Off while recovering, as the shape check is.
+moves the next one 6 m in the estimate's frame). Off while recovering, as the shape check is.
 """
 
 from __future__ import annotations
@@ -141,7 +140,6 @@ class GatePrior:
         self.counts.corrected += cor.bit_count()
         self.counts.rejected += (val & ~acc).bit_count()
         return PriorResult(corners, usable, acc, cor, self._recovering)
-
 
     def _misplaced(self, corners_px: np.ndarray, usable: np.ndarray, prior_px: np.ndarray, prior_in_front: np.ndarray, gate_index: int | None) -> bool:
         """The usable corners' centroid farther than position_tolerance gate sizes from the
