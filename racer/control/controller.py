@@ -85,22 +85,22 @@ class RaceController:
         return "right" if self.camera_sign > 0 else "left"
 
     def _heading(self, state: StateSample, distance_m: float) -> float:
-        """Flight (camera) yaw command: towards the gate, rate limited, frozen when close."""
+        """Flight (camera) yaw command: towards the gate, rate limited, frozen when close (or,
+        with next_gate_when_close, towards the gate after it)."""
         t = self.tuning.heading
         gate = self.gates.gate
-        bearing = math.atan2(float(gate.center_ned_m[1] - state.position_ned_m[1]), float(gate.center_ned_m[0] - state.position_ned_m[0]))
         if self._flight_yaw_cmd is None:
             self._flight_yaw_cmd = state.euler_rad[2] + self.camera_yaw_rad
         close = distance_m < t.no_realign_distance_m
         if close and t.next_gate_when_close and self.gates.index + 1 < len(self.track.gates) and not (self._boosting or self._taking_off):
             # Ours: the gate is too close to be measured, so the camera turns now to the gate
             # after it, which a sharp turn would otherwise keep out of the crop for a second.
-            after = self.track.gates[self.gates.index + 1]
-            bearing = math.atan2(float(after.center_ned_m[1] - state.position_ned_m[1]), float(after.center_ned_m[0] - state.position_ned_m[0]))
+            gate = self.track.gates[self.gates.index + 1]
         elif close or self._boosting or self._taking_off:
             # Close to the gate, and during the open-loop boost, the heading is held.
             self._yaw_rate_cmd = 0.0
             return self._flight_yaw_cmd
+        bearing = math.atan2(float(gate.center_ned_m[1] - state.position_ned_m[1]), float(gate.center_ned_m[0] - state.position_ned_m[0]))
         # Rate- and acceleration-limited pursuit of the bearing: the rate that would stop on
         # the bearing at the acceleration limit, bounded by both limits.
         max_rate = math.radians(t.max_yaw_rate_degps)
