@@ -4,8 +4,8 @@ From the log alone (complete, crashed or cut by a kill): the run's end and its f
 top, so a page says at a glance why a run was fast or failed; then a top view of the believed
 and true gates with the true and estimated paths (paper Figs. 5, 6A), speed along the track
 (Fig. 6B), commands against the estimate, velocity and position over time (Fig. S4), the
-threads' timings (Fig. S5), perception statistics (reasons, PnP residuals, fixes) and the
-failsafe events.
+threads' timings (Fig. S5), perception statistics (reasons, PnP residuals, the gate-prior's
+accepted, rejected and corrected corners, the MHE's inliers) and the failsafe events.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from racer.outputs import new_file
 
 PLOTS = ("top_view.png", "speed.png", "states.png", "threads.png", "perception.png")
 TOPICS = ["/truth/state", "/control/state_used", "/control/command", "/race/gate_passage", "/race/summary", "/vision/result",
-          "/vision/fix", "/failsafe/event", "/flight/threads"]
+          "/vision/fix", "/failsafe/event", "/flight/threads", "/estimation/internals"]
 
 
 def _gates(path: Path, name: str):  # noqa: ANN202 - a Track or None
@@ -148,17 +148,78 @@ def make_report(log: Path, out_dir: Path) -> Path:
     vision, fixes = d["/vision/result"], d["/vision/fix"]
     reasons = Counter(r.get("reason", "?") for r in vision)
     if vision:
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3))
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6))
         names = [k for k, _ in reasons.most_common(8)]
-        axes[0].barh(range(len(names)), [reasons[n] for n in names])
-        axes[0].set_yticks(range(len(names)), [n[:32] for n in names], fontsize=7)
-        axes[0].set_xlabel("frames")
+        axes[0, 0].barh(range(len(names)), [reasons[n] for n in names])
+        axes[0, 0].set_yticks(range(len(names)), [n[:32] for n in names], fontsize=7)
+        axes[0, 0].set_xlabel("frames")
         res = _arr(fixes, "residual_px")
         if len(res):
-            axes[1].hist(res[np.isfinite(res)], bins=40)
-        axes[1].set_xlabel("PnP residual (px)")
-        save(fig, "perception.png", "Perception: what each frame gave, and the PnP fixes' residuals")
+            axes[0, 1].hist(res[np.isfinite(res)], bins=40)
+        axes[0, 1].set_xlabel("PnP residual (px)")
+        _corner_plot(axes[1, 0], vision, d["/race/gate_passage"])
+        _inlier_plot(axes[1, 1], d["/estimation/internals"], d["/race/gate_passage"])
+        save(fig, "perception.png", "Perception: what each frame gave, the PnP fixes' residuals, the gate-prior's verdict on the corners "
+                                    "and the MHE's inliers (gate passages dotted)")
     return _write_page(page, log, info, summary, d, reasons, pngs)
+
+
+def _popcounts(records: list[dict], key: str) -> np.ndarray:
+    return np.array([int(r.get(key) or 0).bit_count() for r in records], dtype=float)
+
+
+def _smooth(x: np.ndarray, n: int = 10) -> np.ndarray:
+    """Running mean over n frames (the per-frame counts jump between 0 and 8)."""
+    if len(x) < n:
+        return x
+    return np.convolve(x, np.ones(n) / n, mode="same")
+
+
+def _passages(ax, passages: list[dict]) -> None:  # noqa: ANN001 - a matplotlib Axes
+    for p in passages:
+        ax.axvline(p.get("t_s", 0.0), color="0.6", ls=":", lw=0.8)
+
+
+def _corner_plot(ax, vision: list[dict], passages: list[dict]) -> None:  # noqa: ANN001 - a matplotlib Axes
+    """Corners per frame: found by snake-gate, accepted by the gate-prior, replaced by it."""
+    t = _arr(vision, "t_s")
+    if "detected_bits" in vision[0]:  # logs before these fields have none to draw
+        for key, label in (("detected_bits", "found"), ("accepted_bits", "accepted by the prior"), ("corrected_bits", "corrected by the prior")):
+            ax.plot(t, _smooth(_popcounts(vision, key)), lw=0.9, label=label)
+        ax.legend(fontsize=7)
+    _passages(ax, passages)
+    ax.set_xlabel("flight time (s)")
+    ax.set_ylabel("corners a frame (of 8; 10-frame mean)")
+
+
+def _inlier_plot(ax, internals: list[dict], passages: list[dict]) -> None:  # noqa: ANN001 - a matplotlib Axes
+    """The MHE fit's inliers against the fixes it used, per position axis."""
+    t = np.array([r.get("t_s") or math.nan for r in internals], dtype=float)
+    for axis in ("px", "py"):
+        used = np.array([(r.get("correction") or {}).get(axis, {}).get("used", 0) for r in internals], dtype=float)
+        inl = np.array([(r.get("correction") or {}).get(axis, {}).get("inliers", 0) for r in internals], dtype=float)
+        line, = ax.plot(t, inl, lw=0.9, label=f"{axis} inliers")
+        ax.plot(t, used, lw=0.6, ls="--", color=line.get_color(), label=f"{axis} fixes used")
+    _passages(ax, passages)
+    ax.legend(fontsize=7)
+    ax.set_xlabel("flight time (s)")
+    ax.set_ylabel("MHE fixes")
+
+
+def perception_facts(vision: list[dict], fixes: list[dict], internals: list[dict], summary: dict) -> list[tuple[str, str]]:
+    """The perception table's rows, counted from the log's records (so a cut log has them too);
+    the gate-prior's misplaced and recovery counts come from the summary, when it was written."""
+    found, accepted, corrected = (int(_popcounts(vision, k).sum()) for k in ("detected_bits", "accepted_bits", "corrected_bits"))
+    rows = [("frames", str(len(vision))), ("frames with a gate found", str(sum(1 for r in vision if int(r.get("detected_bits") or 0)))),
+            ("corners found by snake-gate", str(found)), ("accepted by the gate-prior", str(accepted)),
+            ("rejected by the gate-prior", str(found - accepted)), ("corrected by the gate-prior", str(corrected))]
+    prior = summary.get("gate_prior") or {}
+    rows += [(f"gate-prior {k}", str(prior[k])) for k in ("misplaced", "recoveries") if k in prior]
+    rows += [("PnP fixes", str(len(fixes))), ("fixes into the MHE", str(sum(1 for f in fixes if f.get("buffered"))))]
+    if internals:
+        counts = internals[-1].get("counts") or {}
+        rows += [(f"MHE {k[4:]}", str(counts[k])) for k in ("mhe_fits", "mhe_resets") if k in counts]
+    return rows
 
 
 def _write_page(page: Path, log: Path, info, summary: dict, d: dict, reasons: Counter, pngs: list[tuple[str, str]]) -> Path:  # noqa: ANN001
@@ -179,6 +240,11 @@ def _write_page(page: Path, log: Path, info, summary: dict, d: dict, reasons: Co
     rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in facts)
     events = "".join(f"<tr><td>{e.get('t_s', 0):.2f} s</td><td>{html.escape(str(e.get('kind')))}</td><td>{html.escape(str(e.get('action')))}</td>"
                      f"<td>{html.escape(str(e.get('reason')))}</td></tr>" for e in d["/failsafe/event"])
+    perception = ""
+    if d["/vision/result"]:
+        prow = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>"
+                       for k, v in perception_facts(d["/vision/result"], d["/vision/fix"], d["/estimation/internals"], summary))
+        perception = f"<h2>Perception</h2><table id='perception'>{prow}</table>"
     figs = "".join(f'<figure><img src="{html.escape(n)}" alt="{html.escape(c)}"><figcaption>{html.escape(c)}</figcaption></figure>' for n, c in pngs)
     colour = "#1a7f37" if finished else "#b42318"
     text = f"""<!doctype html>
@@ -189,6 +255,7 @@ th,td{{text-align:left;padding:2px 10px;border-bottom:1px solid #ddd}} img{{max-
 <p>{html.escape(str(log))}{" (cut off: read up to where it was cut)" if info.truncated else ""}</p>
 <table id="facts">{rows}</table>
 <h2>Failsafe events</h2>{"<table id='failsafes'><tr><th>t</th><th>kind</th><th>action</th><th>reason</th></tr>" + events + "</table>" if events else "<p>none</p>"}
+{perception}
 {figs}
 </body></html>
 """

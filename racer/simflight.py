@@ -187,6 +187,7 @@ def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int
             "estimate_error_at_gates_m": passage_errors,
             "estimate_error_at_gates_median_m": float(np.median(passage_errors)) if passage_errors else None,
             "vision": program.stats.to_dict(),
+            "gate_prior": program.pipeline.prior.counts.to_dict() if program.pipeline is not None else None,
             "estimator": program.estimator.internals()["counts"],
             "calibration": program.calibration,
         }

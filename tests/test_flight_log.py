@@ -128,6 +128,26 @@ def _start_flight(tmp_path, log, *extra):
 
 
 @pytest.mark.slow
+def test_the_gate_prior_s_verdicts_per_frame_add_up_to_the_summary_and_the_report_shows_them(vision_log, tmp_path):
+    path, r = vision_log
+    vision = read_topics(path, ["/vision/result"])["/vision/result"]
+    total = {k: sum(int(v[k]).bit_count() for v in vision) for k in ("detected_bits", "accepted_bits", "corrected_bits")}
+    prior = r.extra["gate_prior"]
+    assert total["accepted_bits"] == prior["accepted"] > 100 and total["corrected_bits"] == prior["corrected"]
+    assert total["detected_bits"] - total["accepted_bits"] == prior["rejected"]
+    for v in vision:  # accepted corners were found, and a corner is accepted or corrected, never both
+        assert v["accepted_bits"] & ~v["detected_bits"] == 0 and v["accepted_bits"] & v["corrected_bits"] == 0
+        assert sum(v["usable"][i] for i in range(8)) == (v["accepted_bits"] | v["corrected_bits"]).bit_count()
+    pytest.importorskip("matplotlib")
+    from racer.report import make_report
+
+    text = make_report(path, tmp_path / "report").read_text()
+    assert f"<th>accepted by the gate-prior</th><td>{prior['accepted']}</td>" in text
+    assert f"<th>rejected by the gate-prior</th><td>{prior['rejected']}</td>" in text
+    assert f"<th>gate-prior recoveries</th><td>{prior['recoveries']}</td>" in text
+    assert "<th>MHE fits</th>" in text and (tmp_path / "report" / "perception.png").stat().st_size > 20000
+
+
 def test_a_flight_killed_with_sigkill_reads_back_to_within_a_second_and_recovers(tmp_path):
     log = tmp_path / "killed.mcap"
     proc, t_open = _start_flight(tmp_path, log, "--state", "truth")

@@ -86,7 +86,10 @@ RACER_TOPICS: dict[str, tuple[str, dict]] = {
                                                           "yaw_applied_rad": {**_NUM, "description": "of the MHE's yaw fit, turned into the heading since the last passage"}}),
     "/vision/result": ("racer.PerceptionResult", {"t_s": _NUM, "camera": _STR, "frame_index": _INT, "reason": _STR, "timings_ms": {**_OBJ, "description": "per pipeline stage, ms"},
                                                  "corners_px": {"type": "array", "description": "8 corners after the gate-prior, full-frame pixels: outer TL TR BR BL, inner TL TR BR BL"},
-                                                 "usable": {"type": "array", "items": _BOOL}, "pixels_read": _INT, "gatenet_finite": _BOOL}),
+                                                 "usable": {"type": "array", "items": _BOOL}, "pixels_read": _INT, "gatenet_finite": _BOOL,
+                                                 "detected_bits": {**_INT, "description": "bit i: snake-gate found corner i"},
+                                                 "accepted_bits": {**_INT, "description": "bit i: the gate-prior accepted corner i"},
+                                                 "corrected_bits": {**_INT, "description": "bit i: the gate-prior replaced corner i from its shape"}}),
     "/vision/fix": ("racer.GateMeasurement", {"t_frame_s": _NUM, "t_arrival_s": _NUM, "gate_index": _INT, "position_ned_m": _vec(3), "yaw_rad": _NUM, "relative_yaw_rad": _NUM,
                                              "corners_used": _INT, "residual_px": _NUM, "plain_position_ned_m": {"type": ["array", "null"]}, "distance_m": _NUMN, "buffered": _BOOL}),
     "/failsafe/event": ("racer.FailsafeEvent", {"t_s": _NUM, "kind": _STR, "action": _STR, "reason": _STR, "t_fault_s": _NUMN, "cleared": _BOOL}),
@@ -401,7 +404,8 @@ class McapFlightLog(OnboardRecorder):
 
     def vision(self, frame: CameraFrame, result: PerceptionResult) -> None:
         rec = {"t_s": frame.t_exposure_s, "camera": frame.camera, "frame_index": frame.index, "reason": result.reason, "timings_ms": result.timings_ms,
-               "corners_px": np.asarray(result.corners_px).tolist(), "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite}
+               "corners_px": np.asarray(result.corners_px).tolist(), "usable": result.usable.tolist(), "pixels_read": result.pixels_read, "gatenet_finite": result.gatenet_finite,
+               "detected_bits": result.detected_bits, "accepted_bits": result.accepted_bits, "corrected_bits": result.corrected_bits}
         self.write("/vision/result", frame.t_exposure_s, rec)
         item = (frame, result)
         if self._closed or not self.images:

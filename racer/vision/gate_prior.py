@@ -120,7 +120,7 @@ class GatePrior:
         self.counts.accepted += int(accepted.sum())
         self.counts.corrected += int(corrected.sum())
         self.counts.rejected += int((valid & ~accepted).sum())
-        return PriorResult(corners, accepted | corrected, _bits(accepted), _bits(corrected), self._recovering)
+        return PriorResult(corners, accepted | corrected, flag_bits(accepted), flag_bits(corrected), self._recovering)
 
     def step_in_image(self, t_s: float, detection: SnakeGateDetection, gate: Gate, camera: FisheyeCamera,
                       world_from_camera: np.ndarray, camera_ned_m: np.ndarray, crop: tuple[float, float, float]) -> PriorResult:
@@ -156,5 +156,6 @@ class GatePrior:
         return False
 
 
-def _bits(flags: np.ndarray) -> int:
+def flag_bits(flags: np.ndarray) -> int:
+    """Bit i set where flags[i] is (the 8 corners' flags as one int)."""
     return sum(1 << i for i, f in enumerate(flags) if f)

@@ -19,7 +19,7 @@ from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
-from racer.vision.gate_prior import GatePrior, PriorResult
+from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits
 from racer.vision.pnp import GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
@@ -72,6 +72,9 @@ class PerceptionResult:
     mask_pixels: int
     mask: np.ndarray | None = None  # GateNet's MASK_PX x MASK_PX uint8 mask, for the log
     gatenet_finite: bool = True  # False: the network's output had NaN or inf, and nothing after it ran
+    detected_bits: int = 0  # bit i: snake-gate found corner i (order as corners_px)
+    accepted_bits: int = 0  # bit i: the gate-prior accepted corner i (without the prior: every detected one)
+    corrected_bits: int = 0  # bit i: the gate-prior replaced corner i from its shape
 
 
 def gate_mask(runtime: GateNetRuntime, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -142,12 +145,13 @@ class PerceptionPipeline:
         if not det.found:
             timings["total"] = (time.perf_counter() - t_start) * 1e3  # the later stages did not run
             return PerceptionResult(t_frame_s, None, "no gate in the mask", timings, np.full((8, 2), np.nan), np.zeros(8, bool), det.pixels_read, mask.size, mask)
+        detected = det.valid & np.isfinite(det.corners).all(axis=1)
         if self.use_prior:
             pr: PriorResult = self.prior.step_in_image(t_frame_s, det, gate, self.camera, wfc, cam_pos, self.crop.as_tuple)
-            corners, usable = pr.corners_px, pr.usable
+            corners, usable, accepted, corrected = pr.corners_px, pr.usable, pr.accepted_bits, pr.corrected_bits
         else:
-            c = det.corners
-            corners, usable = self.crop.to_full(c), det.valid & np.isfinite(c).all(axis=1)
+            corners, usable = self.crop.to_full(det.corners), detected
+            accepted, corrected = flag_bits(detected), 0
         t2 = time.perf_counter()
         timings["gate_prior"] = (t2 - t1) * 1e3
         measurement, reason = None, "ok"
@@ -162,4 +166,5 @@ class PerceptionPipeline:
             t3 = time.perf_counter()
             timings["pnp"] = (t3 - t2) * 1e3
         timings["total"] = (t3 - t_start) * 1e3
-        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det.pixels_read, mask.size, mask)
+        return PerceptionResult(t_frame_s, measurement, reason, timings, corners, usable, det.pixels_read, mask.size, mask,
+                                detected_bits=flag_bits(detected), accepted_bits=accepted, corrected_bits=corrected)
