@@ -10,14 +10,15 @@ use crate::snake::PyDetection;
 
 type Judged<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<bool>>);
 
-/// judge_gate_corners(detected, valid, prior, prior_in_front, tolerance=0.25)
+/// judge_gate_corners(detected, valid, prior, prior_in_front, tolerance=0.25, scale_tolerance=0.0)
 ///
 /// The gate-prior's judgement (rust/gate_prior): `detected` (8, 2) pixels with `valid` (8,)
 /// against the projected `prior` (8, 2) with `prior_in_front` (8,). Returns (corners (8, 2),
 /// with rejected ones corrected where a contour keeps two accepted; checked (8,): agreed with
-/// the prior; accepted (8,) = checked; corrected (8,)).
+/// the prior; accepted (8,) = checked; corrected (8,)). `scale_tolerance`: the prior's sides
+/// are scaled to the detection's size by at most 1 + this either way (0: not at all).
 #[pyfunction]
-#[pyo3(signature = (detected, valid, prior, prior_in_front, tolerance=0.25))]
+#[pyo3(signature = (detected, valid, prior, prior_in_front, tolerance=0.25, scale_tolerance=0.0))]
 pub fn judge_gate_corners<'py>(
     py: Python<'py>,
     detected: PyReadonlyArray2<'py, f64>,
@@ -25,13 +26,15 @@ pub fn judge_gate_corners<'py>(
     prior: PyReadonlyArray2<'py, f64>,
     prior_in_front: PyReadonlyArray1<'py, bool>,
     tolerance: f64,
+    scale_tolerance: f64,
 ) -> Result<Judged<'py>, NativeError> {
+    check_scale_tolerance(scale_tolerance)?;
     let det = fixed::<8, 2>(&detected, "detected")?;
     let valid = flags::<8>(&valid, "valid")?;
     let prior = fixed::<8, 2>(&prior, "prior")?;
     let front = flags::<8>(&prior_in_front, "prior_in_front")?;
     let usable = [front[..4].iter().all(|&f| f), front[4..].iter().all(|&f| f)];
-    let j = ::gate_prior::judge(&det, &valid, &prior, usable, tolerance);
+    let j = ::gate_prior::judge(&det, &valid, &prior, usable, tolerance, scale_tolerance);
     let corners = Array2::from_shape_fn((8, 2), |(i, k)| j.corners[i][k]).into_pyarray(py);
     Ok((corners, j.accepted.to_vec().into_pyarray(py), j.accepted.to_vec().into_pyarray(py), j.corrected.to_vec().into_pyarray(py)))
 }
@@ -39,7 +42,7 @@ pub fn judge_gate_corners<'py>(
 /// (corners, usable, accepted bits, corrected bits, valid bits, agreed bits).
 type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32, u32, u32, u32);
 
-/// judge_gate_in_image(detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=False)
+/// judge_gate_in_image(detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=False, scale_tolerance=0.0)
 ///
 /// One frame of the gate-prior in one call (the pipeline's path; `judge_gate_corners` is the
 /// same judgement on given pixels): the corners of `detection` (a SnakeGateDetection, read
@@ -51,7 +54,7 @@ type InImage<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>, u32,
 /// and as bit masks, bit i for corner i: accepted, corrected, valid (finite and flagged),
 /// agreed (with the prior, recovering or not)).
 #[pyfunction]
-#[pyo3(signature = (detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=false))]
+#[pyo3(signature = (detection, corners_world, world_from_camera, camera_world, lens, crop, tolerance=0.25, recovering=false, scale_tolerance=0.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn judge_gate_in_image<'py>(
     py: Python<'py>,
@@ -63,7 +66,9 @@ pub fn judge_gate_in_image<'py>(
     crop: [f64; 3],
     tolerance: f64,
     recovering: bool,
+    scale_tolerance: f64,
 ) -> Result<InImage<'py>, NativeError> {
+    check_scale_tolerance(scale_tolerance)?;
     let (det_mask, flagged) = (&detection.det.corners, &detection.det.valid);
     let world = fixed::<8, 3>(&corners_world, "corners_world")?;
     let wfc = fixed::<3, 3>(&world_from_camera, "world_from_camera")?;
@@ -80,7 +85,7 @@ pub fn judge_gate_in_image<'py>(
     let det: [[f64; 2]; 8] = std::array::from_fn(|i| [(det_mask[i][0] + 0.5) * scale - 0.5 + x0, (det_mask[i][1] + 0.5) * scale - 0.5 + y0]);
     let valid: [bool; 8] = std::array::from_fn(|i| flagged[i] && det[i][0].is_finite() && det[i][1].is_finite());
     let cam = fisheye(lens);
-    let (j, _prior) = ::gate_prior::judge_in_image(&det, &valid, &cam, &world, &wfc, camera_world, tolerance);
+    let (j, _prior) = ::gate_prior::judge_in_image(&det, &valid, &cam, &world, &wfc, camera_world, tolerance, scale_tolerance);
     // a frame the prior agrees with ends a recovery (the caller's clock then restarts)
     let recovering = recovering && !j.accepted.iter().any(|&a| a);
     let (corners, accepted, corrected) = if recovering { (det, valid, [false; 8]) } else { (j.corners, j.accepted, j.corrected) };
@@ -88,6 +93,14 @@ pub fn judge_gate_in_image<'py>(
     let usable: Vec<bool> = (0..8).map(|i| (accepted[i] || corrected[i]) && corners[i].iter().all(|v| v.is_finite())).collect();
     let corners = Array2::from_shape_fn((8, 2), |(i, c)| corners[i][c]).into_pyarray(py);
     Ok((corners, usable.into_pyarray(py), bits(&accepted), bits(&corrected), bits(&valid), bits(&j.accepted)))
+}
+
+fn check_scale_tolerance(scale_tolerance: f64) -> Result<(), NativeError> {
+    if scale_tolerance.is_finite() && scale_tolerance >= 0.0 {
+        Ok(())
+    } else {
+        Err(NativeError::Value(format!("scale_tolerance must be finite and at least 0, got {scale_tolerance}")))
+    }
 }
 
 /// (pixels (N, 2), in front (N,)).

@@ -226,8 +226,13 @@ def test_gate_prior_accepts_rejects_corrects_and_recovers():
     r = prior.step(0.2, bad, flagged, truth * 1.02 + 3.0, front)
     assert r.accepted[[0, 1, 3]].all() and not r.accepted[2] and r.corrected[2]
     assert np.linalg.norm(r.corners_px[2] - truth[2]) < 6.0
-    # a prior that is far off: nothing accepted, then after 2 s the detections are taken as they are
-    off = truth * 1.6
+    # the estimate too far from the gate by 40 %: the paper's bare size check rejects every
+    # corner, matched to the detection's size within 1.3x they all pass
+    r = GatePrior(scale_tolerance=0.0).step(0.0, truth, np.ones(8, bool), truth * 1.4, front)
+    assert not r.accepted.any()
+    assert GatePrior().step(0.0, truth, np.ones(8, bool), truth * 1.4, front).accepted.all()
+    # a prior that is far off (twice the size): nothing accepted, then after 2 s the detections are taken as they are
+    off = truth * 2.0
     for k in range(25):
         r = prior.step(0.3 + 0.1 * k, truth, np.ones(8, bool), off, front)
     assert r.recovering and r.accepted.all() and prior.counts.recoveries == 1

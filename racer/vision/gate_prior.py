@@ -3,7 +3,10 @@
 
 The expected gate (track map, state estimate, camera model with its distortion) is projected
 into the image. For each contour (outer, inner) a detected corner is accepted when the two
-sides next to it and the angle between them are within `tolerance` (25 %) of the projection's.
+sides next to it and the angle between them are within `tolerance` (25 %) of the projection's,
+its size first matched to the detection's within `scale_tolerance` (ours: an estimate carrying
+a map's metres of error sees the gate nearer or farther than it is; judged on size alone, the
+good corners were rejected and the correction put in the wrong perspective's).
 When a contour keeps at least two accepted corners, the rejected ones are replaced by the
 prior's corners moved by the similarity transform that best maps the prior's accepted corners
 onto the detected ones. After `recovery_s` (2 s) without any accepted corner, detections are
@@ -73,6 +76,7 @@ class PriorResult:
 @dataclass
 class GatePrior:
     tolerance: float = 0.25
+    scale_tolerance: float = 0.3  # ours: the prior's size may be off by up to 1.3x either way before its sides are judged (0: the paper's bare size check)
     position_tolerance: float = 1.5  # ours: gate sizes (mean outer side in the image) between where the corners are and where the prior projects them; 0: no check
     position_check_gates: int = 1  # ours: the position check holds for the first this many gates
     recovery_s: float = 2.0
@@ -109,7 +113,7 @@ class GatePrior:
         valid = np.asarray(detected_valid, dtype=bool) & np.isfinite(det).all(axis=1)
         prior_px = np.ascontiguousarray(prior_px, dtype=float)
         prior_in_front = np.ascontiguousarray(prior_in_front, dtype=bool)
-        corners, checked, _, corrected = judge_gate_corners(det, valid, prior_px, prior_in_front, self.tolerance)
+        corners, checked, _, corrected = judge_gate_corners(det, valid, prior_px, prior_in_front, self.tolerance, self.scale_tolerance)
         if checked.any() and not recovering and self._misplaced(corners, checked | corrected, prior_px, prior_in_front, gate_index):
             checked, corrected = np.zeros(8, dtype=bool), np.zeros(8, dtype=bool)
         if recovering and not checked.any():  # (a frame the prior agrees with ends the recovery)
@@ -130,7 +134,7 @@ class GatePrior:
         recovering = self._clock(t_s)
         corners, usable, acc, cor, val, agreed = judge_gate_in_image(
             detection, gate.near_corners_ned_m, world_from_camera, camera_ned_m,
-            camera.lens, crop, self.tolerance, recovering)
+            camera.lens, crop, self.tolerance, recovering, self.scale_tolerance)
         if agreed and not recovering and gate.index < self.position_check_gates:
             prior_px, front = project_gate(gate, camera, world_from_camera, camera_ned_m)
             if self._misplaced(corners, usable, prior_px, front, gate.index):

@@ -4,6 +4,8 @@
 //! contour a detected corner is accepted when both sides next to it and the angle between them
 //! are within `tolerance` (relative) of the projected prior's. A side to a corner the detector
 //! itself flagged says nothing about this corner and is not judged (nor is the angle then).
+//! Ours: the sides are judged against the prior's scaled to the detection's size, by at most
+//! 1 + `scale_tolerance` (see `check`).
 //! When a contour keeps two or more accepted corners, the rejected ones are replaced by the
 //! prior's corners moved by the least-squares similarity transform (scale, rotation,
 //! translation) that maps the prior's accepted corners onto the detected ones.
@@ -47,9 +49,33 @@ fn finite(p: Pt) -> bool {
 }
 
 /// Which corners agree with the prior. `prior_usable[c]`: contour c of the prior is wholly
-/// in front of the camera and finite.
-pub fn check(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [bool; 2], tolerance: f64) -> [bool; 8] {
+/// in front of the camera and finite. The prior's sides are first scaled by the detection's
+/// size against the prior's (the median ratio of their sides between flagged corners), by at most a factor
+/// 1 + `scale_tolerance` either way (0: not scaled, the paper's check): an estimate a few
+/// metres off sees the gate nearer or farther, and a bare size check then rejects good corners
+/// that the correction replaces with the wrong perspective's; a gate twice as far away still
+/// fails.
+pub fn check(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [bool; 2], tolerance: f64, scale_tolerance: f64) -> [bool; 8] {
     let mut accepted = [false; 8];
+    // the detection's size against the prior's: the median ratio of their sides between
+    // flagged corners (a corner run into another gate bends two sides, not the median)
+    let (mut ratios, mut n) = ([0.0f64; 8], 0);
+    for c in 0..2 {
+        if !prior_usable[c] || prior[4 * c..4 * c + 4].iter().any(|p| !finite(*p)) {
+            continue;
+        }
+        for k in 0..4 {
+            let (i, j) = (4 * c + k, 4 * c + (k + 1) % 4);
+            let (d, p) = (norm(sub(det[j], det[i])), norm(sub(prior[j], prior[i])));
+            if valid[i] && valid[j] && (d / p).is_finite() && d / p > 0.0 {
+                ratios[n] = d / p;
+                n += 1;
+            }
+        }
+    }
+    ratios[..n].sort_by(f64::total_cmp);
+    let median = if n == 0 { 1.0 } else if n % 2 == 1 { ratios[n / 2] } else { 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]) };
+    let scale = if scale_tolerance > 0.0 { median.clamp(1.0 / (1.0 + scale_tolerance), 1.0 + scale_tolerance) } else { 1.0 };
     for c in 0..2 {
         if !prior_usable[c] || prior[4 * c..4 * c + 4].iter().any(|p| !finite(*p)) {
             continue;
@@ -62,6 +88,7 @@ pub fn check(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [b
             let (prev_ok, next_ok) = (v[(k + 3) % 4], v[(k + 1) % 4]);
             let (a, b, ang) = g[k];
             let (pa, pb, pang) = pg[k];
+            let (pa, pb) = (pa * scale, pb * scale);
             let side_a = (a - pa).abs() <= tolerance * pa;
             let side_b = (b - pb).abs() <= tolerance * pb;
             let angle = (ang - pang).abs() <= tolerance * pang;
@@ -120,18 +147,19 @@ pub fn project_corners(cam: &fisheye::Fisheye, corners_world: &[[f64; 3]; 8], wo
 /// The gate-prior's whole judgement of one frame: the expected gate projected (see
 /// `project_corners`), then `judge`; a contour is judged only when all its prior corners
 /// are in front. Returns the judgement and the prior's pixels.
-pub fn judge_in_image(det: &[Pt; 8], valid: &[bool; 8], cam: &fisheye::Fisheye, corners_world: &[[f64; 3]; 8], world_from_camera: &[[f64; 3]; 3], camera_world: [f64; 3], tolerance: f64) -> (Judgement, [Pt; 8]) {
+pub fn judge_in_image(det: &[Pt; 8], valid: &[bool; 8], cam: &fisheye::Fisheye, corners_world: &[[f64; 3]; 8], world_from_camera: &[[f64; 3]; 3], camera_world: [f64; 3], tolerance: f64,
+                      scale_tolerance: f64) -> (Judgement, [Pt; 8]) {
     let (prior, front) = project_corners(cam, corners_world, world_from_camera, camera_world, MIN_Z_M);
     let usable = [front[..4].iter().all(|&f| f), front[4..].iter().all(|&f| f)];
-    (judge(det, valid, &prior, usable, tolerance), prior)
+    (judge(det, valid, &prior, usable, tolerance, scale_tolerance), prior)
 }
 
 /// Nearest depth (m) at which a prior corner counts as in front of the camera.
 pub const MIN_Z_M: f64 = 0.05;
 
 /// Accepted corners and, where a contour keeps two, the rejected ones corrected.
-pub fn judge(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [bool; 2], tolerance: f64) -> Judgement {
-    let accepted = check(det, valid, prior, prior_usable, tolerance);
+pub fn judge(det: &[Pt; 8], valid: &[bool; 8], prior: &[Pt; 8], prior_usable: [bool; 2], tolerance: f64, scale_tolerance: f64) -> Judgement {
+    let accepted = check(det, valid, prior, prior_usable, tolerance, scale_tolerance);
     let mut corners = *det;
     let mut corrected = [false; 8];
     for c in 0..2 {
@@ -173,7 +201,7 @@ mod tests {
             let prior: [Pt; 8] = if case % 2 == 0 { quad() } else { std::array::from_fn(|i| [pick(i as u64), pick(1)]) };
             let valid: [bool; 8] = std::array::from_fn(|_| next() % 4 != 0);
             let tolerance = [0.25, 0.0, -1.0, f64::NAN, 1e9][case % 5];
-            let j = judge(&det, &valid, &prior, [case % 3 != 0, case % 5 != 0], tolerance);
+            let j = judge(&det, &valid, &prior, [case % 3 != 0, case % 5 != 0], tolerance, tolerance);
             for k in 0..8 {
                 if j.accepted[k] || j.corrected[k] {
                     assert!(j.corners[k].iter().all(|v| v.is_finite()), "case {case}: corner {k} {:?}", j.corners[k]);
@@ -202,10 +230,10 @@ mod tests {
         // a 2 m outline at 5 m, centred; TL up-left: theta = atan(sqrt(2) / 5) off the axis
         let d = 400.0 * (2f64.sqrt() / 5.0).atan() / 2f64.sqrt();
         assert!((px[0][0] - (600.0 - d)).abs() < 1e-9 && (px[0][1] - (360.0 - d)).abs() < 1e-9 && (px[2][0] - (600.0 + d)).abs() < 1e-9);
-        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [0.0; 3], 0.25);
+        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [0.0; 3], 0.25, 0.0);
         assert!(j.accepted.iter().all(|&a| a) && prior == px);
         // from behind the gate's plane nothing is in front: nothing can agree
-        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [6.0, 0.0, 0.0], 0.25);
+        let (j, prior) = judge_in_image(&px, &[true; 8], &cam, &gate, &wfc, [6.0, 0.0, 0.0], 0.25, 0.0);
         assert!(j.accepted.iter().all(|&a| !a) && prior.iter().all(|p| p[0].is_nan()));
     }
 
@@ -213,7 +241,7 @@ mod tests {
     fn agrees_rejects_and_corrects() {
         let truth = quad();
         let ok = [true; 8];
-        let j = judge(&truth, &ok, &truth, [true, true], 0.25);
+        let j = judge(&truth, &ok, &truth, [true, true], 0.25, 0.0);
         assert!(j.accepted.iter().all(|&a| a) && j.corrected.iter().all(|&c| !c));
         let mut det = truth;
         det[2] = [240.0, 235.0];
@@ -223,7 +251,7 @@ mod tests {
         for p in prior.iter_mut() {
             *p = [p[0] * 1.02 + 3.0, p[1] * 1.02 + 3.0];
         }
-        let j = judge(&det, &flagged, &prior, [true, true], 0.25);
+        let j = judge(&det, &flagged, &prior, [true, true], 0.25, 0.0);
         assert!(j.accepted[0] && j.accepted[1] && j.accepted[3] && !j.accepted[2] && j.corrected[2]);
         assert!(norm(sub(j.corners[2], truth[2])) < 1e-6);
     }
@@ -240,11 +268,28 @@ mod tests {
     }
 
     #[test]
+    fn a_gate_seen_nearer_than_expected_is_accepted_within_the_scale_tolerance_and_a_far_one_is_not() {
+        let prior = quad();
+        let centre = [150.0, 150.0];
+        let scaled = |f: f64| -> [Pt; 8] { std::array::from_fn(|i| [centre[0] + f * (prior[i][0] - centre[0]), centre[1] + f * (prior[i][1] - centre[1])]) };
+        let near = scaled(1.35); // the estimate 35 % too far away
+        assert_eq!(check(&near, &[true; 8], &prior, [true, true], 0.25, 0.0), [false; 8]);
+        assert_eq!(check(&near, &[true; 8], &prior, [true, true], 0.25, 0.3), [true; 8]);
+        let far = scaled(0.45); // another gate, twice as far
+        assert_eq!(check(&far, &[true; 8], &prior, [true, true], 0.25, 0.3), [false; 8]);
+        // the scale does not excuse a wrong shape: one side 50 % longer than the rest
+        let mut bent = near;
+        bent[1][0] += 0.5 * (bent[1][0] - bent[0][0]);
+        let j = check(&bent, &[true; 8], &prior, [true, true], 0.25, 0.3);
+        assert!(!j[0] && !j[1] && j[4..].iter().all(|&a| a));
+    }
+
+    #[test]
     fn never_panics_on_nan() {
         let mut det = quad();
         det[1] = [f64::NAN, 1.0];
         let mut prior = quad();
         prior[5] = [f64::INFINITY, 0.0];
-        let _ = judge(&det, &[true; 8], &prior, [true, true], 0.25);
+        let _ = judge(&det, &[true; 8], &prior, [true, true], 0.25, 0.3);
     }
 }
