@@ -97,8 +97,14 @@ impl<M: Mask> Reader<'_, M> {
     }
 }
 
-/// Total-least-squares line (centroid, unit direction) through the points, after one round
-/// of dropping points far from a first fit; None with fewer than 3 points.
+/// Total-least-squares line (centroid, unit direction) through the points; None with fewer
+/// than 3. With 4 or more of which some lie off that line by more than `CONSENSUS_PX`, the
+/// points within that of the least-median line through two of them (the line whose nearest
+/// majority is nearest) are fitted instead: a corner's half side is straight, but the mask
+/// beside it may not be (a banner or another gate touching the band pulls two of
+/// five probes out by 5-20 px, and a least-squares line through all of them, or after one
+/// round of dropping the farthest, tilts and moves the corner by as much). With 3 points, or
+/// when fewer than 3 lie near that line, one round of dropping points far from a first fit.
 fn fit_line(pts: &[P]) -> Option<(P, P)> {
     fn tls(pts: &[P]) -> (P, P) {
         let n = pts.len() as f64;
@@ -128,15 +134,56 @@ fn fit_line(pts: &[P]) -> Option<(P, P)> {
         };
         (c, d)
     }
+    fn distance(p: P, c: P, d: P) -> f64 {
+        ((p[0] - c[0]) * -d[1] + (p[1] - c[1]) * d[0]).abs()
+    }
     if pts.len() < 3 {
         return None;
     }
     // on the stack: this runs for 16 half sides a frame
     let pts = &pts[..pts.len().min(MAX_PROBES)];
+    let mut kept = [[0.0f64; 2]; MAX_PROBES];
     let (c, d) = tls(pts);
+    if pts.len() >= 4 && pts.iter().any(|p| distance(*p, c, d) > CONSENSUS_PX) {
+        // least median of squares over the lines through two points: the one whose k-th
+        // nearest point (k a majority) is nearest, then its points within CONSENSUS_PX
+        let k = pts.len() / 2 + 1;
+        let mut best: Option<(f64, P, P)> = None;
+        for i in 0..pts.len() {
+            for j in i + 1..pts.len() {
+                let (dx, dy) = (pts[j][0] - pts[i][0], pts[j][1] - pts[i][1]);
+                let len = dx.hypot(dy);
+                if !(len > 1e-9) {
+                    continue;
+                }
+                let dir = [dx / len, dy / len];
+                let mut res = [0.0f64; MAX_PROBES];
+                for (r, p) in res.iter_mut().zip(pts) {
+                    *r = distance(*p, pts[i], dir);
+                }
+                let res = &mut res[..pts.len()];
+                res.sort_by(f64::total_cmp);
+                if best.map_or(true, |(score, _, _)| res[k - 1] < score) {
+                    best = Some((res[k - 1], pts[i], dir));
+                }
+            }
+        }
+        if let Some((_, origin, dir)) = best {
+            let mut n = 0;
+            for p in pts {
+                if distance(*p, origin, dir) <= CONSENSUS_PX {
+                    kept[n] = *p;
+                    n += 1;
+                }
+            }
+            if n >= 3 {
+                return Some(tls(&kept[..n]));
+            }
+        }
+    }
     let mut res = [0.0f64; MAX_PROBES];
     for (r, p) in res.iter_mut().zip(pts) {
-        *r = ((p[0] - c[0]) * -d[1] + (p[1] - c[1]) * d[0]).abs();
+        *r = distance(*p, c, d);
     }
     let res = &res[..pts.len()];
     let mut sorted = [0.0f64; MAX_PROBES];
@@ -144,7 +191,6 @@ fn fit_line(pts: &[P]) -> Option<(P, P)> {
     let sorted = &mut sorted[..res.len()];
     sorted.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let bound = (2.5 * sorted[sorted.len() / 2]).max(1.5);
-    let mut kept = [[0.0f64; 2]; MAX_PROBES];
     let mut n = 0;
     for (p, &r) in pts.iter().zip(res) {
         if r <= bound {
@@ -157,6 +203,11 @@ fn fit_line(pts: &[P]) -> Option<(P, P)> {
     }
     Some(tls(&kept[..n]))
 }
+
+/// How near (px) to a line a probe's edge point must be to agree with it. The edges come at
+/// half-pixel steps along each probe and a network's band edge wavers by a pixel or so: a
+/// fit whose points all lie within this is kept as it is.
+const CONSENSUS_PX: f64 = 1.5;
 
 fn intersect(a: (P, P), b: (P, P)) -> Option<P> {
     let ((c1, d1), (c2, d2)) = (a, b);
@@ -298,6 +349,29 @@ mod tests {
             assert!(r.refined[k] && e_ref < 1.5 && e_ref < e_snake, "corner {k}: snake {e_snake:.2} refined {e_ref:.2}");
         }
         assert!(r.pixels_read < 800, "read {}", r.pixels_read);
+    }
+
+    #[test]
+    fn a_blob_touching_a_side_does_not_pull_the_corner() {
+        // as a banner behind a gate shows in a network's mask: a shoulder 4 to 12 px wide on
+        // the right side just below the top-right corner, met by two of the five probes of
+        // that half side (a least-squares line, even after dropping its farthest points,
+        // moved the corner 6.6-12 px for shoulders of 4-8 px)
+        let (w, h) = (360, 360);
+        for width in [4, 6, 8, 12] {
+            let mut m = rounded_frame(w, h, 180.0, 170.0, 80.0, 58.0, 10.0);
+            for y in 101..=125 {
+                for x in 260..=260 + width {
+                    m[y * w + x] = 255;
+                }
+            }
+            let mask = StridedMask::new(&m, w, h, w, 1, 128u8).unwrap();
+            let det = crate::detect(&mask, 0.0, None, &crate::Params::default());
+            assert!(det.found);
+            let r = refine(&mask, &det.corners, &det.valid, &RefineParams::default());
+            let e = ((r.corners[1][0] - 260.0).powi(2) + (r.corners[1][1] - 90.0).powi(2)).sqrt();
+            assert!(r.refined[1] && e < 1.5, "shoulder {width} px: top-right corner {:?}, {e:.2} px off", r.corners[1]);
+        }
     }
 
     #[test]
