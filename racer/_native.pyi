@@ -173,12 +173,14 @@ def gate_fix(
     opencv: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.ArrayLike] | None = None,
     yaw_prior_weight: float = 0.0,
     silhouette_rounds: int = 1,
+    silhouette_corners: npt.NDArray[np.bool_] | None = None,
     max_iter: int = 30,
 ) -> tuple[npt.NDArray[np.float64], float, float, int, npt.NDArray[np.float64] | None, float]:
     """One frame's attitude-aided gate fix (rust/pnp gate_fix): (body position (3,), yaw_rad,
     rms in normalised image units, corners used, OpenCV's body position or None, distance to
     the gate's centre); `opencv` = (rvec, tvec, world_from_gate, gate centre) starts it at
-    solvePnP's pose."""
+    solvePnP's pose; the silhouette rounds move the corners flagged in `silhouette_corners`
+    (None: all)."""
 
 def pnp_inputs(
     corners_px: npt.NDArray[np.float64],

@@ -57,11 +57,12 @@ pub fn pnp_inputs<'py>(
     Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py), start))
 }
 
-/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30)
+/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30)
 ///
 /// One frame's position fix in one call (rust/pnp gate_fix): the attitude-aided solve of the
 /// usable corners (8, 2 full-frame pixels) against the gate's near face `near_world` (8, 3),
-/// then the silhouette rounds with its far face `far_world`. Roll and pitch are held; the
+/// then the silhouette rounds with its far face `far_world` on the corners flagged in
+/// `silhouette_corners` (8 bools; None: all of them). Roll and pitch are held; the
 /// solve starts at OpenCV's six-DoF solution when `opencv` = (rvec (3,), tvec (3,),
 /// world_from_gate (3, 3), gate centre (3,)) is given (solvePnP's camera-from-gate pose and
 /// the gate's map pose) and finite, else at the prediction. A positive `yaw_prior_weight` holds the yaw
@@ -70,7 +71,7 @@ pub fn pnp_inputs<'py>(
 /// body to the gate's centre). Raises GeometryError when there
 /// is no solution.
 #[pyfunction]
-#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, max_iter=30))]
+#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30))]
 #[allow(clippy::too_many_arguments)]
 pub fn gate_fix<'py>(
     py: Python<'py>,
@@ -88,12 +89,17 @@ pub fn gate_fix<'py>(
     opencv: Option<OpenCvArgs<'py>>,
     yaw_prior_weight: f64,
     silhouette_rounds: usize,
+    silhouette_corners: Option<PyReadonlyArray1<'py, bool>>,
     max_iter: usize,
 ) -> Result<Fix<'py>, NativeError> {
     let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
     let usable = flags::<8>(&usable, "usable")?;
     let near = fixed::<8, 3>(&near_world, "near_world")?;
     let far = fixed::<8, 3>(&far_world, "far_world")?;
+    let silhouette_corners = match &silhouette_corners {
+        Some(c) => flags::<8>(c, "silhouette_corners")?,
+        None => [true; 8],
+    };
     let mount = ::pnp::Mount { body_from_camera: fixed::<3, 3>(&body_from_camera, "body_from_camera")?, camera_in_body_m };
     let opencv = match opencv {
         Some((rvec, tvec, wfg, centre)) => {
@@ -115,6 +121,7 @@ pub fn gate_fix<'py>(
         opencv,
         yaw_prior: (yaw_prior_weight > 0.0).then_some((predicted_yaw_rad, yaw_prior_weight)),
         silhouette_rounds,
+        silhouette_corners,
         max_iter,
     };
     // ~0.1-0.3 ms of Levenberg-Marquardt: the GIL is released so the estimator and control

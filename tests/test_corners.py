@@ -16,6 +16,7 @@ from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import build_scene, environment
 from racer.track import load_track
 from racer.training.dataset import sample_pose
+from racer.vision.config import GateNetConfig
 from racer.vision.contour_baseline import contour_corners
 from racer.vision.gate_prior import GatePrior, project_gate
 from racer.vision.pipeline import MASK_PX, CropMap, camera_roll_in_image
@@ -350,6 +351,40 @@ def test_pnp_takes_a_face_mask_s_corners_as_the_near_face(world):
             errors[shows].append(np.linalg.norm(m.position_ned_m - pos))
     assert max(errors["face"]) < 0.02  # exact corners, exact pose
     assert min(errors["silhouette"]) > 3 * max(errors["face"]) + 0.02
+
+
+def test_a_face_network_s_opening_is_solved_as_the_silhouette_s(world):
+    """The shipped face-band GateNet marks the frame's inner sides seen through the opening:
+    its outer corners are the near face's, its inner ones the silhouette's. The pipeline has
+    the PnP move only those (PerceptionPipeline.silhouette_corners), which solves such corners
+    exactly where moving none or all of them does not."""
+    from racer.vision.pipeline import PerceptionPipeline
+
+    class FaceNet:  # what the pipeline reads of a runtime here: its config
+        config = GateNetConfig("face-test", 160, mask_shows="face")
+
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    b = cam.body_from_camera
+    pipeline = PerceptionPipeline(FaceNet(), cam)
+    assert pipeline.silhouette_corners.tolist() == [False] * 4 + [True] * 4
+    assert not replace(pipeline, face_opening_is_silhouette=False).silhouette_corners.any()
+    errors = {"inner": [], "none": []}
+    for side in (-1.5, 1.5):
+        pos_c = gate.center_ned_m - 4.0 * n + side * lateral
+        rot_c = look_at(pos_c, gate.center_ned_m, 0.0)
+        rot_b = rot_c @ b.T
+        pos = pos_c - rot_b @ cam.camera_in_body_m
+        roll, pitch, yaw = euler_from_matrix(rot_b)
+        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+        seen = np.concatenate([frame.corners_px[gate.index][:4], frame.silhouette_px[gate.index][4:]])
+        for name, which in (("inner", pipeline.silhouette_corners), ("none", np.zeros(8, bool))):
+            m = solve(0.0, gate, cam, seen, np.ones(8, bool), roll, pitch, pos, yaw, mask_shows="face", silhouette_corners=which)
+            errors[name].append(np.linalg.norm(m.position_ned_m - pos))
+    assert max(errors["inner"]) < 0.02
+    assert min(errors["none"]) > 3 * max(errors["inner"]) + 0.02
 
 
 def test_prior_projection_matches_the_renderer(world):

@@ -31,7 +31,8 @@ class GateNetConfig:
     encoder: str = "plain"
     # What the masks it was trained on mark of a gate (racer.training.dataset.mask_shows), and
     # so what it marks: "silhouette" (face and sides, data up to format 4) or "face" (the
-    # face's band, format 5). Not the network's shape: the PnP reads it (racer.vision.pnp).
+    # face's band, format 5). Not the network's shape: the PnP reads it (racer.vision.pnp;
+    # a face network still shows the silhouette's opening: PerceptionPipeline.silhouette_corners).
     mask_shows: str = "silhouette"
 
     def __post_init__(self) -> None:

@@ -104,11 +104,27 @@ class PerceptionPipeline:
     prior: GatePrior = field(default_factory=GatePrior)
     use_prior: bool = True
     mask_px: int = 0  # experiments only (paper Fig. S2): GateNet's mask eroded (< 0) or dilated by this many pixels of the 360 px mask
+    # ours: a network trained on masks of the face's band still marks the frame's inner sides
+    # seen through the opening, so its inner corners are the silhouette's and the PnP moves
+    # them to the near face (see `silhouette_corners`); False takes them as the near face's
+    face_opening_is_silhouette: bool = True
 
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
         config = getattr(self.runtime, "config", None)  # a model without racer's metadata: the older convention
         self.mask_shows = config.mask_shows if config is not None else "silhouette"
+
+    @property
+    def silhouette_corners(self) -> np.ndarray:
+        """Which corners the PnP takes as the silhouette's (8 bools): all of a silhouette mask's;
+        of a face mask's the inner four. Measured on 16 flights' frames (austin, generated climb
+        and random tracks) through the shipped lite GateNet: its inner corners lie 3.7-5.3 px
+        (median, full frame) from the silhouette's against 6.4-7.1 px from the near face's, its
+        outer ones 3.9-5.5 px from either; re-solved so, fixes within 4 m of the gate err 0.13 m
+        (median) against 0.20 m, and no worse further out."""
+        if self.mask_shows == "silhouette":
+            return np.ones(8, dtype=bool)
+        return np.arange(8) >= 4 if self.face_opening_is_silhouette else np.zeros(8, dtype=bool)
 
     def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
         """GateNet's mask of a frame (see `gate_mask`)."""
@@ -160,7 +176,7 @@ class PerceptionPipeline:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
             try:
-                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows)
+                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
             t3 = time.perf_counter()

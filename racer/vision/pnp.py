@@ -60,26 +60,31 @@ def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np
 
 
 _EYE3 = np.eye(3)
+_ALL, _NONE = np.ones(8, dtype=bool), np.zeros(8, dtype=bool)
 
 
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float,
-          mask_shows: str = "silhouette") -> GateMeasurement:
+          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
 
     roll/pitch: the attitude estimate at the frame time; predicted_*: the state estimate, the
     start when OpenCV has no solution and the yaw prior's centre. The attitude-aided solve and
     its silhouette rounds are one native call (rust/pnp gate_fix). `mask_shows`: what the
     network's masks mark (GateNetConfig.mask_shows); a mask of the face's band needs no
-    silhouette rounds, its corners are the near face's."""
+    silhouette rounds, its corners are the near face's. `silhouette_corners` (8 bools)
+    overrides which corners the rounds move: those a network shows where the silhouette's
+    are whatever its masks were meant to mark."""
     corners_px = np.ascontiguousarray(corners_px, dtype=float)
     obj, normalized, used, start = pnp_inputs(corners_px, np.asarray(use, dtype=bool), gate.near_corners_gate_m, camera.lens)
     if len(normalized) < 3:
         raise GeometryError(f"PnP needs at least 3 usable corners the lens model can undo, got {len(normalized)}")
     plain = plain_pnp(obj, normalized, start)
     opencv = None if plain is None else (plain[0], plain[1], gate.world_from_gate, gate.center_ned_m)
+    if silhouette_corners is None:
+        silhouette_corners = _ALL if mask_shows == "silhouette" else _NONE
     body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
         camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=YAW_PRIOR_WEIGHT,
-        silhouette_rounds=SILHOUETTE_ROUNDS if mask_shows == "silhouette" else 0)
+        silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners)
     return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m)

@@ -5,7 +5,10 @@
 //! pixels, which biases a near-face PnP by decimetres. So after a first solve on the corners
 //! as seen, the corners are moved to where the near face would be at that solution (the
 //! silhouette's offsets, rust/gate_prior) and the pose is solved again, `silhouette_rounds`
-//! times (one is enough: the offsets vary slowly with the pose).
+//! times (one is enough: the offsets vary slowly with the pose). `silhouette_corners` says
+//! which corners are the silhouette's: all for a silhouette mask; the inner four for a
+//! network that marks the face's band outside but the frame's inner sides too (the opening
+//! it sees is the silhouette's); none for an exact face mask.
 
 use fisheye::Fisheye;
 
@@ -80,6 +83,8 @@ pub struct GateFixProblem<'a> {
     /// (yaw, weight in normalised image units per radian): see refine_position_yaw_with_prior.
     pub yaw_prior: Option<(f64, f64)>,
     pub silhouette_rounds: usize,
+    /// Which corners the rounds move (the others are taken as the near face's).
+    pub silhouette_corners: [bool; 8],
     pub max_iter: usize,
 }
 
@@ -183,7 +188,8 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
         }
     };
     let mut s = refine_position_yaw_with_prior(&pts, &obs, &rest, cam0, yaw0, p.max_iter, p.yaw_prior)?;
-    'rounds: for _ in 0..p.silhouette_rounds {
+    let rounds = if p.silhouette_corners.iter().any(|&c| c) { p.silhouette_rounds } else { 0 };
+    'rounds: for _ in 0..rounds {
         let wfc = matmul(&rz(s.yaw_rad), &rest);
         let (Some(near), Some(far)) = (project8(&p.camera, &wfc, s.position, p.near_world_m), project8(&p.camera, &wfc, s.position, p.far_world_m)) else {
             break;
@@ -191,7 +197,8 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
         let off = gate_prior::silhouette_offsets(&near, &far);
         let mut moved = Vec::with_capacity(obs.len());
         for i in (0..8).filter(|&i| used[i]) {
-            match p.camera.normalized([p.corners_px[i][0] - off[i][0], p.corners_px[i][1] - off[i][1]]) {
+            let o = if p.silhouette_corners[i] { off[i] } else { [0.0, 0.0] };
+            match p.camera.normalized([p.corners_px[i][0] - o[0], p.corners_px[i][1] - o[1]]) {
                 Some(n) => moved.push(n),
                 None => break 'rounds,
             }
@@ -263,6 +270,7 @@ mod tests {
             opencv: None,
             yaw_prior: None,
             silhouette_rounds: rounds,
+            silhouette_corners: [true; 8],
             max_iter: 50,
         }
     }
@@ -362,6 +370,31 @@ mod tests {
         // jump where a silhouette corner changes face, which leaves a second fixed point)
         assert!(err(&naive) > 0.2, "the silhouette biases a near-face solve: {}", err(&naive));
         assert!(err(&fixed) < 0.7 * err(&naive), "{} vs {}", err(&fixed), err(&naive));
+    }
+
+    #[test]
+    fn silhouette_corners_choose_which_corners_the_rounds_move() {
+        // a network that marks the near face's outline but the silhouette's opening: moving
+        // only the inner corners is better than moving none or all
+        let g = gate();
+        let (body, roll, pitch, yaw) = ([1.0, 2.5, -1.8], 0.0, 0.0, -0.3);
+        let wfb = pose(roll, pitch, yaw);
+        let off = mul(&wfb, MOUNT.camera_in_body_m);
+        let cam = [body[0] + off[0], body[1] + off[1], body[2] + off[2]];
+        let wfc = matmul(&wfb, &MOUNT.body_from_camera);
+        let near = project8(&CAM, &wfc, cam, &g.0).unwrap();
+        let silhouette = gate_prior::frame_silhouette(&near, &project8(&CAM, &wfc, cam, &g.1).unwrap());
+        let mixed: [[f64; 2]; 8] = std::array::from_fn(|i| if i < 4 { near[i] } else { silhouette[i] });
+        let usable = [true; 8];
+        let err = |corners: [bool; 8]| {
+            let mut pr = problem(&mixed, &usable, &g, roll, pitch, 1);
+            pr.silhouette_corners = corners;
+            let f = gate_fix(&pr).unwrap();
+            ((0..3).map(|k| (f.body_world_m[k] - body[k]).powi(2)).sum::<f64>()).sqrt()
+        };
+        let inner = [false, false, false, false, true, true, true, true];
+        let (e_none, e_all, e_inner) = (err([false; 8]), err([true; 8]), err(inner));
+        assert!(e_inner < 0.7 * e_none && e_inner < e_all, "inner {e_inner:.3}, none {e_none:.3}, all {e_all:.3}");
     }
 
     #[test]
