@@ -155,6 +155,7 @@ def judge_gate_corners(
     prior: npt.NDArray[np.float64],
     prior_in_front: npt.NDArray[np.bool_],
     tolerance: float = 0.25,
+    scale_tolerance: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
     """Gate-prior judgement (rust/gate_prior): (corners, checked, accepted, corrected)."""
 
@@ -201,6 +202,7 @@ def judge_gate_in_image(
     crop: tuple[float, float, float],
     tolerance: float = 0.25,
     recovering: bool = False,
+    scale_tolerance: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], int, int, int, int]:
     """One frame of the gate-prior: (corners full-frame px, usable, accepted bits, corrected
     bits, valid bits, agreed bits); bit i is corner i."""
