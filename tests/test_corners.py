@@ -195,6 +195,9 @@ def test_bindings_take_any_layout_and_fail_cleanly():
         gate_fix(p8, np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, np.eye(2), (0.0, 0.0, 0.0), lens, (0.0, 0.0, 0.0), 0.0)
     with pytest.raises(GeometryError, match="at least 3"):
         gate_fix(np.full((8, 2), np.nan), np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, eye, (0.0, 0.0, 0.0), lens, (0.0, 0.0, 0.0), 0.0)
+    with pytest.raises(ParameterError, match="silhouette_corners must have 8 flags"):
+        gate_fix(p8, np.ones(8, bool), np.zeros((8, 3)), np.zeros((8, 3)), 0.0, 0.0, eye, (0.0, 0.0, 0.0), lens, (0.0, 0.0, 0.0), 0.0,
+                 silhouette_corners=np.ones(4, bool))
 
 
 def test_snake_gate_is_as_accurate_as_the_contour_baseline(world):
