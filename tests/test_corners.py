@@ -331,23 +331,27 @@ def test_pnp_by_distance_and_attitude_aided_no_worse(world):
         solve(0.0, gate, cam, np.full((8, 2), np.nan), np.ones(8, bool), 0.0, 0.0, gate.center_ned_m - 5 * n, 0.0)
 
 
+def side_views(world, gate):
+    """The gate seen from 4 m before it and 1.5 m to either side (the frame's depth shows):
+    (bare frame, body position, (roll, pitch, yaw)) for each."""
+    cam, _, r, _ = world
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    for side in (-1.5, 1.5):
+        pos_c = gate.center_ned_m - 4.0 * n + side * lateral
+        rot_c = look_at(pos_c, gate.center_ned_m, 0.0)
+        rot_b = rot_c @ cam.body_from_camera.T
+        yield r.render(CameraPose(rot_c, pos_c), BARE), pos_c - rot_b @ cam.camera_in_body_m, euler_from_matrix(rot_b)
+
+
 def test_pnp_takes_a_face_mask_s_corners_as_the_near_face(world):
     """A network trained on format 5's masks marks the face's band: its corners are the near
     face's, and the silhouette rounds (which move silhouette corners onto the near face) must
     not run; from the side they would move them by the frame's depth."""
     cam, track, r, crop = world
     gate = track.gates[1]
-    n = gate.normal_ned
-    lateral = np.array([-n[1], n[0], 0.0])
-    b = cam.body_from_camera
     errors = {"face": [], "silhouette": []}
-    for side in (-1.5, 1.5):
-        pos_c = gate.center_ned_m - 4.0 * n + side * lateral
-        rot_c = look_at(pos_c, gate.center_ned_m, 0.0)
-        rot_b = rot_c @ b.T
-        pos = pos_c - rot_b @ cam.camera_in_body_m
-        roll, pitch, yaw = euler_from_matrix(rot_b)
-        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+    for frame, pos, (roll, pitch, yaw) in side_views(world, gate):
         assert frame.corners_in_front[gate.index].all()
         for shows in errors:
             m = solve(0.0, gate, cam, frame.corners_px[gate.index], np.ones(8, bool), roll, pitch, pos, yaw, mask_shows=shows)
@@ -368,20 +372,11 @@ def test_a_face_network_s_opening_is_solved_as_the_silhouette_s(world):
 
     cam, track, r, crop = world
     gate = track.gates[1]
-    n = gate.normal_ned
-    lateral = np.array([-n[1], n[0], 0.0])
-    b = cam.body_from_camera
     pipeline = PerceptionPipeline(FaceNet(), cam)
     assert pipeline.silhouette_corners.tolist() == [False] * 4 + [True] * 4
     assert not replace(pipeline, face_opening_is_silhouette=False).silhouette_corners.any()
     errors = {"inner": [], "none": []}
-    for side in (-1.5, 1.5):
-        pos_c = gate.center_ned_m - 4.0 * n + side * lateral
-        rot_c = look_at(pos_c, gate.center_ned_m, 0.0)
-        rot_b = rot_c @ b.T
-        pos = pos_c - rot_b @ cam.camera_in_body_m
-        roll, pitch, yaw = euler_from_matrix(rot_b)
-        frame = r.render(CameraPose(rot_c, pos_c), BARE)
+    for frame, pos, (roll, pitch, yaw) in side_views(world, gate):
         seen = np.concatenate([frame.corners_px[gate.index][:4], frame.silhouette_px[gate.index][4:]])
         for name, which in (("inner", pipeline.silhouette_corners), ("none", np.zeros(8, bool))):
             m = solve(0.0, gate, cam, seen, np.ones(8, bool), roll, pitch, pos, yaw, mask_shows="face", silhouette_corners=which)
