@@ -211,6 +211,7 @@ class GateMeasurement:
     residual_px: float  # RMS reprojection error of the attitude-aided solution
     plain_position_ned_m: np.ndarray | None  # OpenCV's six-DoF solution, for comparison
     distance_m: float = math.nan  # from the drone to the gate's centre, by this solution
+    mount_yaw_rad: float = math.nan  # the believed camera mount's yaw error plain PnP's view of the vertical shows (racer.vision.mount); NaN: not seen
 
     @property
     def t_s(self) -> float:
@@ -227,6 +228,7 @@ class GateMeasurement:
             "residual_px": self.residual_px,
             "plain_position_ned_m": None if self.plain_position_ned_m is None else self.plain_position_ned_m.tolist(),
             "distance_m": self.distance_m,
+            "mount_yaw_rad": self.mount_yaw_rad,
         }
 
 

@@ -225,6 +225,14 @@ class StateEstimator:
             k -= 1
         return self._hist[k]
 
+    def tilt_rate_at(self, t_s: float, half_span_s: float = 0.02) -> float:
+        """How fast roll and pitch changed around t_s (rad/s, the larger of the two); inf
+        outside the history."""
+        a, b = self.prediction_at(t_s - half_span_s), self.prediction_at(t_s + half_span_s)
+        if a is None or b is None:
+            return math.inf
+        return max(abs(b[3] - a[3]), abs(b[4] - a[4])) / (2 * half_span_s)
+
     def on_gate_measurement(self, m: GateMeasurement, t_arrival_s: float, gate_centre_ned_m: np.ndarray | None = None) -> bool:
         """A PnP fix of the gate centred at `gate_centre_ned_m` (the map's); True when it
         entered the MHE buffers."""

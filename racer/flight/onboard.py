@@ -18,11 +18,12 @@ state the threads share (the estimator, the monitor, the counters); the long nat
 
 from __future__ import annotations
 
+import math
 import threading
 import zlib
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -35,6 +36,8 @@ from racer.estimation.params import EstimatorParams
 from racer.flight.failsafe import FailsafeMonitor, FailsafeParams, track_bounds
 from racer.messages import CameraFrame, FailsafeAction, FailsafeEvent, LinkStatus, RateCommand, SensorPacket, StateSample
 from racer.track import Track
+from racer.geometry import rot_z
+from racer.vision.mount import MountYaw
 from racer.vision.pipeline import PerceptionPipeline, PerceptionResult
 
 KEEP_FRAMES = 100_000  # frames whose times the figures keep (30 min at 54 Hz; the log has them all)
@@ -51,6 +54,7 @@ class VisionStats:
     reasons: dict[str, int] = field(default_factory=dict)
     compute_ms: deque = field(default_factory=lambda: deque(maxlen=KEEP_FRAMES))
     stage_ms: dict[str, deque] = field(default_factory=dict)  # per pipeline stage, the frames that ran it (the last KEEP_FRAMES)
+    mount_yaw_corrections_deg: list[float] = field(default_factory=list)  # the believed camera mount turned in flight (racer.vision.mount)
 
     def count(self, reason: str) -> None:
         key = reason.split(":")[0]
@@ -62,7 +66,8 @@ class VisionStats:
                 "measurements": self.measurements, "fixes_buffered": self.fixes_buffered,
                 "reasons": dict(sorted(self.reasons.items(), key=lambda kv: -kv[1])),
                 "compute_median_ms": float(np.median(c)), "compute_p99_ms": float(np.percentile(c, 99)),
-                "stage_median_ms": {k: float(np.median(v)) for k, v in self.stage_ms.items()}}
+                "stage_median_ms": {k: float(np.median(v)) for k, v in self.stage_ms.items()},
+                "mount_yaw_corrections_deg": [round(d, 2) for d in self.mount_yaw_corrections_deg]}
 
 
 def frame_digest(image: np.ndarray) -> bytes:
@@ -117,6 +122,8 @@ class OnboardProgram:
         self._prior_gate = 0
         self._last_command = RateCommand(0.0, 0.0, 0.0, 0.0, 0.0, armed=False)
         self._mode = FailsafeAction.CONTINUE
+        self.mount = MountYaw()  # the believed camera mount's yaw, corrected from the fixes in flight
+        self._mount_turn_rad = 0.0  # decided by the fixes, not yet applied by the vision thread
 
     @property
     def camera_name(self) -> str:
@@ -162,6 +169,10 @@ class OnboardProgram:
             self.stats.measurements += 1
             buffered = self.estimator.on_gate_measurement(m, t_s, self.track.gates[m.gate_index].center_ned_m)
             self.stats.fixes_buffered += buffered
+            turn = self.mount.add(m.mount_yaw_rad, m.distance_m, self.estimator.tilt_rate_at(m.t_frame_s))
+            if turn is not None:
+                self._mount_turn_rad += turn
+                self.stats.mount_yaw_corrections_deg.append(math.degrees(turn))
         self.recorder.fix(t_s, result, buffered)
 
     # ---- vision thread --------------------------------------------------------------------
@@ -183,6 +194,10 @@ class OnboardProgram:
             if est is None:
                 s = self.estimator.state()
                 est = (s.position_ned_m, s.euler_rad)
+            if self._mount_turn_rad:  # the vision thread turns the mount between frames, never within one
+                cam = self.pipeline.camera
+                self.pipeline.camera = self.camera = replace(cam, body_from_camera=rot_z(self._mount_turn_rad) @ cam.body_from_camera)
+                self._mount_turn_rad = 0.0
         if gate_index != self._prior_gate:
             self.pipeline.prior.reset(t_gate)
             self._prior_gate = gate_index

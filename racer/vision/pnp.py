@@ -24,6 +24,7 @@ from racer.errors import GeometryError
 from racer.messages import GateMeasurement
 from racer.geometry import wrap_angle
 from racer.track import Gate
+from racer.vision.mount import mount_yaw_sample
 
 
 # ours: weight (normalised image units per radian) of the prior holding the aided solution's
@@ -87,4 +88,6 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
         camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=YAW_PRIOR_WEIGHT,
         silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners)
-    return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m)
+    mount_yaw = math.nan if plain is None else mount_yaw_sample(cv2.Rodrigues(np.asarray(plain[0], dtype=float))[0], gate.world_from_gate,
+                                                               camera.body_from_camera, roll_rad, pitch_rad)
+    return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m, mount_yaw)

@@ -1,0 +1,58 @@
+"""The camera mount's yaw estimated in flight (racer/vision/mount.py)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from racer.camera import load_camera_set
+from racer.campaigns.runner import perturbed_cameras
+from racer.control.tuning import load_tuning
+from racer.estimation.params import EstimatorParams
+from racer.geometry import matrix_from_euler, rot_z
+from racer.sim.scenery import environment, track_hall
+from racer.sim.vehicle import load_vehicle
+from racer.simflight import fly_sim
+from racer.track import load_track
+from racer.vision.mount import MountYaw, mount_yaw_sample
+from racer.vision.runtime import GateNetRuntime
+
+
+def test_a_turned_mount_shows_in_the_vertical_once_the_body_leans():
+    cam = load_camera_set().cameras[0]
+    world_from_gate = rot_z(0.4)
+    for turn_deg in (-10.0, 4.0, 10.0):
+        believed = rot_z(math.radians(turn_deg)) @ cam.body_from_camera
+        for roll, pitch, yaw in ((0.1, -0.5, 0.3), (-0.4, -0.2, -1.0), (0.3, 0.4, 2.0)):
+            world_from_camera = matrix_from_euler(roll, pitch, yaw) @ cam.body_from_camera  # the true mount
+            camera_from_gate = world_from_camera.T @ world_from_gate
+            assert math.degrees(mount_yaw_sample(camera_from_gate, world_from_gate, believed, roll, pitch)) == pytest.approx(turn_deg, abs=1e-6)
+        # level: a turned mount is a heading error there, and says nothing
+        level = matrix_from_euler(0.0, 0.0, 0.7) @ cam.body_from_camera
+        assert math.isnan(mount_yaw_sample(level.T @ world_from_gate, world_from_gate, believed, 0.0, 0.0))
+
+
+def test_the_window_decides_only_on_near_steady_agreeing_samples():
+    m = MountYaw(samples=10)
+    rng = np.random.default_rng(0)
+    turns = [m.add(math.radians(8.0 + rng.normal(0, 1)), 5.0, 0.2) for _ in range(10)]
+    assert turns[:9] == [None] * 9 and math.degrees(turns[9]) == pytest.approx(-8.0, abs=1.0)
+    assert m.corrected_rad == turns[9]
+    # small medians, far gates, fast tilting, wild or spread samples: no turn
+    assert all(m.add(math.radians(2.0), 5.0, 0.2) is None for _ in range(10))
+    assert all(m.add(math.radians(8.0), 20.0, 0.2) is None for _ in range(10))
+    assert all(m.add(math.radians(8.0), 5.0, math.radians(200)) is None for _ in range(10))
+    assert all(m.add(math.radians(40.0), 5.0, 0.2) is None for _ in range(10))
+    assert all(m.add(math.radians(v), 5.0, 0.2) is None for v in np.linspace(-2.0, 18.0, 10))
+    assert all(m.add(math.nan, 5.0, 0.2) is None for _ in range(10))
+    assert m.corrected_rad == turns[9]
+
+
+def test_a_flight_with_the_camera_believed_10_deg_off_turns_it_back():
+    """Measured: this seed turns the believed mount by -10.9 deg and finishes (without the
+    estimate none of seeds 0-9 did; with it 8 of 10)."""
+    track, cams = load_track("austin"), load_camera_set()
+    r = fly_sim(track, load_vehicle(), load_tuning("s5"), 0, state="vision", cameras=cams, believed_cameras=perturbed_cameras(cams, yaw_deg=10.0),
+                params=EstimatorParams.load(), environment=environment(track_hall(track.name)), runtime=GateNetRuntime())
+    turns = r.summary()["vision"]["mount_yaw_corrections_deg"]
+    assert len(turns) >= 1 and -13.0 < sum(turns) < -7.0, turns
