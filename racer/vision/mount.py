@@ -34,7 +34,7 @@ _DOWN = np.array([0.0, 0.0, 1.0])
 def mount_yaw_sample(camera_from_gate: np.ndarray, world_from_gate: np.ndarray, body_from_camera: np.ndarray, roll_rad: float, pitch_rad: float,
                      min_lean: float = 0.3) -> float:
     """The believed mount's yaw error (rad, about the body's z axis; positive: the calibration
-    has the camera turned further left than it is) one frame shows, or NaN where the body
+    has the camera turned further right, clockwise seen from above, than it is) one frame shows, or NaN where the body
     leans too little for it to show (the horizontal part of its down below `min_lean`).
     `camera_from_gate`: plain PnP's rotation; roll and pitch: the attitude estimate's."""
     down_camera = camera_from_gate @ (world_from_gate.T @ _DOWN)
