@@ -34,9 +34,9 @@ from racer.control.tuning import Tuning
 from racer.estimation.estimator import StateEstimator
 from racer.estimation.params import EstimatorParams
 from racer.flight.failsafe import FailsafeMonitor, FailsafeParams, track_bounds
+from racer.geometry import rot_z
 from racer.messages import CameraFrame, FailsafeAction, FailsafeEvent, LinkStatus, RateCommand, SensorPacket, StateSample
 from racer.track import Track
-from racer.geometry import rot_z
 from racer.vision.mount import MountYaw
 from racer.vision.pipeline import PerceptionPipeline, PerceptionResult
 

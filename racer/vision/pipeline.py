@@ -20,7 +20,7 @@ from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
 from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits
-from racer.vision.pnp import GateMeasurement, solve
+from racer.vision.pnp import ALL_CORNERS, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
 
@@ -123,8 +123,8 @@ class PerceptionPipeline:
         outer ones 3.9-5.5 px from either; re-solved so, fixes within 4 m of the gate err 0.13 m
         (median) against 0.20 m, and no worse further out."""
         if self.mask_shows == "silhouette":
-            return np.ones(8, dtype=bool)
-        return np.arange(8) >= 4 if self.face_opening_is_silhouette else np.zeros(8, dtype=bool)
+            return ALL_CORNERS
+        return INNER_CORNERS if self.face_opening_is_silhouette else NO_CORNERS
 
     def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
         """GateNet's mask of a frame (see `gate_mask`)."""

@@ -61,7 +61,15 @@ def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np
 
 
 _EYE3 = np.eye(3)
-_ALL, _NONE = np.ones(8, dtype=bool), np.zeros(8, dtype=bool)
+
+def _flags(values: list[bool]) -> np.ndarray:
+    a = np.array(values, dtype=bool)
+    a.setflags(write=False)
+    return a
+
+
+# which corners the silhouette rounds move (solve's silhouette_corners): shared, read-only
+ALL_CORNERS, INNER_CORNERS, NO_CORNERS = _flags([True] * 8), _flags([False] * 4 + [True] * 4), _flags([False] * 8)
 
 
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
@@ -83,7 +91,7 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     plain = plain_pnp(obj, normalized, start)
     opencv = None if plain is None else (plain[0], plain[1], gate.world_from_gate, gate.center_ned_m)
     if silhouette_corners is None:
-        silhouette_corners = _ALL if mask_shows == "silhouette" else _NONE
+        silhouette_corners = ALL_CORNERS if mask_shows == "silhouette" else NO_CORNERS
     body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
         camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=YAW_PRIOR_WEIGHT,
