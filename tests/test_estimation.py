@@ -117,6 +117,28 @@ def test_no_jump_before_enough_fixes_and_reset_clears():
     assert not m.buffer and not m.active and m.take_yaw(1.0) == 0.0
 
 
+def test_after_a_passage_fewer_fixes_make_the_jump():
+    """From the podium the solution waits for min_fixes_to_jump; once a gate has been passed
+    (reset with passage), for min_fixes_after_passage; a plain reset changes neither."""
+    m = MovingHorizon(Mhe(min_fixes_to_jump=8, min_fixes_after_passage=3))
+
+    def fixes(n, t0):
+        for k in range(n):
+            m.add(t0 + k * 0.02, 2.0, -1.0, 0.0)
+    fixes(7, 0.0)
+    assert not m.active
+    m.reset()
+    fixes(7, 1.0)
+    assert not m.active and m.min_fixes == 8
+    m.reset(passage=True)
+    fixes(2, 2.0)
+    assert not m.active
+    fixes(1, 2.04)
+    assert m.active and m.correction["px"].at(2.04) == pytest.approx(2.0, abs=0.1) and m.correction["py"].at(2.04) == pytest.approx(-1.0, abs=0.1)
+    m.reset()
+    assert m.min_fixes == 3 and Mhe().min_fixes_after_passage == 4
+
+
 # ---- attitude, odometry, altitude -----------------------------------------------------------
 
 def test_attitude_from_accel_at_rest_and_gyro_integration():

@@ -274,7 +274,7 @@ class StateEstimator:
             self.attitude.rotate_yaw(dyaw)
             self._r = self.attitude.matrix()
         self.odometry.reset(float(s.position_ned_m[0]), float(s.position_ned_m[1]), float(s.velocity_ned_mps[0]), float(s.velocity_ned_mps[1]))
-        self.mhe.reset()
+        self.mhe.reset(passage=True)
         self._hist_t.clear()
         self._hist.clear()
         self._reset_t_s = t_s

@@ -3,7 +3,8 @@ estimation"); the fit itself is rust/mhe through `racer._native.mhe_fit`.
 
 Per axis (px, py, yaw) the buffer holds vision fixes paired with the odometry's prediction at
 the same instant: at most `buffer_samples` of them and none older than `buffer_s`. Once at
-least `min_fixes_to_jump` fixes are in (counted from the last reset), each new fix refits the
+least `min_fixes_to_jump` fixes are in (`min_fixes_after_passage` once a gate has been passed;
+counted from the last reset), each new fix refits the
 axis; the position corrections apply at once (offset + velocity x time since the fit's
 reference); the yaw correction is the heading's error, which the estimator turns in gradually
 between passages and what is left of it at a passage (`take_yaw`).
@@ -44,11 +45,14 @@ class MovingHorizon:
         self.buffer: deque[tuple[float, float, float, float, float]] = deque(maxlen=params.buffer_samples)  # t, dpx, dpy, dyaw, weight
         self.correction = {a: AxisCorrection() for a in AXES}
         self.active = False
+        self.min_fixes = params.min_fixes_to_jump  # min_fixes_after_passage after the first passage
         self.counts = {"fixes": 0, "fits": 0, "nonfinite": 0, "too_few": 0, "resets": 0}
 
-    def reset(self) -> None:
-        """At a gate passage: the prediction now holds the corrected state, so the buffers and
-        the corrections start from zero."""
+    def reset(self, passage: bool = False) -> None:
+        """Start from zero: at a gate passage (`passage`) the prediction now holds the corrected
+        state, so the buffers and the corrections start again."""
+        if passage:
+            self.min_fixes = self.params.min_fixes_after_passage
         self.buffer.clear()
         self.correction = {a: AxisCorrection() for a in AXES}
         self.active = False
@@ -68,7 +72,7 @@ class MovingHorizon:
             return False
         while self.buffer and self.buffer[0][0] < t_s - self.params.buffer_s:
             self.buffer.popleft()
-        if len(self.buffer) < self.params.min_fixes_to_jump:
+        if len(self.buffer) < self.min_fixes:
             return False
         self.fit(t_s)
         return True
@@ -90,7 +94,7 @@ class MovingHorizon:
             self._append(*fix)
         while self.buffer and self.buffer[0][0] < self.buffer[-1][0] - self.params.buffer_s:
             self.buffer.popleft()
-        if len(self.buffer) >= self.params.min_fixes_to_jump:
+        if len(self.buffer) >= self.min_fixes:
             self.fit(self.buffer[-1][0])
 
     def fit(self, t_ref_s: float) -> None:
@@ -106,7 +110,7 @@ class MovingHorizon:
                 fit = mhe_fit(b[:, 0], values, t_ref_s, iterations=p.iterations, hypothesis_samples=p.hypothesis_samples,
                               subset_fraction=p.subset_fraction, ridge_offset=p.ridge_offset, ridge_velocity=p.ridge_velocity,
                               inlier_threshold=p.inlier_yaw_rad if axis == "yaw" else p.inlier_position_m,
-                              min_samples=min(p.min_fixes_to_jump, 5), seed=self.seed + self._fits, weights=weights)
+                              min_samples=min(self.min_fixes, 5), seed=self.seed + self._fits, weights=weights)
             except EstimationError:
                 self.counts["too_few"] += 1
                 continue
