@@ -4,10 +4,10 @@ estimation"); the fit itself is rust/mhe through `racer._native.mhe_fit`.
 Per axis (px, py, yaw) the buffer holds vision fixes paired with the odometry's prediction at
 the same instant: at most `buffer_samples` of them and none older than `buffer_s`. Once at
 least `min_fixes_to_jump` fixes are in (`min_fixes_after_passage` once a gate has been passed;
-counted from the last reset), each new fix refits the
-axis; the position corrections apply at once (offset + velocity x time since the fit's
-reference); the yaw correction is the heading's error, which the estimator turns in gradually
-between passages and what is left of it at a passage (`take_yaw`).
+counted from the last reset), each new fix refits the axis; the position corrections apply at
+once (offset + velocity x time since the fit's reference); the yaw correction is the heading's
+error, which the estimator turns in gradually between passages and what is left of it at a
+passage (`take_yaw`).
 """
 
 from __future__ import annotations
