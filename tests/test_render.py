@@ -137,12 +137,34 @@ def test_textured_faces_show_the_artwork_where_the_model_puts_it(cam, real_scene
         u, v = np.round(uv[0]).astype(int)
         return frame.image[v, u].astype(int)
 
-    # the outermost top-left checker square is printed white, the one beside it is board blue
-    white, blue = pixel(-o + cell / 2, -o + cell / 2), pixel(-o + 1.5 * cell, -o + cell / 2)
-    assert white.min() > 150 and blue[2] > blue[0] + 40 and blue[0] < 100
-    # the middle of the left bar, between the panels' marks, is blue too
+    # the outermost top-left checker square is printed white, the one beside it is the board's
+    # navy (from the real look's version 6: a dark grey leaning blue, as the real boards are)
+    white, navy = pixel(-o + cell / 2, -o + cell / 2), pixel(-o + 1.5 * cell, -o + cell / 2)
+    assert white.min() > 150 and navy.max() < white.min() - 60 and navy[0] + 10 < navy[2] < 1.9 * navy[0]
+    # the middle of the left bar, between the panels' marks, is the panel's lighter blue
     side = pixel(-(o + i) / 2 + cell, 0.05)
-    assert side[2] > side[0] + 40
+    assert side[2] > side[0] + 40 and side[2] > navy[2] + 20
+    # version 5 printed the board the environment's saturated blue
+    real5 = build_scene(load_track("austin"), environment("washington_hall"), seed=4, pillars=0, look="real", real_version=5)
+    frame = Renderer(cam, real5).render(CameraPose(rot, pos), BARE)
+    blue = pixel(-o + 1.5 * cell, -o + cell / 2)
+    assert blue[2] > blue[0] + 40 and blue[2] > 2.5 * blue[0]
+
+
+def test_a_white_balance_casts_the_colours_and_moves_no_label(cam, real_scene):
+    from dataclasses import replace
+
+    rot, pos = pose_before(real_scene.gates[2], 5.0, 0.3, 0.0, 0.1, 0.0, cam)
+    renderer = Renderer(cam, real_scene)
+    plain = renderer.render(CameraPose(rot, pos), BARE)
+    cast = renderer.render(CameraPose(rot, pos), replace(BARE, white_balance=(0.8, 1.0, 1.25)))
+    assert np.array_equal(plain.gate_ids, cast.gate_ids) and np.array_equal(plain.corners_px, cast.corners_px)
+    mid = (plain.image.max(axis=2) < 180) & (plain.image.min(axis=2) > 30)  # neither clipped nor lost in rounding
+    p, c = plain.image[mid].astype(float), cast.image[mid].astype(float)
+    assert mid.sum() > 10_000
+    assert np.median(c[:, 0] / p[:, 0]) == pytest.approx(0.8, abs=0.02)
+    assert np.median(c[:, 1] / p[:, 1]) == pytest.approx(1.0, abs=0.02)
+    assert np.median(c[:, 2] / p[:, 2]) == pytest.approx(1.25, abs=0.02)
 
 
 def test_the_print_follows_its_parameters():

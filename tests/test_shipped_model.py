@@ -52,26 +52,28 @@ def test_the_pretrained_encoder_model_file():
     rt = GateNetRuntime(EFFNET_MODEL)
     assert rt.config is not None and rt.config.name == "lite-effnet" and rt.config.encoder == "efficientnet-lite0"
     assert rt.input_size_px == 160
-    assert rt.config.mask_shows == "face"  # version 6: trained on format 5, whose masks are the face's band
+    assert rt.config.mask_shows == "face"  # version 7: trained on format 6, whose masks are the face's band
 
 
-def test_the_default_model_segments_format_5_s_unseen_halls(tmp_path):
-    make_dataset(tmp_path, 200, seed=4242, block=10)  # format 5; two blocks of test halls (20 scenes to build, not 200)
+@pytest.mark.parametrize("data_format", [5, 6])
+def test_the_default_model_segments_the_unseen_halls_of_formats_5_and_6(tmp_path, data_format):
+    make_dataset(tmp_path, 200, seed=4242, block=10, data_format=data_format)  # two blocks of test halls (20 scenes to build, not 200)
     for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):  # the float file and its int8 quantisation
         result = evaluate(rt, tmp_path, "test")
         assert result.n_images == 20
-        assert result.mean_iou >= 0.75, rt.path  # the model card: 0.849 float, 0.848 int8 on format 5's test images
+        # these 20 images: format 5 0.867 float, 0.865 int8; format 6 (the real boards' navy)
+        # 0.831 and 0.826, where version 6, trained on format 5's blue boards, scored 0.534
+        assert result.mean_iou >= 0.75, rt.path
 
 
 @pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
 def test_the_pretrained_encoder_model_on_real_gates():
-    # floors a little under what version 6 measured (mean IoU 0.535; through snake-gate 47.5 %
-    # of the inner corners valid, median 7.3 px, 36.8 % within 5 px), far above version 4's
-    # 0.331, 23.5 %, 52 px and 12.8 %
+    # floors a little under what version 7 measured (mean IoU 0.614; through snake-gate 75.0 % of
+    # the inner corners valid, median 6.7 px, 38.0 % within 5 px; int8: 0.616, 74.5 %, 5.7 px,
+    # 42.3 %), above version 6's 0.535, 47.5 %, 7.3 px and 36.8 %
     from racer.vision.real_corners import evaluate_pipeline
 
-    # (int8: 0.533; 47.5 %, 6.4 px, 38.9 %)
     for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):
-        assert evaluate(rt, REAL_GATES).mean_iou >= 0.50, rt.path
+        assert evaluate(rt, REAL_GATES).mean_iou >= 0.58, rt.path
         d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
-        assert d["corners_valid_pct"] >= 42 and d["median_px"] <= 10 and d["within_5px_pct"] >= 30, (rt.path, d)
+        assert d["corners_valid_pct"] >= 68 and d["median_px"] <= 8 and d["within_5px_pct"] >= 33, (rt.path, d)

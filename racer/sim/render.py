@@ -60,6 +60,7 @@ class Effects:
     exposure_s: float = 0.004
     bloom: float = 0.0  # glow around what is brighter than BLOOM_LEVEL, this strong (0: none)
     chromatic_px: float = 0.0  # lateral colour fringe at the image corners: red out, blue in, px (0: none)
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)  # gains on R, G, B before the pixels clip (a colour cast)
 
 
 @dataclass(frozen=True)
@@ -168,7 +169,7 @@ class Renderer:
         h, w = cam.height_px, cam.width_px
         rot = np.asarray(pose.world_from_camera, dtype=float)
         pos = np.asarray(pose.position_ned_m, dtype=float)
-        gain = effects.exposure
+        gain = effects.exposure * np.asarray(effects.white_balance, dtype=float)
         image = np.empty((h, w, 3), dtype=np.uint8)
         sky = np.clip(np.asarray(self.scene.environment.ceiling, dtype=float) * gain, 0, 255)
         cv2.rectangle(image, (0, 0), (w - 1, h - 1), sky.tolist(), -1)
@@ -221,7 +222,7 @@ class Renderer:
         return Frame(image, ids, corners_px, visible, in_front, blur_px, lambda: self._silhouette(rot, pos, corners_px, in_front))
 
     def _fill_textured(self, image: np.ndarray, points: np.ndarray, lengths: np.ndarray, sel: np.ndarray, rot: np.ndarray, pos: np.ndarray,
-                       gain: float) -> None:
+                       gain: np.ndarray) -> None:
         """The quads `sel` (drawn in this order), textured ones through their texture: each
         one's homography maps a pixel's camera ray to its texture coordinates (rust/raster)."""
         tex = self._texture[sel].copy()

@@ -55,6 +55,7 @@ class Environment:
     noise_std: float
     lamp_rows: int = 3
     art: GateArt = GateArt()  # the gates' print for the "real" look (its board colour is gate_blue)
+    board_dark: float = 0.85  # real look 6: the board is gate_blue this far towards NAVY (the real boards are dark navy, not blue)
     since_format: int = 1  # the first data-set format that renders it (older formats stay the same pixels)
     look: str = "flat"  # how build_scene dresses it unless told: "flat" or "real" (LOOKS)
 
@@ -97,14 +98,21 @@ def _tint(rng: np.random.Generator, c: Rgb, amount: float) -> Rgb:
     return tuple(int(np.clip(v * rng.uniform(1 - amount, 1 + amount), 0, 255)) for v in c)  # type: ignore[return-value]
 
 
-def randomized(env: Environment, rng: np.random.Generator) -> Environment:
+def randomized(env: Environment, rng: np.random.Generator, grey: bool = False) -> Environment:
     """A variant of `env` for one block of training samples (domain randomisation, ours): every
     surface colour scaled per channel by up to +-35 %, the gate blue by +-20 %, the ambient light
     by +-0.15, the clutter counts by a few, and floor patches of other colours, the gate's blue
     among them. The variant keeps the name: it is that environment
-    in other light, and test environments stay apart from training ones."""
+    in other light, and test environments stay apart from training ones.
+
+    `grey` (format 6): a surface's scale is one factor of up to +-35 % for all channels times
+    one of up to +-12 % per channel, so that halls stay the greys and beiges real halls are (per
+    channel alone drew pink floors and mint ceilings); colour comes from the patches and lights."""
 
     def tint(c: Rgb, amount: float) -> Rgb:
+        if grey:
+            k = rng.uniform(1 - amount, 1 + amount)
+            return tuple(int(np.clip(v * k * rng.uniform(1 - amount / 3, 1 + amount / 3), 0, 255)) for v in c)  # type: ignore[return-value]
         return _tint(rng, c, amount)
 
     # Hard negatives (format 3): floor patches in a colour drawn from anywhere, and in one
@@ -133,7 +141,7 @@ def randomized(env: Environment, rng: np.random.Generator) -> Environment:
     )
 
 
-def randomized_art(env: Environment, rng: np.random.Generator) -> Environment:
+def randomized_art(env: Environment, rng: np.random.Generator, navy: bool = False) -> Environment:
     """Format 4's randomisation of the gates' print on top of `randomized`: wide where real gates
     vary (board and panel colour, light across the board, how strongly checkers and logo show,
     which logo, how many checkers) and faithful where they do not (the layout: checkers in the
@@ -144,6 +152,8 @@ def randomized_art(env: Environment, rng: np.random.Generator) -> Environment:
                   checker_alpha=fade(), logo_alpha=fade(), panel_alpha=fade(),
                   logo=str(env.art.logo if rng.random() < 0.6 else rng.choice(LOGOS)), gradient=float(rng.uniform(0.0, 0.35)),
                   checker_cells=int(rng.integers(3, 7)))
+    if navy:  # format 6: mostly the real navy board, now and then as blue as before or darker
+        return replace(env, art=art, board_dark=float(rng.uniform(0.6, 1.0) if rng.random() < 0.8 else rng.uniform(0.0, 0.6)))
     return replace(env, art=art)
 
 
@@ -560,6 +570,24 @@ def _trusses(q: QuadList, hall: Hall, env: Environment, texture: int, rng: np.ra
             q.add(v, colour, QuadKind.BACKGROUND, False, texture=texture, tex_frame=np.array([p0, axis / reps, p1 - p0]), repeat=True, cutout=True)
 
 
+def _wall_glows(q: QuadList, hall: Hall, env: Environment, texture: int, rng: np.random.Generator) -> None:
+    """Pools of coloured light on the walls, as the real halls' spot and LED lights throw them:
+    in the hall's light colour or in a saturated blue, the gates' own (hard negatives: version
+    6 marked the real halls' blue-lit walls and lamps as gate)."""
+    (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
+    walls = (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0)))
+    for _ in range(int(rng.integers(3, 11))):
+        (ax, ay), (bx, by) = walls[int(rng.integers(4))]
+        pa, pb = np.array([ax, ay, 0.0]), np.array([bx, by, 0.0])
+        along = (pb - pa) / max(np.linalg.norm(pb - pa), 1e-9)
+        inward = np.array([-along[1], along[0], 0.0])  # the walls run clockwise seen from above: inward is along turned right
+        r = rng.uniform(0.6, 2.5)
+        c = pa + along * rng.uniform(r, np.linalg.norm(pb - pa) - r) + np.array([0.0, 0.0, -rng.uniform(1.0, h - 1.0)]) + 0.03 * inward
+        colour = env.light_strip if rng.random() < 0.5 else (rng.uniform(10, 80), rng.uniform(40, 140), 255.0)
+        q.add(_rect(c - r * along - r * np.array([0.0, 0.0, 1.0]), 2 * r * along, np.array([0.0, 0.0, 2 * r])), colour, QuadKind.BACKGROUND, False,
+              texture=texture, cutout=True)
+
+
 @dataclass(frozen=True)
 class Scene:
     track: Track
@@ -576,8 +604,10 @@ class Scene:
 
 
 LOOKS = ("flat", "real")
-REAL_LOOK_VERSION = 5  # the real look as data-set format 5 renders it (REAL_LOOK_VERSIONS: what each adds)
-REAL_LOOK_VERSIONS = (4, 5)  # 4: artwork, textures, trusses, lamps; 5: truss gate sides (face masks), floor markers, glare without a rim
+REAL_LOOK_VERSION = 6  # the real look as data-set format 6 renders it (REAL_LOOK_VERSIONS: what each adds)
+REAL_LOOK_VERSIONS = (4, 5, 6)  # 4: artwork, textures, trusses, lamps; 5: truss gate sides (face masks), floor markers, glare without a rim;
+# 6: navy boards (Environment.board_dark), pools of coloured light on the walls, pillars lit grey, in the hall's light or blue
+NAVY: Rgb = (72, 75, 100)  # what the real boards' print is mixed towards: a dark, slightly blue grey
 
 
 def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3, look: str | None = None,
@@ -593,6 +623,7 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
     if real_version not in REAL_LOOK_VERSIONS:
         raise ValueError(f"real_version must be one of {', '.join(map(str, REAL_LOOK_VERSIONS))}, got {real_version!r}")
     v5 = look == "real" and real_version >= 5
+    v6 = look == "real" and real_version >= 6
     rng = np.random.default_rng(seed)
     hall = hall_around(track)
     light_dir = np.array([0.3, 0.2, -1.0])
@@ -608,7 +639,10 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         hall_tex = {"floor": texture(floor_tile(env.floor, tex_rng)), "wall": texture(wall_panel(env.wall, tex_rng)),
                     "truss": texture(truss_lattice((235, 235, 235))), "lamp": texture(round_lamp((255, 255, 255))),
                     "glare": texture(round_lamp((255, 255, 255), 32, rim=not v5))}
-        art = replace(env.art, board=env.gate_blue)
+        board = env.gate_blue
+        if v6:
+            board = tuple(int(round((1 - env.board_dark) * b + env.board_dark * n)) for b, n in zip(env.gate_blue, NAVY))
+        art = replace(env.art, board=board)
         faces: dict[float, int] = {}  # one face texture per opening-to-frame ratio
         for g in track.gates:
             ratio = round(g.inner_size_m / g.outer_size_m, 4)
@@ -619,12 +653,16 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
     else:
         hall_tex = {}
         face_of, signs = {}, {}
-    background = _freeze(_hall_quads(hall, env, rng, hall_tex, tex_rng), np.zeros(3), 0.0, -1, light_dir, env.ambient)
+    hall_q = _hall_quads(hall, env, rng, hall_tex, tex_rng)
+    if v6:
+        _wall_glows(hall_q, hall, env, hall_tex["glare"], np.random.default_rng([seed, 3]))
+    background = _freeze(hall_q, np.zeros(3), 0.0, -1, light_dir, env.ambient)
     side = hall_tex["truss"] if v5 else -1
     objects = [gate_object(g, env, light_dir, face_of.get(g.index, -1), signs.get(g.index, -1), side) for g in track.gates]
     if v5:
         objects += _floor_markers(track, env, light_dir, texture, np.random.default_rng([seed, 2]))
     gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
+    pillar_rng = np.random.default_rng([seed, 4])  # version 6 lights pillars as the real halls' columns: grey, in the hall's light, or blue
     for _ in range(pillars):
         # A square pillar at least 4 m from any gate and from the podium.
         for _try in range(20):
@@ -639,12 +677,15 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         corners = [np.array([c[0] - w, c[1] - w, 0.0]), np.array([c[0] + w, c[1] - w, 0.0]),
                    np.array([c[0] + w, c[1] + w, 0.0]), np.array([c[0] - w, c[1] + w, 0.0])]
         up = -hall.height_m * ez
+        colour: tuple[float, ...] = (150, 155, 165)
+        if v6 and (u := pillar_rng.random()) >= 0.4:
+            colour = tuple(float(v) for v in env.light_strip) if u < 0.7 else (pillar_rng.uniform(10, 80), pillar_rng.uniform(40, 140), pillar_rng.uniform(200, 255))
         for k in range(4):
             a, b = corners[k], corners[(k + 1) % 4]
             v = np.array([a, b, b + up, a + up])
             n = np.cross(v[1] - v[0], v[3] - v[0])
             outward = (a + b) / 2 - np.array([c[0], c[1], 0.0])
-            q.add(v if n @ outward > 0 else v[::-1], (150, 155, 165), QuadKind.OCCLUDER, True)
+            q.add(v if n @ outward > 0 else v[::-1], colour, QuadKind.OCCLUDER, True)
         objects.append(_freeze(q, np.array([c[0], c[1], -hall.height_m / 2]), w * 1.5, -1, light_dir, env.ambient))
     return Scene(track, env, hall, background, tuple(objects), tuple(textures), face_masks=v5)
 

@@ -1,16 +1,20 @@
-"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4|5]`.
+"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4|5|6]`.
 
 Formats: 1 had no colour randomisation, 2 no floor patches in other colours; 3 (GateNet v3 and
-v4's) renders the flat look; 4 (the default) the textured "real" look (racer.sim.artwork: the
-AIRR print on the gates, number signs, textured floor and walls, lattice truss, round lamps),
-three bright halls more, the print randomised too, bloom, chromatic aberration and JPEG
-quality drawn per sample, and each sample's sensor noise seeded by the sample itself, so that
-a resumed data set is the same pixels (in format 3 the noise ran on per block: a run resumed
-mid-block drew other noise). 5 (the default) is 4 with the real gates' structure: the frame's
-sides are aluminium truss, seen through and not in the mask, so a gate's mask is its face's
-band, as the real images' hand-made masks draw it, not the frame's silhouette (MASK_SHOWS);
-fiducial boards stand on the floor beside the gates; floor glare has no darker rim. A
-format's pixels never change: older formats stay reproducible.
+v4's) renders the flat look; 4 the textured "real" look (racer.sim.artwork: the AIRR print on
+the gates, number signs, textured floor and walls, lattice truss, round lamps), three bright
+halls more, the print randomised too, bloom, chromatic aberration and JPEG quality drawn per
+sample, and each sample's sensor noise seeded by the sample itself, so that a resumed data set
+is the same pixels (in format 3 the noise ran on per block: a run resumed mid-block drew other
+noise). 5 is 4 with the real gates' structure: the frame's sides are aluminium truss, seen
+through and not in the mask, so a gate's mask is its face's band, as the real images'
+hand-made masks draw it, not the frame's silhouette (MASK_SHOWS); fiducial boards stand on the
+floor beside the gates; floor glare has no darker rim. 6 (the default, GateNet version 7's) is
+5 with the real boards' colour, a dark navy (racer.sim.scenery.NAVY, drawn per block between it
+and format 5's blue), halls randomised in greys rather than per channel, pools of coloured and
+blue light on the walls, pillars lit in the hall's light or blue, and a white balance drawn per
+sample (the real onboard frames are often cast blue). A format's pixels never change: older
+formats stay reproducible.
 
 Layout on disk:
 
@@ -41,7 +45,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -56,8 +60,8 @@ from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 5  # what `make_dataset` renders unless asked for another
-FORMATS = (3, 4, 5)
+FORMAT = 6  # what `make_dataset` renders unless asked for another
+FORMATS = (3, 4, 5, 6)
 
 
 def mask_shows(data_format: int) -> str:
@@ -154,9 +158,9 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     track = tracks[int(brng.integers(len(tracks)))]
     camera = cameras.cameras[int(brng.integers(len(cameras.cameras)))]
     if split == "train" and randomize:
-        env = randomized(env, brng)
+        env = randomized(env, brng, grey=data_format >= 6)
         if data_format >= 4:
-            env = randomized_art(env, brng)
+            env = randomized_art(env, brng, navy=data_format >= 6)
     key = (block, env.name, track.name, camera.name, data_format)
     if cache.get("key") != key:
         scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat", real_version=max(4, data_format))
@@ -179,6 +183,9 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
                           chromatic_px=float(rng.uniform(0.0, 2.5)))
         quality = int(rng.integers(60, 96))
         noise_offset = int(rng.integers(1 << 30))
+        if data_format >= 6:  # a white balance: mostly cast blue, as the real frames are, else a few per cent either way
+            wb = (rng.uniform(0.72, 1.0), rng.uniform(0.85, 1.05), rng.uniform(1.0, 1.35)) if rng.random() < 0.6 else tuple(rng.uniform(0.92, 1.08, 3))
+            effects = replace(effects, white_balance=tuple(float(v) for v in wb))
     else:
         if rng.random() < 0.1:
             exposure *= rng.choice([0.5, 2.2])  # strong lighting changes, over-exposure included
@@ -211,6 +218,8 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     }
     if data_format >= 4:
         label.update({"bloom": effects.bloom, "chromatic_px": effects.chromatic_px, "jpeg_quality": quality})
+    if data_format >= 6:
+        label["white_balance"] = list(effects.white_balance)
     return Sample(index, split, frame.image, frame.mask, label, quality)
 
 

@@ -24,7 +24,7 @@ from racer.camera import load_camera_set
 from racer.geometry import matrix_from_euler
 from racer.sim.artwork import GateArt
 from racer.sim.render import CameraPose, Effects, Renderer
-from racer.sim.scenery import build_scene, environment
+from racer.sim.scenery import REAL_LOOK_VERSION, build_scene, environment
 from racer.track import load_track
 from racer.training.evaluate import EVAL_PX
 from racer.vision.preprocess import centre_crop_square, iou
@@ -57,8 +57,9 @@ def study(runtime: GateNetRuntime, per_cell: int = 8, seed: int = 0) -> dict:
     crop_px = min(cam.width_px, cam.height_px)
     cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
     tilt = math.atan2(-cam.body_from_camera[2, 2], math.hypot(cam.body_from_camera[0, 2], cam.body_from_camera[1, 2]))
-    # the real look whose masks the model learnt: a silhouette model is scored on format 4's gates
-    real_version = 4 if runtime.config is not None and runtime.config.mask_shows == "silhouette" else 5
+    # the real look whose masks the model learnt: a silhouette model is scored on format 4's gates,
+    # a face model on the latest real look's (from look 6 on, the real boards' navy)
+    real_version = 4 if runtime.config is not None and runtime.config.mask_shows == "silhouette" else REAL_LOOK_VERSION
     poses = []
     for _ in range(per_cell):
         poses.append((rng.uniform(-0.1, 0.1, 2), math.radians(rng.uniform(-10, 10)), math.radians(rng.uniform(-8, 8)), HALLS[len(poses) % len(HALLS)],
