@@ -104,7 +104,7 @@ def main() -> None:
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
               help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
-@click.option("--model", default=None, help="GateNet ONNX model (default: version 7, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU; version 4: models/gatenet-lite.onnx).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: version 8, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU; version 4: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")
@@ -389,11 +389,12 @@ def dataset() -> None:
 @click.option("--n", "n", type=click.IntRange(min=1, max=10_000_000), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %); at most 10 million.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
-@click.option("--format", "data_format", default=6, show_default=True, type=click.Choice(["3", "4", "5", "6"]),
-              help="Data-set format: 6 the real look with the real boards' navy, grey halls, coloured light on the walls and a white "
-                   "balance per sample (what version 7 learnt), 5 the real look with the real gates' truss sides (masks of the face's "
-                   "band) and floor markers (version 6), 4 the real look version 5 was trained on (masks of the frame's silhouette), "
-                   "3 the flat look of versions 3 and 4.")
+@click.option("--format", "data_format", default=7, show_default=True, type=click.Choice(["3", "4", "5", "6", "7"]),
+              help="Data-set format: 7 (version 8's) is 6 with now and then a board without its print, as the flat look draws gates; 6 the real "
+                   "look with the real boards' navy, grey halls, coloured light on the walls and a white balance per sample (what "
+                   "version 7 learnt), 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers "
+                   "(version 6), 4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of "
+                   "versions 3 and 4.")
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str, data_format: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""

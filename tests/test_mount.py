@@ -48,12 +48,21 @@ def test_the_window_decides_only_on_near_steady_agreeing_samples():
     assert m.corrected_rad == turns[9]
 
 
-def test_a_flight_with_the_camera_believed_10_deg_off_turns_it_back():
-    """Measured: this seed turns the believed mount by -10.9 deg with GateNet version 6 and by
-    -13.1 deg with version 7 (its corners differ), and finishes with either (without the
-    estimate none of seeds 0-9 did; with it 8 of 10)."""
+def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
+    """Measured with GateNet version 8, seeds 0-5: seeds 1 and 5 turn the believed mount by
+    -10.2 and -10.1 deg and finish; the others hit the first gate before any turn (version 7
+    turned seed 0 by -13.1 deg, version 6 by -10.9). Without the estimate none of seeds 0-9
+    finished; with it about half do (racer campaign calibration)."""
     track, cams = load_track("austin"), load_camera_set()
-    r = fly_sim(track, load_vehicle(), load_tuning("s5"), 0, state="vision", cameras=cams, believed_cameras=perturbed_cameras(cams, yaw_deg=10.0),
-                params=EstimatorParams.load(), environment=environment(track_hall(track.name)), runtime=GateNetRuntime())
-    turns = r.summary()["vision"]["mount_yaw_corrections_deg"]
-    assert len(turns) >= 1 and -14.0 < sum(turns) < -7.0, turns
+    believed = perturbed_cameras(cams, yaw_deg=10.0)
+    turned = 0
+    for seed in range(6):
+        r = fly_sim(track, load_vehicle(), load_tuning("s5"), seed, state="vision", cameras=cams, believed_cameras=believed,
+                    params=EstimatorParams.load(), environment=environment(track_hall(track.name)), runtime=GateNetRuntime())
+        summary = r.summary()
+        turns = summary["vision"]["mount_yaw_corrections_deg"]
+        if turns:
+            turned += 1
+            assert -14.0 < sum(turns) < -7.0, (seed, turns)  # back towards the true mount, 10 deg the other way
+            assert summary["finished"], (seed, summary["end"])
+    assert turned >= 2

@@ -181,6 +181,30 @@ def test_the_print_follows_its_parameters():
     assert np.ptp(plain.reshape(-1, 3), axis=0).max() <= 1  # one colour
 
 
+def test_formats_6_and_7_randomise_the_board_the_print_and_the_halls_as_documented():
+    from racer.sim.scenery import randomized, randomized_art
+
+    env = environment("expo_bright")
+    rng = np.random.default_rng(0)
+    drawn = [randomized_art(env, rng, navy=True, plain=True) for _ in range(2000)]
+    plain = np.mean([d.art.checker_alpha == d.art.logo_alpha == d.art.panel_alpha == 0.0 for d in drawn])
+    dark = np.array([d.board_dark for d in drawn])
+    assert 0.12 < plain < 0.18  # format 7: the board alone in about one block of seven
+    assert 0.0 <= dark.min() and dark.max() <= 1.0 and 0.75 < np.mean(dark >= 0.6) < 0.85  # mostly the real navy
+    before = [randomized_art(env, np.random.default_rng(k)) for k in range(200)]  # format 4/5: always printed, the board as it was
+    assert all(d.board_dark == env.board_dark and d.art.checker_alpha > 0 for d in before)
+
+    def spread(c, base):  # how far apart the channels' scales are
+        r = np.asarray(c, float) / np.asarray(base, float)
+        return r.max() / r.min()
+
+    grey = [randomized(env, np.random.default_rng(k), grey=True) for k in range(300)]
+    per_channel = [randomized(env, np.random.default_rng(k)) for k in range(300)]
+    limit = (1 + 0.35 / 3) / (1 - 0.35 / 3) * 1.02  # +-12 % per channel, and the bytes' rounding
+    assert max(spread(v.wall, env.wall) for v in grey) < limit and max(spread(v.floor, env.floor) for v in grey) < limit
+    assert np.mean([spread(v.wall, env.wall) > limit for v in per_channel]) > 0.3  # format 5 drew pink and mint
+
+
 def test_textured_fill_refuses_bad_tables(cam):
     from racer._native import fill_textured
 

@@ -33,7 +33,7 @@ def tiny_set(tmp_path_factory):
 
 def test_dataset_layout_splits_and_labels(tiny_set):
     meta = json.loads((tiny_set / "dataset.json").read_text())
-    assert meta["format"] == 6 and meta["n"] == 40 and meta["mask_shows"] == "face"
+    assert meta["format"] == 7 and meta["n"] == 40 and meta["mask_shows"] == "face"
     assert not set(meta["splits"]["test"]) & set(meta["splits"]["train"])
     n = {s: len(list_pairs(tiny_set, s)) for s in ("train", "val", "test")}
     assert n == {"train": 32, "val": 4, "test": 4}
@@ -69,8 +69,8 @@ def _bytes(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}
 
 
-@pytest.mark.parametrize("data_format", [4, 5, 6])
-def test_a_format_4_to_6_set_resumed_mid_block_is_the_same_bytes(tmp_path, data_format):
+@pytest.mark.parametrize("data_format", [4, 5, 6, 7])
+def test_a_format_4_to_7_set_resumed_mid_block_is_the_same_bytes(tmp_path, data_format):
     # each sample seeds its own sensor noise: stopping inside a block of 50 and going on gives
     # the pixels an uninterrupted run gives (format 3's noise ran on per block)
     make_dataset(tmp_path / "whole", 6, seed=11, data_format=data_format)
@@ -85,7 +85,7 @@ def test_a_format_4_to_6_set_resumed_mid_block_is_the_same_bytes(tmp_path, data_
     assert data_mask_shows(tmp_path / "whole") == ("face" if data_format >= 5 else "silhouette")
     wb = label.get("white_balance")
     assert (wb is None) == (data_format < 6)
-    if wb is not None:  # format 6 draws a white balance per sample: a blue cast or a few per cent either way
+    if wb is not None:  # from format 6 a white balance is drawn per sample: a blue cast or a few per cent either way
         assert len(wb) == 3 and 0.72 <= wb[0] <= 1.08 and 0.85 <= wb[1] <= 1.08 and 0.92 <= wb[2] <= 1.35
 
 

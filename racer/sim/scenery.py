@@ -141,7 +141,7 @@ def randomized(env: Environment, rng: np.random.Generator, grey: bool = False) -
     )
 
 
-def randomized_art(env: Environment, rng: np.random.Generator, navy: bool = False) -> Environment:
+def randomized_art(env: Environment, rng: np.random.Generator, navy: bool = False, plain: bool = False) -> Environment:
     """Format 4's randomisation of the gates' print on top of `randomized`: wide where real gates
     vary (board and panel colour, light across the board, how strongly checkers and logo show,
     which logo, how many checkers) and faithful where they do not (the layout: checkers in the
@@ -152,6 +152,8 @@ def randomized_art(env: Environment, rng: np.random.Generator, navy: bool = Fals
                   checker_alpha=fade(), logo_alpha=fade(), panel_alpha=fade(),
                   logo=str(env.art.logo if rng.random() < 0.6 else rng.choice(LOGOS)), gradient=float(rng.uniform(0.0, 0.35)),
                   checker_cells=int(rng.integers(3, 7)))
+    if plain and rng.random() < 0.15:  # format 7: now and then no print at all, the board alone (the flat look's gates)
+        art = replace(art, checker_alpha=0.0, logo_alpha=0.0, panel_alpha=0.0)
     if navy:  # format 6: mostly the real navy board, now and then as blue as before or darker
         return replace(env, art=art, board_dark=float(rng.uniform(0.6, 1.0) if rng.random() < 0.8 else rng.uniform(0.0, 0.6)))
     return replace(env, art=art)

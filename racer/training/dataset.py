@@ -1,4 +1,4 @@
-"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4|5|6]`.
+"""Rendered GateNet data sets: `racer dataset make OUT --n N [--seed S] [--format 3|4|5|6|7]`.
 
 Formats: 1 had no colour randomisation, 2 no floor patches in other colours; 3 (GateNet v3 and
 v4's) renders the flat look; 4 the textured "real" look (racer.sim.artwork: the AIRR print on
@@ -9,12 +9,14 @@ is the same pixels (in format 3 the noise ran on per block: a run resumed mid-bl
 noise). 5 is 4 with the real gates' structure: the frame's sides are aluminium truss, seen
 through and not in the mask, so a gate's mask is its face's band, as the real images'
 hand-made masks draw it, not the frame's silhouette (MASK_SHOWS); fiducial boards stand on the
-floor beside the gates; floor glare has no darker rim. 6 (the default, GateNet version 7's) is
-5 with the real boards' colour, a dark navy (racer.sim.scenery.NAVY, drawn per block between it
-and format 5's blue), halls randomised in greys rather than per channel, pools of coloured and
-blue light on the walls, pillars lit in the hall's light or blue, and a white balance drawn per
-sample (the real onboard frames are often cast blue). A format's pixels never change: older
-formats stay reproducible.
+floor beside the gates; floor glare has no darker rim. 6 (GateNet version 7's) is 5 with the
+real boards' colour, a dark navy (racer.sim.scenery.NAVY, drawn per block between it and format
+5's blue), halls randomised in greys rather than per channel, pools of coloured and blue light
+on the walls, pillars lit in the hall's light or blue, and a white balance drawn per sample
+(the real onboard frames are often cast blue). 7 (the default, version 8's) is 6 with one
+block in about seven printed without checkers, logo or panels, the board alone, as the flat
+look draws a gate (version 7 learnt that a plain blue band may be a lit wall). A format's pixels
+never change: older formats stay reproducible.
 
 Layout on disk:
 
@@ -57,11 +59,11 @@ from racer.inputs import imread
 from racer.geometry import matrix_from_euler
 from racer.outputs import json_text
 from racer.sim.render import CameraPose, Effects, Renderer
-from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
+from racer.sim.scenery import REAL_LOOK_VERSION, Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 6  # what `make_dataset` renders unless asked for another
-FORMATS = (3, 4, 5, 6)
+FORMAT = 7  # what `make_dataset` renders unless asked for another
+FORMATS = (3, 4, 5, 6, 7)
 
 
 def mask_shows(data_format: int) -> str:
@@ -160,10 +162,11 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     if split == "train" and randomize:
         env = randomized(env, brng, grey=data_format >= 6)
         if data_format >= 4:
-            env = randomized_art(env, brng, navy=data_format >= 6)
+            env = randomized_art(env, brng, navy=data_format >= 6, plain=data_format >= 7)
     key = (block, env.name, track.name, camera.name, data_format)
     if cache.get("key") != key:
-        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat", real_version=max(4, data_format))
+        scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat",
+                            real_version=min(max(4, data_format), REAL_LOOK_VERSION))
         cache["key"] = key
         cache["renderer"] = Renderer(camera, scene, seed=int(brng.integers(1 << 31)))
     renderer: Renderer = cache["renderer"]
