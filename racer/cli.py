@@ -390,9 +390,9 @@ def dataset() -> None:
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
 @click.option("--format", "data_format", default=7, show_default=True, type=click.Choice(["3", "4", "5", "6", "7"]),
-              help="Data-set format: 7 (version 8's) is 6 with now and then a board without its print, as the flat look draws gates; 6 the real "
+              help="Data-set format: 7 is 6 with now and then a board without its print, as the flat look draws gates; 6 the real "
                    "look with the real boards' navy, grey halls, coloured light on the walls and a white balance per sample (what "
-                   "version 7 learnt), 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers "
+                   "versions 7 and 8 learnt), 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers "
                    "(version 6), 4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of "
                    "versions 3 and 4.")
 @_fails_cleanly

@@ -52,7 +52,7 @@ def test_the_pretrained_encoder_model_file():
     rt = GateNetRuntime(EFFNET_MODEL)
     assert rt.config is not None and rt.config.name == "lite-effnet" and rt.config.encoder == "efficientnet-lite0"
     assert rt.input_size_px == 160
-    assert rt.config.mask_shows == "face"  # version 8: trained on format 7, whose masks are the face's band
+    assert rt.config.mask_shows == "face"  # version 8: trained on format 6, whose masks are the face's band
 
 
 @pytest.mark.parametrize("data_format", [5, 6])

@@ -9,14 +9,14 @@ is the same pixels (in format 3 the noise ran on per block: a run resumed mid-bl
 noise). 5 is 4 with the real gates' structure: the frame's sides are aluminium truss, seen
 through and not in the mask, so a gate's mask is its face's band, as the real images'
 hand-made masks draw it, not the frame's silhouette (MASK_SHOWS); fiducial boards stand on the
-floor beside the gates; floor glare has no darker rim. 6 (GateNet version 7's) is 5 with the
+floor beside the gates; floor glare has no darker rim. 6 (GateNet versions 7 and 8's) is 5 with the
 real boards' colour, a dark navy (racer.sim.scenery.NAVY, drawn per block between it and format
 5's blue), halls randomised in greys rather than per channel, pools of coloured and blue light
 on the walls, pillars lit in the hall's light or blue, and a white balance drawn per sample
-(the real onboard frames are often cast blue). 7 (the default, version 8's) is 6 with one
-block in about seven printed without checkers, logo or panels, the board alone, as the flat
-look draws a gate (version 7 learnt that a plain blue band may be a lit wall). A format's pixels
-never change: older formats stay reproducible.
+(the real onboard frames are often cast blue). 7 (the default; no network has learnt it yet)
+is 6 with one block in about seven printed without checkers, logo or panels, the board alone,
+as the flat look draws a gate (version 7 learnt that a plain blue band may be a lit wall). A
+format's pixels never change: older formats stay reproducible.
 
 Layout on disk:
 
@@ -187,7 +187,10 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
         quality = int(rng.integers(60, 96))
         noise_offset = int(rng.integers(1 << 30))
         if data_format >= 6:  # a white balance: mostly cast blue, as the real frames are, else a few per cent either way
-            wb = (rng.uniform(0.72, 1.0), rng.uniform(0.85, 1.05), rng.uniform(1.0, 1.35)) if rng.random() < 0.6 else tuple(rng.uniform(0.92, 1.08, 3))
+            if rng.random() < 0.6:
+                wb = (rng.uniform(0.72, 1.0), rng.uniform(0.85, 1.05), rng.uniform(1.0, 1.35))
+            else:
+                wb = tuple(rng.uniform(0.92, 1.08, 3))
             effects = replace(effects, white_balance=tuple(float(v) for v in wb))
     else:
         if rng.random() < 0.1:
