@@ -393,8 +393,8 @@ def dataset() -> None:
               help="Data-set format: 7 is 6 with now and then a board without its print, as the flat look draws gates; 6 the real "
                    "look with the real boards' navy, grey halls, coloured light on the walls and a white balance per sample (what "
                    "versions 7 and 8 learnt), 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers "
-                   "(version 6), 4 the real look version 5 was trained on (masks of the frame's silhouette), 3 the flat look of "
-                   "versions 3 and 4.")
+                   "(version 6), 4 the real look GateNet version 5 was trained on (masks of the frame's silhouette), 3 the flat "
+                   "look of versions 3 and 4.")
 @_fails_cleanly
 def dataset_make(out: Path, n: int, seed: int, calibration: str, data_format: str) -> None:
     """Render N samples (image, exact mask, corner labels) into OUT; resumes an interrupted run."""

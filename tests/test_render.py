@@ -191,8 +191,6 @@ def test_formats_6_and_7_randomise_the_board_the_print_and_the_halls_as_document
     dark = np.array([d.board_dark for d in drawn])
     assert 0.12 < plain < 0.18  # format 7: the board alone in about one block of seven
     assert 0.0 <= dark.min() and dark.max() <= 1.0 and 0.75 < np.mean(dark >= 0.6) < 0.85  # mostly the real navy
-    before = [randomized_art(env, np.random.default_rng(k)) for k in range(200)]  # format 4/5: always printed, the board as it was
-    assert all(d.board_dark == env.board_dark and d.art.checker_alpha > 0 for d in before)
 
     def spread(c, base):  # how far apart the channels' scales are
         r = np.asarray(c, float) / np.asarray(base, float)

@@ -54,7 +54,7 @@ class Environment:
     crowd: bool
     noise_std: float
     lamp_rows: int = 3
-    art: GateArt = GateArt()  # the gates' print for the "real" look (its board colour is gate_blue)
+    art: GateArt = GateArt()  # the gates' print for the "real" look (its board: gate_blue, from look 6 mixed towards NAVY)
     board_dark: float = 0.85  # real look 6: the board is gate_blue this far towards NAVY (the real boards are dark navy, not blue)
     since_format: int = 1  # the first data-set format that renders it (older formats stay the same pixels)
     look: str = "flat"  # how build_scene dresses it unless told: "flat" or "real" (LOOKS)
@@ -154,7 +154,7 @@ def randomized_art(env: Environment, rng: np.random.Generator, navy: bool = Fals
                   checker_cells=int(rng.integers(3, 7)))
     if plain and rng.random() < 0.15:  # format 7: now and then no print at all, the board alone (the flat look's gates)
         art = replace(art, checker_alpha=0.0, logo_alpha=0.0, panel_alpha=0.0)
-    if navy:  # format 6: mostly the real navy board, now and then as blue as before or darker
+    if navy:  # format 6: mostly near the real navy, now and then bluer, up to format 5's blue
         return replace(env, art=art, board_dark=float(rng.uniform(0.6, 1.0) if rng.random() < 0.8 else rng.uniform(0.0, 0.6)))
     return replace(env, art=art)
 
@@ -574,8 +574,10 @@ def _trusses(q: QuadList, hall: Hall, env: Environment, texture: int, rng: np.ra
 
 def _wall_glows(q: QuadList, hall: Hall, env: Environment, texture: int, rng: np.random.Generator) -> None:
     """Pools of coloured light on the walls, as the real halls' spot and LED lights throw them:
-    in the hall's light colour or in a saturated blue, the gates' own (hard negatives: version
-    6 marked the real halls' blue-lit walls and lamps as gate)."""
+    in the hall's light colour or in a saturated blue, the gates' own (hard negatives: GateNet
+    version 6 marked the real halls' blue-lit walls and lamps as gate). A disc near the floor or
+    the ceiling may reach past it and paint over it (look 6 keeps this: format 6's pixels are
+    fixed; a next look should keep the discs inside the wall)."""
     (x0, x1), (y0, y1), h = hall.x_m, hall.y_m, hall.height_m
     walls = (((x0, y0), (x1, y0)), ((x1, y0), (x1, y1)), ((x1, y1), (x0, y1)), ((x0, y1), (x0, y0)))
     for _ in range(int(rng.integers(3, 11))):
@@ -606,7 +608,7 @@ class Scene:
 
 
 LOOKS = ("flat", "real")
-REAL_LOOK_VERSION = 6  # the real look as data-set format 6 renders it (REAL_LOOK_VERSIONS: what each adds)
+REAL_LOOK_VERSION = 6  # the real look as data-set formats 6 and 7 render it (REAL_LOOK_VERSIONS: what each adds)
 REAL_LOOK_VERSIONS = (4, 5, 6)  # 4: artwork, textures, trusses, lamps; 5: truss gate sides (face masks), floor markers, glare without a rim;
 # 6: navy boards (Environment.board_dark), pools of coloured light on the walls, pillars lit grey, in the hall's light or blue
 NAVY: Rgb = (72, 75, 100)  # what the real boards' print is mixed towards: a dark, slightly blue grey
@@ -664,7 +666,7 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
     if v5:
         objects += _floor_markers(track, env, light_dir, texture, np.random.default_rng([seed, 2]))
     gate_xy = np.array([g.center_ned_m[:2] for g in track.gates] + [track.podium_ned_m[:2]])
-    pillar_rng = np.random.default_rng([seed, 4])  # version 6 lights pillars as the real halls' columns: grey, in the hall's light, or blue
+    pillar_rng = np.random.default_rng([seed, 4])  # look 6 lights pillars as the real halls' columns: grey, in the hall's light, or blue
     for _ in range(pillars):
         # A square pillar at least 4 m from any gate and from the podium.
         for _try in range(20):

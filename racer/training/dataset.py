@@ -59,11 +59,12 @@ from racer.inputs import imread
 from racer.geometry import matrix_from_euler
 from racer.outputs import json_text
 from racer.sim.render import CameraPose, Effects, Renderer
-from racer.sim.scenery import REAL_LOOK_VERSION, Environment, build_scene, environments, randomized, randomized_art
+from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
 FORMAT = 7  # what `make_dataset` renders unless asked for another
 FORMATS = (3, 4, 5, 6, 7)
+REAL_LOOK_OF_FORMAT = {4: 4, 5: 5, 6: 6, 7: 6}  # the real look each format renders (format 3: the flat look)
 
 
 def mask_shows(data_format: int) -> str:
@@ -166,7 +167,7 @@ def render_sample(index: int, seed: int, cameras: CameraSet, tracks: list[Track]
     key = (block, env.name, track.name, camera.name, data_format)
     if cache.get("key") != key:
         scene = build_scene(track, env, seed=int(brng.integers(1 << 31)), look="real" if data_format >= 4 else "flat",
-                            real_version=min(max(4, data_format), REAL_LOOK_VERSION))
+                            real_version=REAL_LOOK_OF_FORMAT.get(data_format, 4))
         cache["key"] = key
         cache["renderer"] = Renderer(camera, scene, seed=int(brng.integers(1 << 31)))
     renderer: Renderer = cache["renderer"]

@@ -57,8 +57,9 @@ def study(runtime: GateNetRuntime, per_cell: int = 8, seed: int = 0) -> dict:
     crop_px = min(cam.width_px, cam.height_px)
     cam_yaw = math.atan2(cam.body_from_camera[1, 2], cam.body_from_camera[0, 2])
     tilt = math.atan2(-cam.body_from_camera[2, 2], math.hypot(cam.body_from_camera[0, 2], cam.body_from_camera[1, 2]))
-    # the real look whose masks the model learnt: a silhouette model is scored on format 4's gates,
-    # a face model on the latest real look's (from look 6 on, the real boards' navy)
+    # a silhouette model is scored on format 4's gates, a face model on the latest real look's
+    # (from look 6 on, the real boards' navy: GateNet version 6, trained on look 5's blue boards,
+    # scores lower here than its card's study, which drew look 5)
     real_version = 4 if runtime.config is not None and runtime.config.mask_shows == "silhouette" else REAL_LOOK_VERSION
     poses = []
     for _ in range(per_cell):
