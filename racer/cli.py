@@ -389,8 +389,8 @@ def dataset() -> None:
 @click.option("--n", "n", type=click.IntRange(min=1, max=10_000_000), required=True, help="Number of samples (train 80 %, val 10 %, test 10 %); at most 10 million.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=2**32 - 1), help="Seed of poses, environments and noise.")
 @click.option("--calibration", default="racer_ai", show_default=True, help="Camera calibration in calib/ or a YAML path.")
-@click.option("--format", "data_format", default=7, show_default=True, type=click.Choice(["3", "4", "5", "6", "7"]),
-              help="Data-set format: 7 is 6 with now and then a board without its print, as the flat look draws gates; 6 the real "
+@click.option("--format", "data_format", default=6, show_default=True, type=click.Choice(["3", "4", "5", "6", "7"]),
+              help="Data-set format: 7 is 6 with now and then a board without its print, as the flat look draws gates (tried, no gain); 6 the real "
                    "look with the real boards' navy, grey halls, coloured light on the walls and a white balance per sample (what "
                    "versions 7 and 8 learnt), 5 the real look with the real gates' truss sides (masks of the face's band) and floor markers "
                    "(version 6), 4 the real look GateNet version 5 was trained on (masks of the frame's silhouette), 3 the flat "

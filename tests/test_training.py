@@ -33,7 +33,7 @@ def tiny_set(tmp_path_factory):
 
 def test_dataset_layout_splits_and_labels(tiny_set):
     meta = json.loads((tiny_set / "dataset.json").read_text())
-    assert meta["format"] == 7 and meta["n"] == 40 and meta["mask_shows"] == "face"
+    assert meta["format"] == 6 and meta["n"] == 40 and meta["mask_shows"] == "face"
     assert not set(meta["splits"]["test"]) & set(meta["splits"]["train"])
     n = {s: len(list_pairs(tiny_set, s)) for s in ("train", "val", "test")}
     assert n == {"train": 32, "val": 4, "test": 4}

@@ -9,14 +9,14 @@ is the same pixels (in format 3 the noise ran on per block: a run resumed mid-bl
 noise). 5 is 4 with the real gates' structure: the frame's sides are aluminium truss, seen
 through and not in the mask, so a gate's mask is its face's band, as the real images'
 hand-made masks draw it, not the frame's silhouette (MASK_SHOWS); fiducial boards stand on the
-floor beside the gates; floor glare has no darker rim. 6 (GateNet versions 7 and 8's) is 5 with the
+floor beside the gates; floor glare has no darker rim. 6 (the default, GateNet versions 7 and 8's) is 5 with the
 real boards' colour, a dark navy (racer.sim.scenery.NAVY, drawn per block between it and format
 5's blue), halls randomised in greys rather than per channel, pools of coloured and blue light
 on the walls, pillars lit in the hall's light or blue, and a white balance drawn per sample
-(the real onboard frames are often cast blue). 7 (the default; no network has learnt it yet)
-is 6 with one block in about seven printed without checkers, logo or panels, the board alone,
-as the flat look draws a gate (version 7 learnt that a plain blue band may be a lit wall). A
-format's pixels never change: older formats stay reproducible.
+(the real onboard frames are often cast blue). 7 is 6 with one block in about seven printed
+without checkers, logo or panels, the board alone, as the flat look draws a gate (version 7
+learnt that a plain blue band may be a lit wall); tried, it did not win the flat look back
+(models/README.md). A format's pixels never change: older formats stay reproducible.
 
 Layout on disk:
 
@@ -62,7 +62,7 @@ from racer.sim.render import CameraPose, Effects, Renderer
 from racer.sim.scenery import Environment, build_scene, environments, randomized, randomized_art
 from racer.track import Track, load_track, shipped_tracks
 
-FORMAT = 7  # what `make_dataset` renders unless asked for another
+FORMAT = 6  # what `make_dataset` renders unless asked for another
 FORMATS = (3, 4, 5, 6, 7)
 REAL_LOOK_OF_FORMAT = {4: 4, 5: 5, 6: 6, 7: 6}  # the real look each format renders (format 3: the flat look)
 
