@@ -683,8 +683,10 @@ def build_scene(track: Track, env: Environment, seed: int = 0, pillars: int = 3,
         up = -hall.height_m * ez
         colour: tuple[float, ...] = (150, 155, 165)
         if v6 and (u := pillar_rng.random()) >= 0.4:
-            blue = (pillar_rng.uniform(10, 80), pillar_rng.uniform(40, 140), pillar_rng.uniform(200, 255)) if u >= 0.7 else None
-            colour = blue or tuple(float(v) for v in env.light_strip)
+            if u < 0.7:
+                colour = tuple(float(v) for v in env.light_strip)
+            else:
+                colour = (pillar_rng.uniform(10, 80), pillar_rng.uniform(40, 140), pillar_rng.uniform(200, 255))
         for k in range(4):
             a, b = corners[k], corners[(k + 1) % 4]
             v = np.array([a, b, b + up, a + up])
