@@ -64,6 +64,10 @@ class TrackSpec(StrictModel):
     altitude_m: Annotated[float, Field(gt=0, le=12)]  # the failsafe lands a drone above 12 m
     density_altitude_m: Annotated[float, Field(ge=-500, le=5000)] = 0.0
     time_limit_s: Annotated[float, Field(gt=0, le=3600)] = 60.0  # every run ends: an hour at most
+    # ours: how far (m, in x and in y) a real gate may stand from where this map lists it; 0:
+    # the map is exact. The estimator then splits each gate's correction between the
+    # odometry's drift and the map's error (StateEstimator), the gate-prior recovers sooner.
+    gate_position_error_m: Annotated[float, Field(ge=0, le=20)] = 0.0
 
     @field_validator("gates")
     @classmethod
@@ -215,6 +219,7 @@ class Track:
     density_altitude_m: float
     time_limit_s: float
     source: str
+    gate_position_error_m: float = 0.0  # TrackSpec's: a real gate may be this far off in x and in y
 
     @cached_property
     def length_m(self) -> float:
@@ -261,6 +266,7 @@ def build_track(spec: TrackSpec, source: str) -> Track:
         density_altitude_m=spec.density_altitude_m,
         time_limit_s=spec.time_limit_s,
         source=source,
+        gate_position_error_m=spec.gate_position_error_m,
     )
 
 

@@ -441,3 +441,53 @@ def test_pnp_on_collinear_corners_fails_cleanly(world):
     except GeometryError:
         return
     assert m.plain_position_ned_m is None and np.isfinite(m.position_ned_m).all()
+
+
+def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, monkeypatch):
+    """A believed gate 3 m aside: the gate-prior draws the corners it rejected in the wrong
+    estimate's perspective. PnP on them confirms the wrong estimate; on the accepted corners
+    alone with the gyroscope's yaw held (HELD_YAW_PRIOR_WEIGHT) it finds the drone. The
+    pipeline solves so when 3 or more accepted corners remain (hold_yaw_without_corrected)."""
+    from racer.vision.pipeline import PerceptionPipeline, PriorResult
+    from racer.vision.pnp import HELD_YAW_PRIOR_WEIGHT
+
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    n = gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    pos_c = gate.center_ned_m - 8.0 * n + 2.0 * lateral
+    rot_c = look_at(pos_c, gate.center_ned_m + 1.5 * lateral, 0.0)
+    rot_b = rot_c @ cam.body_from_camera.T
+    pos = pos_c - rot_b @ cam.camera_in_body_m
+    roll, pitch, yaw = euler_from_matrix(rot_b)
+    frame = r.render(CameraPose(rot_c, pos_c), BARE)
+    seen = frame.silhouette_px[gate.index]
+    wrong_c = pos_c + 3.0 * lateral  # the estimate, carrying the believed gate's 3 m
+    drawn, _ = project_gate(gate, cam, rot_c, wrong_c)
+    accepted = np.array([True, False, False, True, True, False, False, True])  # the near side's 4
+    corners = np.where(accepted[:, None], seen, drawn)
+    both = solve(0.0, gate, cam, corners, np.ones(8, bool), roll, pitch, wrong_c - rot_b @ cam.camera_in_body_m, yaw)
+    held = solve(0.0, gate, cam, corners, accepted, roll, pitch, wrong_c - rot_b @ cam.camera_in_body_m, yaw, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT)
+    print("position error, m: held", np.linalg.norm(held.position_ned_m - pos), "with the drawn corners", np.linalg.norm(both.position_ned_m - pos))
+    assert np.linalg.norm(held.position_ned_m - pos) < 0.3 and abs(held.yaw_rad - yaw) < math.radians(1)
+    assert np.linalg.norm(both.position_ned_m - pos) > 3 * np.linalg.norm(held.position_ned_m - pos) + 0.3
+
+    class FaceNet:
+        config = GateNetConfig("face-test", 160, mask_shows="face")
+
+    class FixedPrior:  # the prior's verdict on this frame, as above
+        def step_in_image(self, *_a):
+            return PriorResult(corners, np.ones(8, bool), sum(1 << i for i in range(8) if accepted[i]), sum(1 << i for i in range(8) if not accepted[i]), False)
+
+    calls = []
+
+    def spy(*a, **k):
+        calls.append((a[4].copy(), k.get("yaw_prior_weight")))
+        return held
+    monkeypatch.setattr("racer.vision.pipeline.solve", spy)
+    for hold, want in ((True, (accepted, HELD_YAW_PRIOR_WEIGHT)), (False, (np.ones(8, bool), None))):
+        p = PerceptionPipeline(FaceNet(), cam, prior=FixedPrior(), hold_yaw_without_corrected=hold)
+        calls.clear()
+        res = p.process_mask(mask_360(frame), 0.0, gate, (roll, pitch, yaw), pos)
+        assert res.measurement is held and len(calls) == 1
+        assert np.array_equal(calls[0][0], want[0]) and calls[0][1] == want[1]

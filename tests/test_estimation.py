@@ -10,7 +10,7 @@ from racer._native import mhe_fit
 from racer.errors import EstimationError, ParameterError
 from racer.estimation.altitude import AltitudeFilter
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
-from racer.estimation.estimator import StateEstimator
+from racer.estimation.estimator import StateEstimator, passage_gain
 from racer.estimation.mhe import MovingHorizon
 from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
 from racer.estimation.params import Altitude, Attitude, EstimatorParams, Mhe
@@ -248,6 +248,37 @@ def test_estimator_corrects_a_start_offset_from_fixes():
     assert not est.mhe.buffer and est.state().position_ned_m[:2] == pytest.approx(true_pos[:2], abs=0.1)
     # fixes of frames before the passage are stale now
     assert not est.on_gate_measurement(GateMeasurement(t - 0.1, 0, true_pos, 0.1, 0.1, 8, 2.0, None), t)
+
+
+def _passage_after_a_jump(gate_position_error_m, offset=(3.0, -2.0), seconds=1.0):
+    """At rest at the map's origin while fixes of a gate say the drone is `offset` away (the
+    believed gate that far off); the corrected position before and after the passage."""
+    params = EstimatorParams.load()
+    est = StateEstimator(params, np.array([0.0, 0.0, -1.5]), 0.0, gate_position_error_m=gate_position_error_m)
+    est.on_sensors(hover_imu(0.0, 0.05), np.zeros((0, 3)))
+    t, seen = 0.05, np.array([offset[0], offset[1], -1.5])
+    for _ in range(int(seconds * 60)):
+        est.on_sensors(hover_imu(t, t + 1 / 60), np.array([[t, 1.5, 1.0]]))
+        t += 1 / 60
+        est.on_gate_measurement(GateMeasurement(t - 0.02, 0, seen, 0.0, 0.0, 8, 1.0, None, distance_m=4.0), t)
+    before = est.state().position_ned_m[:2].copy()
+    est.on_gate_passed(t)
+    return params, t, before, est.state().position_ned_m[:2].copy()
+
+
+def test_a_passage_keeps_of_the_correction_what_the_maps_declared_error_leaves_to_drift():
+    """A map declared exact: the passage keeps the whole correction (the paper). Gates declared
+    up to 3 m off: it keeps the share a Kalman gain gives the odometry's drift since take-off
+    against the map's error (uniform: variance 3^2 / 3), so the next gate is not believed off
+    by this one's error too."""
+    _, _, before, after = _passage_after_a_jump(0.0)
+    assert before == pytest.approx([3.0, -2.0], abs=0.05) and after == pytest.approx(before, abs=1e-9)
+    params, t, before, after = _passage_after_a_jump(3.0)
+    assert before == pytest.approx([3.0, -2.0], abs=0.05)
+    var = params.mhe.podium_placement_m ** 2 + params.mhe.odometry_drift_m2_per_s * t  # drifting since the first IMU sample, at 0
+    k = var / (var + 3.0)
+    assert 0.02 < k < 0.2 and after == pytest.approx(k * before, abs=0.01)
+    assert passage_gain(0.5, 0.0) == 1.0 and passage_gain(0.5, 3.0) == pytest.approx(0.5 / 3.5)
 
 
 def _fly_fixes_of_a_turned_gate(params, yaw_rad, seconds=1.0, speed_mps=3.0):

@@ -58,6 +58,7 @@ def mutate(**changes):
         ({"gates__1__name": "g1"}, "gates", "duplicate gate name"),
         ({"order": ["g1", "g9"]}, "", "unknown gate 'g9'"),
         ({"gate__inner_size_m": 4.0}, "gate", "outer_size_m must be larger"),
+        ({"gate_position_error_m": -1.0}, "gate_position_error_m", "greater than or equal to 0"),
     ],
 )
 def test_bad_field_names_file_field_and_expectation(tmp_path, changes, field, expected):
@@ -81,3 +82,8 @@ def test_missing_file_and_unknown_name():
         load_track("/nonexistent/track.yaml")
     with pytest.raises(ConfigError, match="shipped: .*austin"):
         load_track("no-such-track")
+
+
+def test_a_track_declares_how_far_its_gates_may_be_off(tmp_path):
+    assert load_track("austin").gate_position_error_m == 0.0  # a map is exact unless it says
+    assert load_track(write(tmp_path, mutate(gate_position_error_m=2.5))).gate_position_error_m == 2.5

@@ -54,9 +54,23 @@ def podium_heading(podium_xy: np.ndarray, podium_yaw_rad: float, fixes: list[Pod
     return podium_yaw_rad + d
 
 
+def passage_gain(drift_var_m2: float, map_error_m: float) -> float:
+    """How much of a gate's position correction a passage keeps (ours, a scalar Kalman gain;
+    the paper keeps all of it). The correction holds the odometry's drift and the believed
+    gate's error; carried on, that error shifts every later gate by it (the next one is then
+    believed off by the difference of two gates' errors, twice a single one). A map declared
+    exact (error 0) keeps all of it. `map_error_m`: the declared bound of a uniform error."""
+    map_var = map_error_m * map_error_m / 3.0
+    return 1.0 if map_var <= 0 else drift_var_m2 / (drift_var_m2 + map_var)
+
+
 class StateEstimator:
-    def __init__(self, params: EstimatorParams, start_ned_m: np.ndarray, start_yaw_rad: float, seed: int = 0) -> None:
+    def __init__(self, params: EstimatorParams, start_ned_m: np.ndarray, start_yaw_rad: float, seed: int = 0,
+                 gate_position_error_m: float = 0.0) -> None:
+        """`gate_position_error_m`: how far the map's gates may be from the real ones in x and
+        in y (Track.gate_position_error_m)."""
         self.params = params
+        self.gate_position_error_m = float(gate_position_error_m)
         self.start_ned_m = np.asarray(start_ned_m, dtype=float)
         self.start_yaw_rad = float(start_yaw_rad)
         o = params.odometry
@@ -74,6 +88,8 @@ class StateEstimator:
         self.last_yaw_correction_rad = 0.0
         self._yaw_applied_rad = 0.0  # of the MHE's yaw correction, turned in since the last passage (`_turn_towards_fit`)
         self._podium_fixes: list[PodiumFix] | None = None  # buffered on the podium (watch_podium)
+        self._drift_var_m2 = params.mhe.podium_placement_m ** 2  # of the odometry's position at the last passage
+        self._drift_t_s: float | None = None  # since when the odometry drifts: the last passage, or the first IMU sample or the podium's calibration
 
     # ---- inputs -------------------------------------------------------------------------
     def watch_podium(self) -> None:
@@ -98,6 +114,7 @@ class StateEstimator:
         self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(accel, yaw))
         self.attitude.gyro_bias_radps = [float(b) for b in bias]
         self.t_s = float(imu[-1, 0])
+        self._drift_t_s = self.t_s
         self._r = self.attitude.matrix()
         self.odometry.reset(float(self.start_ned_m[0]), float(self.start_ned_m[1]), 0.0, 0.0)
         self.altitude = AltitudeFilter(self.params.altitude, -float(self.start_ned_m[2]))
@@ -138,7 +155,7 @@ class StateEstimator:
         self.counts["imu"] += 1
         if self.attitude is None:
             self.attitude = ComplementaryFilter(self.params.attitude, quat_from_accel(np.array(accel), self.start_yaw_rad))
-            self.t_s = t
+            self.t_s = self._drift_t_s = t
             self._r = self.attitude.matrix()
             self._remember(t)
             return
@@ -273,7 +290,16 @@ class StateEstimator:
         if dyaw:
             self.attitude.rotate_yaw(dyaw)
             self._r = self.attitude.matrix()
-        self.odometry.reset(float(s.position_ned_m[0]), float(s.position_ned_m[1]), float(s.velocity_ned_mps[0]), float(s.velocity_ned_mps[1]))
+        px, py = float(s.position_ned_m[0]), float(s.position_ned_m[1])
+        if self.gate_position_error_m > 0:
+            since_s = t_s - self._drift_t_s if self._drift_t_s is not None else 0.0
+            var = self._drift_var_m2 + self.params.mhe.odometry_drift_m2_per_s * max(0.0, since_s)
+            k = passage_gain(var, self.gate_position_error_m)
+            ox, oy = self.odometry.px, self.odometry.py
+            px, py = ox + k * (px - ox), oy + k * (py - oy)
+            self._drift_var_m2 = (1.0 - k) * var
+        self._drift_t_s = t_s
+        self.odometry.reset(px, py, float(s.velocity_ned_mps[0]), float(s.velocity_ned_mps[1]))
         self.mhe.reset(passage=True)
         self._hist_t.clear()
         self._hist.clear()

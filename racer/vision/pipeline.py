@@ -20,7 +20,7 @@ from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
 from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits
-from racer.vision.pnp import ALL_CORNERS, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
+from racer.vision.pnp import ALL_CORNERS, HELD_YAW_PRIOR_WEIGHT, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
 
@@ -108,6 +108,12 @@ class PerceptionPipeline:
     # seen through the opening, so its inner corners are the silhouette's and the PnP moves
     # them to the near face (see `silhouette_corners`); False takes them as the near face's
     face_opening_is_silhouette: bool = True
+    # ours: where the gate-prior replaced corners and 3 or more accepted ones remain, the PnP
+    # takes the accepted ones alone with the yaw held at the estimate's (HELD_YAW_PRIOR_WEIGHT).
+    # The replacements are drawn in the perspective of the estimate; with a believed gate
+    # metres off they confirm its error (austin, gates 5 m off, g2: fixes 17-25 deg off in yaw
+    # and 2.6 m aside from 2 seen corners and 2 drawn ones). False: the paper's, all of them
+    hold_yaw_without_corrected: bool = True
 
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
@@ -176,7 +182,13 @@ class PerceptionPipeline:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
             try:
-                measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
+                if self.hold_yaw_without_corrected and corrected and accepted.bit_count() >= 3:
+                    # solved from the accepted corners alone, the yaw held at the estimate's
+                    use = np.array([(accepted >> i) & 1 for i in range(8)], dtype=bool)
+                    measurement = solve(t_frame_s, gate, self.camera, corners, use, roll, pitch, predicted_ned_m, yaw, self.mask_shows,
+                                        self.silhouette_corners, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT)
+                else:
+                    measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
             t3 = time.perf_counter()

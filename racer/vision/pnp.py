@@ -33,6 +33,10 @@ from racer.vision.mount import mount_yaw_sample
 # off). Measured on austin on vision, seeds 0-15: no prior 13 finish, 0.02 14, 0.07 11 (the
 # estimate's own yaw is off by up to the podium's 5 deg before the first gate).
 YAW_PRIOR_WEIGHT = 0.02
+# ours: the same prior where the pipeline solves without the gate-prior's replaced corners
+# (PerceptionPipeline.hold_yaw_without_corrected): 1 deg of yaw then weighs as about 10 px,
+# as the gyroscope's heading is far better than 3 corners' yaw
+HELD_YAW_PRIOR_WEIGHT = 1.0
 SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
 
 
@@ -74,7 +78,7 @@ ALL_CORNERS, INNER_CORNERS, NO_CORNERS = _flags([True] * 8), _flags([False] * 4 
 
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float,
-          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None) -> GateMeasurement:
+          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None, yaw_prior_weight: float = YAW_PRIOR_WEIGHT) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
 
     roll/pitch: the attitude estimate at the frame time; predicted_*: the state estimate, the
@@ -94,7 +98,7 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
         silhouette_corners = ALL_CORNERS if mask_shows == "silhouette" else NO_CORNERS
     body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
-        camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=YAW_PRIOR_WEIGHT,
+        camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=yaw_prior_weight,
         silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners)
     mount_yaw = math.nan if plain is None else mount_yaw_sample(cv2.Rodrigues(np.asarray(plain[0], dtype=float))[0], gate.world_from_gate,
                                                                camera.body_from_camera, roll_rad, pitch_rad)
