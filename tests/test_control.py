@@ -365,3 +365,33 @@ def test_the_path_follower_keeps_flying_in_thin_air():
     c = RaceController(thin, load_tuning("racer"))
     assert c.follower.ref.speed_mps.max() > 5.0
     assert fly_sim(thin, load_vehicle(), load_tuning("racer"), 0).finished
+
+
+def test_a_map_declared_metres_off_caps_the_speed_to_what_a_sideways_correction_allows():
+    """Gates that may be E m off: from map_seen_m before a gate the drone must still go E
+    sideways, accelerating then braking at map_lateral_accel_mps2 (E = a T^2 / 4); never below
+    the alignment speed, and no cap for an exact map. The cap holds in flight."""
+    from dataclasses import replace
+
+    from racer.control.controller import RaceController, uncertain_map_speed_mps
+
+    p = Speed()
+    assert uncertain_map_speed_mps(p, 0.0) == math.inf
+    for e in (0.5, 1.0, 3.0):
+        t = 2.0 * math.sqrt(e / p.map_lateral_accel_mps2)
+        assert uncertain_map_speed_mps(p, e) == pytest.approx(max(p.align_mps, p.map_seen_m / t))
+    assert uncertain_map_speed_mps(p, 3.0) == pytest.approx(8.0 / (2 * math.sqrt(3 / 8)))  # 6.5 m/s
+    assert uncertain_map_speed_mps(p, 8.0) == p.align_mps
+    trk = load_track("austin")
+    tuning = load_tuning("s5")
+    exact, declared = RaceController(trk, tuning), RaceController(replace(trk, gate_position_error_m=3.0), tuning)
+    g = trk.gates[2]
+    from racer.messages import StateSample
+
+    # 5 m before a gate, on its centre-line and at 9 m/s: aligned, so full speed for an exact map
+    state = StateSample(0.0, g.center_ned_m - 5.0 * g.normal_ned, 9.0 * g.normal_ned, np.array([math.cos(g.yaw_rad / 2), 0, 0, math.sin(g.yaw_rad / 2)]), np.zeros(3))
+    for c in (exact, declared):
+        c.gates.index = 2
+        c.step(state)
+    assert exact.internals.speed_mode == "aligned" and exact.internals.speed_cmd_mps == tuning.speed.full_mps
+    assert declared.internals.speed_mode == "map" and declared.internals.speed_cmd_mps == pytest.approx(uncertain_map_speed_mps(p, 3.0))

@@ -18,7 +18,7 @@ from racer.track import load_track
 from racer.training.dataset import sample_pose
 from racer.vision.config import GateNetConfig
 from racer.vision.contour_baseline import contour_corners
-from racer.vision.gate_prior import GatePrior, project_gate
+from racer.vision.gate_prior import GatePrior, prior_for_map, project_gate
 from racer.vision.pipeline import MASK_PX, CropMap, camera_roll_in_image
 from racer.vision.pnp import solve
 from racer.vision.preprocess import centre_crop_square
@@ -243,6 +243,21 @@ def test_gate_prior_accepts_rejects_corrects_and_recovers():
     assert prior.counts.rejected > 0 and prior.counts.corrected >= 1
 
 
+def test_a_map_declared_metres_off_has_a_prior_that_recovers_in_a_tenth_of_a_second():
+    """The shape of a gate seen from an estimate metres off fails the check; for a map that
+    declares such errors the detections are taken after 0.1 s, for an exact one after 2 s."""
+    truth = np.array([[100, 100], [200, 100], [200, 200], [100, 200], [120, 120], [180, 120], [180, 180], [120, 180]], float)
+    front = np.ones(8, bool)
+    exact, uncertain = prior_for_map(0.0), prior_for_map(3.0)
+    assert exact.recovery_s == 2.0 and uncertain.recovery_s == pytest.approx(0.1)
+    taken = {}
+    for name, prior in (("exact", exact), ("uncertain", uncertain)):
+        for k in range(40):  # 60 Hz frames of a gate the prior expects twice as large
+            if prior.step(k / 60, truth, np.ones(8, bool), truth * 2.0, front).accepted.all():
+                taken.setdefault(name, k / 60)
+    assert taken == {"uncertain": pytest.approx(0.1 + 1 / 60, abs=0.02)}
+
+
 def test_on_the_way_to_the_first_gate_the_prior_rejects_the_right_shape_in_the_wrong_place():
     """A gate of the first gate's size and shape two gate sizes aside in the image (a hairpin's
     return leg seen from the podium) is rejected before the first gate, half a size aside it
@@ -446,11 +461,9 @@ def test_pnp_on_collinear_corners_fails_cleanly(world):
 def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, monkeypatch):
     """A believed gate 3 m aside: the gate-prior draws the corners it rejected in the wrong
     estimate's perspective. PnP on them confirms the wrong estimate; on the accepted corners
-    alone with the gyroscope's yaw held (HELD_YAW_PRIOR_WEIGHT) it finds the drone. The
-    pipeline solves so when 3 or more accepted corners remain (hold_yaw_without_corrected)."""
+    alone with the gyroscope's yaw held (hold_yaw) it finds the drone. The pipeline solves so
+    where the prior drew corners and 3 or more accepted ones remain (hold_yaw_without_corrected)."""
     from racer.vision.pipeline import PerceptionPipeline, PriorResult
-    from racer.vision.pnp import HELD_YAW_PRIOR_WEIGHT
-
     cam, track, r, crop = world
     gate = track.gates[1]
     n = gate.normal_ned
@@ -467,7 +480,8 @@ def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, m
     accepted = np.array([True, False, False, True, True, False, False, True])  # the near side's 4
     corners = np.where(accepted[:, None], seen, drawn)
     both = solve(0.0, gate, cam, corners, np.ones(8, bool), roll, pitch, wrong_c - rot_b @ cam.camera_in_body_m, yaw)
-    held = solve(0.0, gate, cam, corners, accepted, roll, pitch, wrong_c - rot_b @ cam.camera_in_body_m, yaw, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT)
+    held = solve(0.0, gate, cam, corners, accepted, roll, pitch, wrong_c - rot_b @ cam.camera_in_body_m, yaw, hold_yaw=True)
+
     print("position error, m: held", np.linalg.norm(held.position_ned_m - pos), "with the drawn corners", np.linalg.norm(both.position_ned_m - pos))
     assert np.linalg.norm(held.position_ned_m - pos) < 0.3 and abs(held.yaw_rad - yaw) < math.radians(1)
     assert np.linalg.norm(both.position_ned_m - pos) > 3 * np.linalg.norm(held.position_ned_m - pos) + 0.3
@@ -482,10 +496,10 @@ def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, m
     calls = []
 
     def spy(*a, **k):
-        calls.append((a[4].copy(), k.get("yaw_prior_weight")))
+        calls.append((a[4].copy(), k.get("hold_yaw", False)))
         return held
     monkeypatch.setattr("racer.vision.pipeline.solve", spy)
-    for hold, want in ((True, (accepted, HELD_YAW_PRIOR_WEIGHT)), (False, (np.ones(8, bool), None))):
+    for hold, want in ((True, (accepted, True)), (False, (np.ones(8, bool), False))):
         p = PerceptionPipeline(FaceNet(), cam, prior=FixedPrior(), hold_yaw_without_corrected=hold)
         calls.clear()
         res = p.process_mask(mask_360(frame), 0.0, gate, (roll, pitch, yaw), pos)

@@ -281,6 +281,20 @@ def test_a_passage_keeps_of_the_correction_what_the_maps_declared_error_leaves_t
     assert passage_gain(0.5, 0.0) == 1.0 and passage_gain(0.5, 3.0) == pytest.approx(0.5 / 3.5)
 
 
+def test_a_declared_map_error_bounds_where_a_fix_may_put_the_drone():
+    """Gates declared up to 3 m off: a fix 8 m from the prediction is another gate seen where
+    this one was expected, and is not buffered; 3 m is the map's error. A map declared
+    exact (0) bounds nothing (its corrections are the drift's, and the MHE's RANSAC judges)."""
+    for declared, far_taken in ((3.0, False), (0.0, True)):
+        est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -1.5]), 0.0, gate_position_error_m=declared)
+        est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
+        near = GateMeasurement(0.1, 0, np.array([3.0, -2.9, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=12.0)
+        far = GateMeasurement(0.12, 0, np.array([-8.0, -0.5, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=22.0)
+        assert est.on_gate_measurement(near, 0.15)
+        assert est.on_gate_measurement(far, 0.15) is far_taken
+        assert est.counts["fixes_implausible"] == (0 if far_taken else 1)
+
+
 def _fly_fixes_of_a_turned_gate(params, yaw_rad, seconds=1.0, speed_mps=3.0):
     """Hover at speed along x while fixes at 60 Hz say the heading is `yaw_rad` (a believed
     gate turned against the true one); the heading and the velocity's bearing each IMU batch."""

@@ -26,7 +26,7 @@ from racer.control.loops import (
 from racer.control.follow import PathFollower, controller_point_mass, track_reference
 from racer.control.planner import GateSequence, choose_camera_sign, plan
 from racer.control.speed import SpeedDecision, SpeedPolicy, predicted_pass_offset_m
-from racer.control.tuning import Tuning
+from racer.control.tuning import Speed, Tuning
 from racer.messages import RateCommand, StateSample
 from racer.geometry import clamp, wrap_angle
 from racer.track import Track
@@ -53,9 +53,27 @@ class ControlInternals:
         return dict(self.__dict__)
 
 
+def sideways_speed_mps(ahead_m: float, aside_m: float, lateral_accel_mps2: float) -> float:
+    """The speed at which `aside_m` sideways fits into `ahead_m` of flight, accelerating then
+    braking at the lateral limit: aside = a T^2 / 4 with T = ahead / v. inf for no offset."""
+    if abs(aside_m) <= 1e-3:
+        return math.inf
+    return ahead_m * math.sqrt(lateral_accel_mps2 / (4.0 * abs(aside_m)))
+
+
+def uncertain_map_speed_mps(p: Speed, gate_position_error_m: float) -> float:
+    """The fastest a drone may fly towards gates that may be this far off (ours; inf for an
+    exact map): from where its fixes move the estimate onto the real gate (`map_seen_m`
+    before it), it must still go that far sideways. Never below the alignment speed."""
+    if gate_position_error_m <= 0:
+        return math.inf
+    return max(p.align_mps, sideways_speed_mps(p.map_seen_m, gate_position_error_m, p.map_lateral_accel_mps2))
+
+
 class RaceController:
     def __init__(self, track: Track, tuning: Tuning) -> None:
         self.track = track
+        self._map_cap_mps = uncertain_map_speed_mps(tuning.speed, track.gate_position_error_m)
         self.tuning = tuning
         self.dt_s = 1.0 / tuning.control_rate_hz
         self.camera_sign = choose_camera_sign(track, tuning.heading.camera)
@@ -133,8 +151,7 @@ class RaceController:
             x, y, _ = a.point_to_gate(b.center_ned_m)
             if x <= 0.5:
                 continue
-            if abs(y) > 1e-3:
-                cap = min(cap, x * math.sqrt(la.lateral_accel_mps2 / (4 * abs(y))))
+            cap = min(cap, sideways_speed_mps(x, y, la.lateral_accel_mps2))
             turn = abs(wrap_angle(b.yaw_rad - a.yaw_rad))
             if turn > 1e-3:
                 cap = min(cap, math.sqrt(la.lateral_accel_mps2 * x / turn))
@@ -168,6 +185,8 @@ class RaceController:
         bearing_off = abs(wrap_angle(math.atan2(gy, gx) - flight_yaw))
         in_sight = distance_m >= tu.heading.no_realign_distance_m and bearing_off < math.radians(tu.heading.camera_half_fov_deg)
         speed = self.speed_policy.step(add.risk_aware_speed, distance_m, offset, in_sight, v_fx)
+        if self._map_cap_mps < speed.speed_mps:
+            speed = SpeedDecision(self._map_cap_mps, "map", speed.predicted_offset_m)
         if add.lookahead_speed:
             cap = self._lookahead_cap_mps(state.position_ned_m)
             if cap < speed.speed_mps:

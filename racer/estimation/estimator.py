@@ -84,7 +84,7 @@ class StateEstimator:
         self._hist_t: list[float] = []
         self._hist: list[tuple[float, float, float, float, float, float, float]] = []  # px, py, yaw, roll, pitch, z, yaw applied
         self._reset_t_s = -math.inf
-        self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "fixes_far": 0, "passages": 0}
+        self.counts = {"imu": 0, "range": 0, "fixes_in": 0, "fixes_stale": 0, "fixes_poor": 0, "fixes_far": 0, "fixes_implausible": 0, "passages": 0}
         self.last_yaw_correction_rad = 0.0
         self._yaw_applied_rad = 0.0  # of the MHE's yaw correction, turned in since the last passage (`_turn_towards_fit`)
         self._podium_fixes: list[PodiumFix] | None = None  # buffered on the podium (watch_podium)
@@ -267,6 +267,14 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
+        if self.gate_position_error_m > 0:
+            # a gate the declared map error and the drift cannot put there: another gate, seen
+            # where this one was expected (baltimore's g2 through g1's place, 3 m off)
+            since_s = t_pair - self._drift_t_s if self._drift_t_s is not None else 0.0
+            reach = self.gate_position_error_m + 3.0 * math.sqrt(self._drift_var_m2 + p.odometry_drift_m2_per_s * max(0.0, since_s)) + p.inlier_position_m
+            if max(abs(float(m.position_ned_m[0]) - px), abs(float(m.position_ned_m[1]) - py)) > reach:
+                self.counts["fixes_implausible"] += 1
+                return False
         # the yaw fit is against the heading before any of it was applied, so the yaw is not
         # counted twice (the position fit's velocity term still holds the askew odometry's
         # drift for up to a buffer after a turn: it falls out as the buffer refills)

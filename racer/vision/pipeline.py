@@ -20,7 +20,7 @@ from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
 from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits
-from racer.vision.pnp import ALL_CORNERS, HELD_YAW_PRIOR_WEIGHT, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
+from racer.vision.pnp import ALL_CORNERS, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
 
@@ -109,7 +109,7 @@ class PerceptionPipeline:
     # them to the near face (see `silhouette_corners`); False takes them as the near face's
     face_opening_is_silhouette: bool = True
     # ours: where the gate-prior replaced corners and 3 or more accepted ones remain, the PnP
-    # takes the accepted ones alone with the yaw held at the estimate's (HELD_YAW_PRIOR_WEIGHT).
+    # takes those alone with the yaw held at the estimate's (solve's hold_yaw).
     # The replacements are drawn in the perspective of the estimate; with a believed gate
     # metres off they confirm its error (austin, gates 5 m off, g2: fixes 17-25 deg off in yaw
     # and 2.6 m aside from 2 seen corners and 2 drawn ones). False: the paper's, all of them
@@ -186,7 +186,7 @@ class PerceptionPipeline:
                     # solved from the accepted corners alone, the yaw held at the estimate's
                     use = np.array([(accepted >> i) & 1 for i in range(8)], dtype=bool)
                     measurement = solve(t_frame_s, gate, self.camera, corners, use, roll, pitch, predicted_ned_m, yaw, self.mask_shows,
-                                        self.silhouette_corners, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT)
+                                        self.silhouette_corners, hold_yaw=True)
                 else:
                     measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
             except GeometryError as exc:

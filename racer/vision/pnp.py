@@ -78,7 +78,7 @@ ALL_CORNERS, INNER_CORNERS, NO_CORNERS = _flags([True] * 8), _flags([False] * 4 
 
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float,
-          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None, yaw_prior_weight: float = YAW_PRIOR_WEIGHT) -> GateMeasurement:
+          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None, hold_yaw: bool = False) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
 
     roll/pitch: the attitude estimate at the frame time; predicted_*: the state estimate, the
@@ -87,7 +87,8 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     network's masks mark (GateNetConfig.mask_shows); a mask of the face's band needs no
     silhouette rounds, its corners are the near face's. `silhouette_corners` (8 bools)
     overrides which corners the rounds move: those a network shows where the silhouette's
-    are whatever its masks were meant to mark."""
+    are whatever its masks were meant to mark. `hold_yaw`: the yaw held at the predicted one
+    (HELD_YAW_PRIOR_WEIGHT)."""
     corners_px = np.ascontiguousarray(corners_px, dtype=float)
     obj, normalized, used, start = pnp_inputs(corners_px, np.asarray(use, dtype=bool), gate.near_corners_gate_m, camera.lens)
     if len(normalized) < 3:
@@ -98,7 +99,7 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
         silhouette_corners = ALL_CORNERS if mask_shows == "silhouette" else NO_CORNERS
     body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
-        camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=yaw_prior_weight,
+        camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT if hold_yaw else YAW_PRIOR_WEIGHT,
         silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners)
     mount_yaw = math.nan if plain is None else mount_yaw_sample(cv2.Rodrigues(np.asarray(plain[0], dtype=float))[0], gate.world_from_gate,
                                                                camera.body_from_camera, roll_rad, pitch_rad)
