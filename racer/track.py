@@ -66,7 +66,8 @@ class TrackSpec(StrictModel):
     time_limit_s: Annotated[float, Field(gt=0, le=3600)] = 60.0  # every run ends: an hour at most
     # ours: how far (m, in x and in y) a real gate may stand from where this map lists it; 0:
     # the map is exact. The estimator then splits each gate's correction between the
-    # odometry's drift and the map's error (StateEstimator), the gate-prior recovers sooner.
+    # odometry's drift and the map's error and bounds its fixes (StateEstimator), the
+    # gate-prior recovers sooner (prior_for_map), the speed is capped (uncertain_map_speed_mps)
     gate_position_error_m: Annotated[float, Field(ge=0, le=20)] = 0.0
 
     @field_validator("gates")
