@@ -270,8 +270,7 @@ class StateEstimator:
         if self.gate_position_error_m > 0:
             # a gate the declared map error and the drift cannot put there: another gate, seen
             # where this one was expected (baltimore's g2 through g1's place, 3 m off)
-            since_s = t_pair - self._drift_t_s if self._drift_t_s is not None else 0.0
-            reach = self.gate_position_error_m + 3.0 * math.sqrt(self._drift_var_m2 + p.odometry_drift_m2_per_s * max(0.0, since_s)) + p.inlier_position_m
+            reach = self.gate_position_error_m + 3.0 * math.sqrt(self._drift_var_at(t_pair)) + p.inlier_position_m
             if max(abs(float(m.position_ned_m[0]) - px), abs(float(m.position_ned_m[1]) - py)) > reach:
                 self.counts["fixes_implausible"] += 1
                 return False
@@ -283,6 +282,12 @@ class StateEstimator:
         if self._podium_fixes is not None and gate_centre_ned_m is not None:
             self._podium_fixes.append((t_pair, np.asarray(m.position_ned_m, dtype=float), float(m.yaw_rad), np.asarray(gate_centre_ned_m, dtype=float), m.distance_m))
         return True
+
+    def _drift_var_at(self, t_s: float) -> float:
+        """Variance (m^2, per axis) of the odometry's position error at t_s: the last
+        passage's, grown by the drift since then."""
+        since_s = t_s - self._drift_t_s if self._drift_t_s is not None else 0.0
+        return self._drift_var_m2 + self.params.mhe.odometry_drift_m2_per_s * max(0.0, since_s)
 
     def on_gate_passed(self, t_s: float) -> None:
         """The controller counted a passage: what `_turn_towards_fit` has not yet turned of the
@@ -300,8 +305,7 @@ class StateEstimator:
             self._r = self.attitude.matrix()
         px, py = float(s.position_ned_m[0]), float(s.position_ned_m[1])
         if self.gate_position_error_m > 0:
-            since_s = t_s - self._drift_t_s if self._drift_t_s is not None else 0.0
-            var = self._drift_var_m2 + self.params.mhe.odometry_drift_m2_per_s * max(0.0, since_s)
+            var = self._drift_var_at(t_s)
             k = passage_gain(var, self.gate_position_error_m)
             ox, oy = self.odometry.px, self.odometry.py
             px, py = ox + k * (px - ox), oy + k * (py - oy)

@@ -66,11 +66,11 @@ class PriorResult:
 
     @property
     def accepted(self) -> np.ndarray:
-        return np.array([(self.accepted_bits >> i) & 1 for i in range(8)], dtype=bool)
+        return flags_from_bits(self.accepted_bits)
 
     @property
     def corrected(self) -> np.ndarray:
-        return np.array([(self.corrected_bits >> i) & 1 for i in range(8)], dtype=bool)
+        return flags_from_bits(self.corrected_bits)
 
 
 @dataclass
@@ -176,3 +176,8 @@ def prior_for_map(gate_position_error_m: float) -> GatePrior:
 def flag_bits(flags: np.ndarray) -> int:
     """Bit i set where flags[i] is (the 8 corners' flags as one int)."""
     return sum(1 << i for i, f in enumerate(flags) if f)
+
+
+def flags_from_bits(bits: int) -> np.ndarray:
+    """The 8 corners' flags (bools) from their bits (flag_bits undone)."""
+    return np.array([(bits >> i) & 1 for i in range(8)], dtype=bool)

@@ -19,7 +19,7 @@ from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
 from racer.track import Gate
-from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits
+from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits, flags_from_bits
 from racer.vision.pnp import ALL_CORNERS, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
@@ -184,8 +184,7 @@ class PerceptionPipeline:
             try:
                 if self.hold_yaw_without_corrected and corrected and accepted.bit_count() >= 3:
                     # solved from the accepted corners alone, the yaw held at the estimate's
-                    use = np.array([(accepted >> i) & 1 for i in range(8)], dtype=bool)
-                    measurement = solve(t_frame_s, gate, self.camera, corners, use, roll, pitch, predicted_ned_m, yaw, self.mask_shows,
+                    measurement = solve(t_frame_s, gate, self.camera, corners, flags_from_bits(accepted), roll, pitch, predicted_ned_m, yaw, self.mask_shows,
                                         self.silhouette_corners, hold_yaw=True)
                 else:
                     measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
