@@ -134,7 +134,8 @@ def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int
         believed_camera = believed_cameras.camera(program.camera_name)
         rt = FaultyRuntime(runtime, faults) if faults.has("gatenet-nan") else runtime
         program.camera = believed_camera
-        program.pipeline = PerceptionPipeline(rt, believed_camera, prior=prior_for_map(program.track.gate_position_error_m), mask_px=mask_px)
+        program.pipeline = PerceptionPipeline(rt, believed_camera, prior=prior_for_map(program.track.gate_position_error_m, program.track.gate_yaw_error_deg),
+                                               mask_px=mask_px, hold_yaw_without_corrected=program.track.gate_yaw_error_deg <= 0)
         program.monitor.watch_camera = True
         camera_port = world.camera(program.camera_name)
     sensors, camera, link = wrap_ports(world.sensors, camera_port, world.autopilot, faults)

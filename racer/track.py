@@ -69,6 +69,11 @@ class TrackSpec(StrictModel):
     # odometry's drift and the map's error and bounds its fixes (StateEstimator), the
     # gate-prior recovers sooner (prior_for_map), the speed is capped (uncertain_map_speed_mps)
     gate_position_error_m: Annotated[float, Field(ge=0, le=20)] = 0.0
+    # ours: how far (deg, either way) a real gate may be turned about its vertical axis from
+    # this map's; 0: exact. Its fixes are then bounded by the turn (StateEstimator), PnP does
+    # not hold the yaw (PerceptionPipeline.hold_yaw_without_corrected), the gate-prior and the
+    # speed as for the position error
+    gate_yaw_error_deg: Annotated[float, Field(ge=0, le=90)] = 0.0
 
     @field_validator("gates")
     @classmethod
@@ -221,6 +226,7 @@ class Track:
     time_limit_s: float
     source: str
     gate_position_error_m: float = 0.0  # TrackSpec's: a real gate may be this far off in x and in y
+    gate_yaw_error_deg: float = 0.0  # TrackSpec's: a real gate may be turned this far either way
 
     @cached_property
     def length_m(self) -> float:
@@ -268,6 +274,7 @@ def build_track(spec: TrackSpec, source: str) -> Track:
         time_limit_s=spec.time_limit_s,
         source=source,
         gate_position_error_m=spec.gate_position_error_m,
+        gate_yaw_error_deg=spec.gate_yaw_error_deg,
     )
 
 

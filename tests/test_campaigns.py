@@ -51,7 +51,8 @@ def test_perturbed_maps_and_calibrations_stay_within_their_bounds():
     assert max(turned) <= math.radians(20) + 1e-9 and max(turned) > math.radians(2)
     assert np.linalg.norm(a.podium_ned_m - trk.podium_ned_m) == pytest.approx(1.0)
     assert all(np.allclose(g.world_from_gate @ g.world_from_gate.T, np.eye(3)) for g in a.gates)
-    assert a.gate_position_error_m == 3.0 and trk.gate_position_error_m == 0.0  # the believed map declares its error
+    assert a.gate_position_error_m == 3.0 and trk.gate_position_error_m == 0.0  # the believed map declares its errors
+    assert a.gate_yaw_error_deg == 20.0 and trk.gate_yaw_error_deg == 0.0
     cams = load_camera_set()
     c = perturbed_cameras(cams, focal_scale=1.1, yaw_deg=10.0)
     for new, old in zip(c.cameras, cams.cameras):

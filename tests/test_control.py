@@ -382,6 +382,9 @@ def test_a_map_declared_metres_off_caps_the_speed_to_what_a_sideways_correction_
         assert uncertain_map_speed_mps(p, e) == pytest.approx(max(p.align_mps, p.map_seen_m / t))
     assert uncertain_map_speed_mps(p, 3.0) == pytest.approx(8.0 / (2 * math.sqrt(3 / 8)))  # 6.5 m/s
     assert uncertain_map_speed_mps(p, 8.0) == p.align_mps
+    # a gate turned by Y moves its approach line map_seen_m sin(Y) sideways there
+    assert uncertain_map_speed_mps(p, 0.0, 20.0) == pytest.approx(uncertain_map_speed_mps(p, 8.0 * math.sin(math.radians(20))))  # 6.8 m/s
+    assert uncertain_map_speed_mps(p, 0.0, 40.0) == p.align_mps and uncertain_map_speed_mps(p, 3.0, 5.0) == uncertain_map_speed_mps(p, 3.0)
     trk = load_track("austin")
     tuning = load_tuning("s5")
     exact, declared = RaceController(trk, tuning), RaceController(replace(trk, gate_position_error_m=3.0), tuning)

@@ -250,6 +250,7 @@ def test_a_map_declared_metres_off_has_a_prior_that_recovers_in_a_tenth_of_a_sec
     front = np.ones(8, bool)
     exact, uncertain = prior_for_map(0.0), prior_for_map(3.0)
     assert exact.recovery_s == 2.0 and uncertain.recovery_s == pytest.approx(0.1)
+    assert prior_for_map(0.0, 20.0).recovery_s == pytest.approx(0.1)  # gates that may be turned, the same
     taken = {}
     for name, prior in (("exact", exact), ("uncertain", uncertain)):
         for k in range(40):  # 60 Hz frames of a gate the prior expects twice as large
@@ -458,6 +459,40 @@ def test_pnp_on_collinear_corners_fails_cleanly(world):
     assert m.plain_position_ned_m is None and np.isfinite(m.position_ned_m).all()
 
 
+def test_a_turned_gate_s_fix_follows_the_map_s_frame_only_with_the_yaw_free(world):
+    """A believed gate turned 20 deg against the true one: the pose that agrees with the map is
+    the drone turned about the gate by as much, heading included (what the fixes of all 8
+    corners say). On the 4 accepted corners with the gyroscope's yaw held, the fix keeps the
+    heading and lands 3 m from that pose; with the yaw free (the pipeline's choice for a map
+    declaring gate yaw errors, so that its fixes agree with each other) it turns most of the way."""
+    from dataclasses import replace
+
+    from racer.geometry import rot_z
+
+    cam, track, r, crop = world
+    true_gate = track.gates[1]
+    n = true_gate.normal_ned
+    lateral = np.array([-n[1], n[0], 0.0])
+    pos_c = true_gate.center_ned_m - 8.0 * n + 1.0 * lateral
+    rot_c = look_at(pos_c, true_gate.center_ned_m, 0.0)
+    rot_b = rot_c @ cam.body_from_camera.T
+    pos = pos_c - rot_b @ cam.camera_in_body_m
+    roll, pitch, yaw = euler_from_matrix(rot_b)
+    seen = r.render(CameraPose(rot_c, pos_c), BARE).silhouette_px[true_gate.index]
+    turn = math.radians(20.0)
+    believed = replace(true_gate, world_from_gate=rot_z(turn) @ true_gate.world_from_gate)
+    c = true_gate.center_ned_m
+    agreed = c + rot_z(turn) @ (pos - c)  # the drone where the believed gate's frame puts it
+    accepted = np.array([True, False, False, True, True, False, False, True])
+    held = solve(0.0, believed, cam, seen, accepted, roll, pitch, pos, yaw, hold_yaw=True)
+    free = solve(0.0, believed, cam, seen, accepted, roll, pitch, pos, yaw)
+    off_m = {k: np.linalg.norm(m.position_ned_m[:2] - agreed[:2]) for k, m in (("held", held), ("free", free))}
+    turned_deg = {k: math.degrees(math.remainder(m.yaw_rad - yaw, 2 * math.pi)) for k, m in (("held", held), ("free", free))}
+    print("from the map's pose, m:", off_m, "turned, deg:", turned_deg)
+    assert abs(turned_deg["held"]) < 1.0 and off_m["held"] > 2.0
+    assert 8.0 < turned_deg["free"] < 25.0 and off_m["free"] < off_m["held"] - 1.0
+
+
 def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, monkeypatch):
     """A believed gate 3 m aside: the gate-prior draws the corners it rejected in the wrong
     estimate's perspective. PnP on them confirms the wrong estimate; on the accepted corners
@@ -499,8 +534,8 @@ def test_without_the_prior_s_drawn_corners_the_held_yaw_finds_the_drone(world, m
         calls.append((a[4].copy(), k.get("hold_yaw", False)))
         return held
     monkeypatch.setattr("racer.vision.pipeline.solve", spy)
-    for hold, want in ((True, (accepted, True)), (False, (np.ones(8, bool), False))):
-        p = PerceptionPipeline(FaceNet(), cam, prior=FixedPrior(), hold_yaw_without_corrected=hold)
+    for without, hold, want in ((True, True, (accepted, True)), (True, False, (accepted, False)), (False, True, (np.ones(8, bool), False))):
+        p = PerceptionPipeline(FaceNet(), cam, prior=FixedPrior(), solve_without_corrected=without, hold_yaw_without_corrected=hold)
         calls.clear()
         res = p.process_mask(mask_360(frame), 0.0, gate, (roll, pitch, yaw), pos)
         assert res.measurement is held and len(calls) == 1

@@ -295,6 +295,19 @@ def test_a_declared_map_error_bounds_where_a_fix_may_put_the_drone():
         assert est.counts["fixes_implausible"] == (0 if far_taken else 1)
 
 
+def test_a_declared_gate_yaw_error_bounds_fixes_by_the_turn_about_the_gate():
+    """Gates declared turned up to 20 deg: a gate 12 m ahead so turned moves its fixes up to
+    2 x 12 x sin(10 deg) = 4.2 m about it; a fix 4 m aside is taken, one 7 m aside (a far gate
+    seen where this one was expected) is not. The bound grows with the distance to the gate."""
+    centre = np.array([12.0, 0.0, -1.5])
+    for declared, aside_m, taken in ((20.0, 4.0, True), (20.0, 7.0, False), (40.0, 7.0, True), (0.0, 7.0, True)):
+        est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -1.5]), 0.0, gate_yaw_error_deg=declared)
+        est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
+        m = GateMeasurement(0.1, 0, np.array([0.0, aside_m, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=12.0)
+        assert est.on_gate_measurement(m, 0.15, centre) is taken, (declared, aside_m)
+        assert est.counts["fixes_implausible"] == (0 if taken else 1)
+
+
 def _fly_fixes_of_a_turned_gate(params, yaw_rad, seconds=1.0, speed_mps=3.0):
     """Hover at speed along x while fixes at 60 Hz say the heading is `yaw_rad` (a believed
     gate turned against the true one); the heading and the velocity's bearing each IMU batch."""

@@ -59,6 +59,7 @@ def mutate(**changes):
         ({"order": ["g1", "g9"]}, "", "unknown gate 'g9'"),
         ({"gate__inner_size_m": 4.0}, "gate", "outer_size_m must be larger"),
         ({"gate_position_error_m": -1.0}, "gate_position_error_m", "greater than or equal to 0"),
+        ({"gate_yaw_error_deg": 120.0}, "gate_yaw_error_deg", "less than or equal to 90"),
     ],
 )
 def test_bad_field_names_file_field_and_expectation(tmp_path, changes, field, expected):
@@ -87,3 +88,5 @@ def test_missing_file_and_unknown_name():
 def test_a_track_declares_how_far_its_gates_may_be_off(tmp_path):
     assert load_track("austin").gate_position_error_m == 0.0  # a map is exact unless it says
     assert load_track(write(tmp_path, mutate(gate_position_error_m=2.5))).gate_position_error_m == 2.5
+    assert load_track("austin").gate_yaw_error_deg == 0.0
+    assert load_track(write(tmp_path, mutate(gate_yaw_error_deg=20.0))).gate_yaw_error_deg == 20.0

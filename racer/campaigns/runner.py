@@ -85,7 +85,7 @@ def _runtime(model: str | None):  # noqa: ANN202 - a GateNetRuntime, one per wor
 def perturbed_track(track, rng: np.random.Generator, position_m: float = 0.0, yaw_deg: float = 0.0, podium_m: float = 0.0):  # noqa: ANN001, ANN201 - Track
     """The believed map: each gate moved by up to `position_m` in x and y and turned by up to
     `yaw_deg` (uniform), the podium `podium_m` off in a random direction (paper Fig. 5). It
-    declares its gates' position error, as a user whose map is that good would."""
+    declares its gates' position and yaw errors, as a user whose map is that good would."""
     from racer.geometry import rot_z
 
     gates = []
@@ -95,7 +95,8 @@ def perturbed_track(track, rng: np.random.Generator, position_m: float = 0.0, ya
         gates.append(replace(g, center_ned_m=center, world_from_gate=turn @ g.world_from_gate))
     bearing = rng.uniform(-math.pi, math.pi)
     podium = track.podium_ned_m + podium_m * np.array([math.cos(bearing), math.sin(bearing), 0.0])
-    return replace(track, gates=tuple(gates), podium_ned_m=podium, gate_position_error_m=max(track.gate_position_error_m, position_m))
+    return replace(track, gates=tuple(gates), podium_ned_m=podium, gate_position_error_m=max(track.gate_position_error_m, position_m),
+                   gate_yaw_error_deg=max(track.gate_yaw_error_deg, yaw_deg))
 
 
 def perturbed_cameras(cameras, focal_scale: float = 1.0, yaw_deg: float = 0.0):  # noqa: ANN001, ANN201 - CameraSet

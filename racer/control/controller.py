@@ -61,19 +61,21 @@ def sideways_speed_mps(ahead_m: float, aside_m: float, lateral_accel_mps2: float
     return ahead_m * math.sqrt(lateral_accel_mps2 / (4.0 * abs(aside_m)))
 
 
-def uncertain_map_speed_mps(p: Speed, gate_position_error_m: float) -> float:
+def uncertain_map_speed_mps(p: Speed, gate_position_error_m: float, gate_yaw_error_deg: float = 0.0) -> float:
     """The fastest a drone may fly towards gates that may be this far off (ours; inf for an
     exact map): from where its fixes move the estimate onto the real gate (`map_seen_m`
-    before it), it must still go that far sideways. Never below the alignment speed."""
-    if gate_position_error_m <= 0:
+    before it), it must still go that far sideways, or as far as a gate turned by its yaw
+    error moves its approach line there. Never below the alignment speed."""
+    aside_m = max(gate_position_error_m, p.map_seen_m * math.sin(math.radians(min(gate_yaw_error_deg, 90.0))))
+    if aside_m <= 0:
         return math.inf
-    return max(p.align_mps, sideways_speed_mps(p.map_seen_m, gate_position_error_m, p.map_lateral_accel_mps2))
+    return max(p.align_mps, sideways_speed_mps(p.map_seen_m, aside_m, p.map_lateral_accel_mps2))
 
 
 class RaceController:
     def __init__(self, track: Track, tuning: Tuning) -> None:
         self.track = track
-        self._map_cap_mps = uncertain_map_speed_mps(tuning.speed, track.gate_position_error_m)
+        self._map_cap_mps = uncertain_map_speed_mps(tuning.speed, track.gate_position_error_m, track.gate_yaw_error_deg)
         self.tuning = tuning
         self.dt_s = 1.0 / tuning.control_rate_hz
         self.camera_sign = choose_camera_sign(track, tuning.heading.camera)

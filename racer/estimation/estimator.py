@@ -66,11 +66,13 @@ def passage_gain(drift_var_m2: float, map_error_m: float) -> float:
 
 class StateEstimator:
     def __init__(self, params: EstimatorParams, start_ned_m: np.ndarray, start_yaw_rad: float, seed: int = 0,
-                 gate_position_error_m: float = 0.0) -> None:
+                 gate_position_error_m: float = 0.0, gate_yaw_error_deg: float = 0.0) -> None:
         """`gate_position_error_m`: how far the map's gates may be from the real ones in x and
-        in y (Track.gate_position_error_m)."""
+        in y (Track.gate_position_error_m); `gate_yaw_error_deg`: how far they may be turned
+        (Track.gate_yaw_error_deg). Both bound where a fix may put the drone."""
         self.params = params
         self.gate_position_error_m = float(gate_position_error_m)
+        self.gate_yaw_error_deg = float(gate_yaw_error_deg)
         self.start_ned_m = np.asarray(start_ned_m, dtype=float)
         self.start_yaw_rad = float(start_yaw_rad)
         o = params.odometry
@@ -267,10 +269,14 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
-        if self.gate_position_error_m > 0:
+        if self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0:
             # a gate the declared map error and the drift cannot put there: another gate, seen
-            # where this one was expected (baltimore's g2 through g1's place, 3 m off)
+            # where this one was expected (baltimore's g2 through g1's place, 3 m off). A gate
+            # turned by Y turns its fixes about it: 2 d sin(Y / 2) from a drone d m away
             reach = self.gate_position_error_m + 3.0 * math.sqrt(self._drift_var_at(t_pair)) + p.inlier_position_m
+            if self.gate_yaw_error_deg > 0:
+                d = math.inf if gate_centre_ned_m is None else math.hypot(px - float(gate_centre_ned_m[0]), py - float(gate_centre_ned_m[1]))
+                reach += 2.0 * d * math.sin(math.radians(min(self.gate_yaw_error_deg, 90.0)) / 2.0)
             if max(abs(float(m.position_ned_m[0]) - px), abs(float(m.position_ned_m[1]) - py)) > reach:
                 self.counts["fixes_implausible"] += 1
                 return False

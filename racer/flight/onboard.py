@@ -103,7 +103,8 @@ class OnboardProgram:
         self.recorder = recorder or OnboardRecorder()
         self.controller = RaceController(track, tuning)
         self.dt_s = self.controller.dt_s
-        self.estimator = StateEstimator(params, track.podium_ned_m, track.podium_yaw_rad, seed=seed, gate_position_error_m=track.gate_position_error_m)
+        self.estimator = StateEstimator(params, track.podium_ned_m, track.podium_yaw_rad, seed=seed, gate_position_error_m=track.gate_position_error_m,
+                                        gate_yaw_error_deg=track.gate_yaw_error_deg)
         lo, hi = track_bounds(np.array([track.podium_ned_m] + [g.center_ned_m for g in track.gates]), (failsafe or FailsafeParams()).bounds_margin_m)
         self.monitor = FailsafeMonitor(failsafe or FailsafeParams(), lo, hi, watch_camera=pipeline is not None, watch_imu=truth_state is None)
         self.safe = SafeController(tuning, self.controller.thrust.hover_throttle_frac)

@@ -160,17 +160,17 @@ class GatePrior:
         return False
 
 
-# ours: a map declared metres off (Track.gate_position_error_m) draws its prior from an estimate
-# that is off by as much: a whole gate seen where the believed one is not fails the shape
-# check (austin, gates 5 m off, g2: every corner of the true gate rejected for 0.6 s). Its
-# detections are then taken after 0.1 s, the estimator bounding where they may put the drone
-# (StateEstimator.on_gate_measurement).
+# ours: a map declared metres off (Track.gate_position_error_m) or turned (gate_yaw_error_deg)
+# draws its prior from an estimate that is off by as much: a whole gate seen where the believed
+# one is not fails the shape check (austin, gates 5 m off, g2: every corner of the true gate
+# rejected for 0.6 s). Its detections are then taken after 0.1 s, the estimator bounding where
+# they may put the drone (StateEstimator.on_gate_measurement).
 UNCERTAIN_MAP_RECOVERY_S = 0.1
 
 
-def prior_for_map(gate_position_error_m: float) -> GatePrior:
-    """The gate-prior for a map whose gates may be this far off (m)."""
-    return GatePrior(recovery_s=UNCERTAIN_MAP_RECOVERY_S) if gate_position_error_m > 0 else GatePrior()
+def prior_for_map(gate_position_error_m: float, gate_yaw_error_deg: float = 0.0) -> GatePrior:
+    """The gate-prior for a map whose gates may be this far off (m) and turned (deg)."""
+    return GatePrior(recovery_s=UNCERTAIN_MAP_RECOVERY_S) if gate_position_error_m > 0 or gate_yaw_error_deg > 0 else GatePrior()
 
 
 def flag_bits(flags: np.ndarray) -> int:

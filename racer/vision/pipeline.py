@@ -109,10 +109,14 @@ class PerceptionPipeline:
     # them to the near face (see `silhouette_corners`); False takes them as the near face's
     face_opening_is_silhouette: bool = True
     # ours: where the gate-prior replaced corners and 3 or more accepted ones remain, the PnP
-    # takes those alone with the yaw held at the estimate's (solve's hold_yaw).
-    # The replacements are drawn in the perspective of the estimate; with a believed gate
-    # metres off they confirm its error (austin, gates 5 m off, g2: fixes 17-25 deg off in yaw
-    # and 2.6 m aside from 2 seen corners and 2 drawn ones). False: the paper's, all of them
+    # takes those alone. The replacements are drawn in the perspective of the estimate; with a
+    # believed gate metres off they confirm its error (austin, gates 5 m off, g2: fixes 17-25
+    # deg off in yaw and 2.6 m aside from 2 seen corners and 2 drawn ones). False: the
+    # paper's, all of them
+    solve_without_corrected: bool = True
+    # ours: and there with the yaw held at the estimate's (solve's hold_yaw). Not for a map whose
+    # gates may be turned (Track.gate_yaw_error_deg): the estimate's yaw against the gate is
+    # then off by the gate's turn, and held, it puts the fix metres aside
     hold_yaw_without_corrected: bool = True
 
     def __post_init__(self) -> None:
@@ -182,10 +186,9 @@ class PerceptionPipeline:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
             try:
-                if self.hold_yaw_without_corrected and corrected and accepted.bit_count() >= 3:
-                    # solved from the accepted corners alone, the yaw held at the estimate's
+                if self.solve_without_corrected and corrected and accepted.bit_count() >= 3:
                     measurement = solve(t_frame_s, gate, self.camera, corners, flags_from_bits(accepted), roll, pitch, predicted_ned_m, yaw, self.mask_shows,
-                                        self.silhouette_corners, hold_yaw=True)
+                                        self.silhouette_corners, hold_yaw=self.hold_yaw_without_corrected)
                 else:
                     measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
             except GeometryError as exc:
