@@ -385,6 +385,11 @@ def test_a_map_declared_metres_off_caps_the_speed_to_what_a_sideways_correction_
     # a gate turned by Y moves its approach line map_seen_m sin(Y) sideways there
     assert uncertain_map_speed_mps(p, 0.0, 20.0) == pytest.approx(uncertain_map_speed_mps(p, 8.0 * math.sin(math.radians(20))))  # 6.8 m/s
     assert uncertain_map_speed_mps(p, 0.0, 40.0) == p.align_mps and uncertain_map_speed_mps(p, 3.0, 5.0) == uncertain_map_speed_mps(p, 3.0)
+    # the racer tuning's path following plans under the same cap
+    racer = load_tuning("racer")
+    plans = {e: RaceController(replace(load_track("austin"), gate_yaw_error_deg=e), racer).follower.ref.speed_mps.max() for e in (0.0, 20.0)}
+    cap = uncertain_map_speed_mps(racer.speed, 0.0, 20.0)
+    assert plans[0.0] > cap + 2.0 and plans[20.0] == pytest.approx(cap)
     trk = load_track("austin")
     tuning = load_tuning("s5")
     exact, declared = RaceController(trk, tuning), RaceController(replace(trk, gate_position_error_m=3.0), tuning)

@@ -87,7 +87,8 @@ class RaceController:
         self.thrust = ThrustLoop(tuning.thrust, hover_throttle_frac=hover)
         self.follower: PathFollower | None = None
         if tuning.additions.path_following:
-            self.follower = PathFollower(track_reference(track, controller_point_mass(tuning, hover), tuning.path.tangent_scale), tuning)
+            pm = controller_point_mass(tuning, hover, max_speed_mps=self._map_cap_mps)  # a declared map error caps the plan as the gate-by-gate speed
+            self.follower = PathFollower(track_reference(track, pm, tuning.path.tangent_scale), tuning)
         self.p4a = PitchForAltitudeLoop(tuning.pitch_for_altitude, tuning.additions.pitch_for_altitude)
         self.altitude_m = track.altitude_m if tuning.planner.altitude_source == "track" else tuning.planner.fixed_altitude_m
         self._gate_altitude = tuning.planner.altitude_source == "gate"

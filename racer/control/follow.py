@@ -25,17 +25,18 @@ SEARCH_BACK_M = 1.0  # the progress may slip back this far (an estimate's jump)
 SEARCH_AHEAD_M = 5.0  # and jump ahead this far in one step
 
 
-def controller_point_mass(tuning: Tuning, hover_throttle_frac: float) -> PointMass:
+def controller_point_mass(tuning: Tuning, hover_throttle_frac: float, max_speed_mps: float = math.inf) -> PointMass:
     """What the reference may ask of the drone: weight plus `accel_frac` of the horizontal
     acceleration the thrust gives in level flight (thrust is linear in throttle, so
     T/m = g / hover throttle; thin air raises the hover throttle and lowers both), and no more
-    than level flight at the reference bank needs (g / cos(bank))."""
+    than level flight at the reference bank needs (g / cos(bank)); no faster than
+    `speed.full_mps` or `max_speed_mps`."""
     p = tuning.path
     g = GRAVITY_MPS2
     thrust = g / hover_throttle_frac
     level = p.accel_frac * math.sqrt(max(thrust * thrust - g * g, 0.0))
     bank = g / math.cos(math.radians(p.reference_bank_deg))
-    return PointMass(min(math.hypot(g, level), bank), p.drag_linear_per_s, p.drag_quadratic_per_m, tuning.speed.full_mps)
+    return PointMass(min(math.hypot(g, level), bank), p.drag_linear_per_s, p.drag_quadratic_per_m, min(tuning.speed.full_mps, max_speed_mps))
 
 
 def track_reference(track: Track, pm: PointMass, tangent_scale: float) -> Reference:

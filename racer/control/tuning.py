@@ -67,7 +67,7 @@ class Speed(StrictModel):
     aligned_within_m: float = _p(0.8, 0.0, 5.0, "paper: predicted to pass within 0.8 m of the centre")
     aligned_release_factor: float = _p(1.5, 1.0, 5.0, "ours: hysteresis, aligned until the predicted miss exceeds this times aligned_within_m")
     gate_crossing_mps: float = _p(7.5, 0.0, 30.0, "paper: at least 7.5 m/s when the gate is out of sight")
-    map_seen_m: float = _p(8.0, 0.5, 50.0, "ours: with a map declared metres off or turned (Track.gate_position_error_m, gate_yaw_error_deg), how far before a gate its fixes have moved the estimate onto it (austin, gates 3-5 m off: the MHE's jump 7-9 m before the gate). The cap is the gate-by-gate planner's (S.1-S.5); path_following plans its own speed and is not capped")
+    map_seen_m: float = _p(8.0, 0.5, 50.0, "ours: with a map declared metres off or turned (Track.gate_position_error_m, gate_yaw_error_deg), how far before a gate its fixes have moved the estimate onto it (austin, gates 3-5 m off: the MHE's jump 7-9 m before the gate). The cap holds the gate-by-gate planner's speed (S.1-S.5) and path_following's plan alike")
     map_lateral_accel_mps2: float = _p(8.0, 0.5, 50.0, "ours: the sideways acceleration the speed cap for such a map counts on (the Racer AI's thrust-to-weight 1.4 gives at most 9.6 m/s^2 level)")
 
 
