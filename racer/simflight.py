@@ -27,7 +27,6 @@ from racer.sim.vehicle import Vehicle
 from racer.sim.process import SimProcess, WorldSpec
 from racer.sim.world import SimWorld
 from racer.track import Track
-from racer.vision.gate_prior import prior_for_map
 from racer.vision.pipeline import PerceptionPipeline
 
 
@@ -134,8 +133,7 @@ def _fly(world, program: OnboardProgram, track: Track, tuning: Tuning, seed: int
         believed_camera = believed_cameras.camera(program.camera_name)
         rt = FaultyRuntime(runtime, faults) if faults.has("gatenet-nan") else runtime
         program.camera = believed_camera
-        program.pipeline = PerceptionPipeline(rt, believed_camera, prior=prior_for_map(program.track.gate_position_error_m, program.track.gate_yaw_error_deg),
-                                               mask_px=mask_px, hold_yaw_without_corrected=program.track.gate_yaw_error_deg <= 0)
+        program.pipeline = PerceptionPipeline.for_map(rt, believed_camera, program.track, mask_px=mask_px)
         program.monitor.watch_camera = True
         camera_port = world.camera(program.camera_name)
     sensors, camera, link = wrap_ports(world.sensors, camera_port, world.autopilot, faults)

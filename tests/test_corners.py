@@ -459,6 +459,25 @@ def test_pnp_on_collinear_corners_fails_cleanly(world):
     assert m.plain_position_ned_m is None and np.isfinite(m.position_ned_m).all()
 
 
+def test_the_pipeline_for_a_map_follows_what_the_map_declares(world):
+    """An exact map: the 2 s recovery and the held yaw; gates declared off: the 0.1 s
+    recovery; gates declared turned: that too, and the yaw left free."""
+    from dataclasses import replace
+
+    from racer.vision.pipeline import PerceptionPipeline
+
+    cam, track, _r, _crop = world
+
+    class Net:
+        config = GateNetConfig("face-test", 160, mask_shows="face")
+
+    got = {}
+    for name, t in (("exact", track), ("off", replace(track, gate_position_error_m=3.0)), ("turned", replace(track, gate_yaw_error_deg=20.0))):
+        p = PerceptionPipeline.for_map(Net(), cam, t, mask_px=2)
+        got[name] = (p.prior.recovery_s, p.hold_yaw_without_corrected, p.solve_without_corrected, p.mask_px)
+    assert got == {"exact": (2.0, True, True, 2), "off": (pytest.approx(0.1), True, True, 2), "turned": (pytest.approx(0.1), False, True, 2)}
+
+
 def test_a_turned_gate_s_fix_follows_the_map_s_frame_only_with_the_yaw_free(world):
     """A believed gate turned 20 deg against the true one: the pose that agrees with the map is
     the drone turned about the gate by as much, heading included (what the fixes of all 8

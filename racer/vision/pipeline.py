@@ -18,8 +18,8 @@ from racer._native import snake_gate
 from racer.camera import FisheyeCamera
 from racer.errors import GeometryError
 from racer.geometry import matrix_from_euler
-from racer.track import Gate
-from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits, flags_from_bits
+from racer.track import Gate, Track
+from racer.vision.gate_prior import GatePrior, PriorResult, flag_bits, flags_from_bits, prior_for_map
 from racer.vision.pnp import ALL_CORNERS, INNER_CORNERS, NO_CORNERS, GateMeasurement, solve
 from racer.vision.preprocess import to_network
 from racer.vision.runtime import GateNetRuntime
@@ -118,6 +118,13 @@ class PerceptionPipeline:
     # gates may be turned (Track.gate_yaw_error_deg): the estimate's yaw against the gate is
     # then off by the gate's turn, and held, it puts the fix metres aside
     hold_yaw_without_corrected: bool = True
+
+    @classmethod
+    def for_map(cls, runtime: GateNetRuntime, camera: FisheyeCamera, track: Track, **kwargs) -> PerceptionPipeline:  # noqa: ANN003 - the other fields
+        """The pipeline for the believed `track`, as far off as it declares its gates may be
+        (Track.gate_position_error_m, gate_yaw_error_deg)."""
+        return cls(runtime, camera, prior=prior_for_map(track.gate_position_error_m, track.gate_yaw_error_deg),
+                   hold_yaw_without_corrected=track.gate_yaw_error_deg <= 0, **kwargs)
 
     def __post_init__(self) -> None:
         self.crop = CropMap.for_camera(self.camera)
