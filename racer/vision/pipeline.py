@@ -116,7 +116,8 @@ class PerceptionPipeline:
     solve_without_corrected: bool = True
     # ours: and there with the yaw held at the estimate's (solve's hold_yaw). Not for a map whose
     # gates may be turned (Track.gate_yaw_error_deg): the estimate's yaw against the gate is
-    # then off by the gate's turn, and held, it puts the fix metres aside
+    # then off by the gate's turn; held, the fix keeps it while fixes from all 8 corners turn
+    # with the gate, and the two disagree by metres (3 m at 8 m from a gate turned 20 deg)
     hold_yaw_without_corrected: bool = True
 
     @classmethod
