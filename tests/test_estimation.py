@@ -250,12 +250,16 @@ def test_estimator_corrects_a_start_offset_from_fixes():
     assert not est.on_gate_measurement(GateMeasurement(t - 0.1, 0, true_pos, 0.1, 0.1, 8, 2.0, None), t)
 
 
-def _passage_after_a_jump(gate_position_error_m, offset=(3.0, -2.0), seconds=1.0):
+def _passage_after_a_jump(gate_position_error_m, offset=(3.0, -2.0), seconds=1.0, gate_before=False):
     """At rest at the map's origin while fixes of a gate say the drone is `offset` away (the
-    believed gate that far off); the corrected position before and after the passage."""
+    believed gate that far off); the corrected position before and after the passage.
+    `gate_before`: a passage at the start (before the first one every map bounds its fixes
+    by the podium's placement)."""
     params = EstimatorParams.load()
     est = StateEstimator(params, np.array([0.0, 0.0, -1.5]), 0.0, gate_position_error_m=gate_position_error_m)
     est.on_sensors(hover_imu(0.0, 0.05), np.zeros((0, 3)))
+    if gate_before:
+        est.on_gate_passed(0.05)
     t, seen = 0.05, np.array([offset[0], offset[1], -1.5])
     for _ in range(int(seconds * 60)):
         est.on_sensors(hover_imu(t, t + 1 / 60), np.array([[t, 1.5, 1.0]]))
@@ -271,7 +275,7 @@ def test_a_passage_keeps_of_the_correction_what_the_maps_declared_error_leaves_t
     up to 3 m off: it keeps the share a Kalman gain gives the odometry's drift since take-off
     against the map's error (uniform: variance 3^2 / 3), so the next gate is not believed off
     by this one's error too."""
-    _, _, before, after = _passage_after_a_jump(0.0)
+    _, _, before, after = _passage_after_a_jump(0.0, gate_before=True)
     assert before == pytest.approx([3.0, -2.0], abs=0.05) and after == pytest.approx(before, abs=1e-9)
     params, t, before, after = _passage_after_a_jump(3.0)
     assert before == pytest.approx([3.0, -2.0], abs=0.05)
@@ -283,24 +287,30 @@ def test_a_passage_keeps_of_the_correction_what_the_maps_declared_error_leaves_t
 
 def test_a_declared_map_error_bounds_where_a_fix_may_put_the_drone():
     """Gates declared up to 3 m off: a fix 8 m from the prediction is another gate seen where
-    this one was expected, and is not buffered; 3 m is the map's error. A map declared
-    exact (0) bounds nothing (its corrections are the drift's, and the MHE's RANSAC judges)."""
-    for declared, far_taken in ((3.0, False), (0.0, True)):
+    this one was expected, and is not buffered; 3 m is the map's error. A map declared exact
+    (0) bounds its fixes by the podium's placement and the drift alone before the first
+    passage, and after it nothing (its corrections are the drift's; the MHE's RANSAC judges)."""
+    for declared, passed, near_taken, far_taken in ((3.0, False, True, False), (3.0, True, True, False), (0.0, False, False, False), (0.0, True, True, True)):
         est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -1.5]), 0.0, gate_position_error_m=declared)
         est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
-        near = GateMeasurement(0.1, 0, np.array([3.0, -2.9, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=12.0)
-        far = GateMeasurement(0.12, 0, np.array([-8.0, -0.5, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=22.0)
-        assert est.on_gate_measurement(near, 0.15)
-        assert est.on_gate_measurement(far, 0.15) is far_taken
-        assert est.counts["fixes_implausible"] == (0 if far_taken else 1)
+        if passed:
+            est.on_gate_passed(0.2)
+            est.on_sensors(hover_imu(0.2, 0.4), np.zeros((0, 3)))
+        t = 0.3 if passed else 0.1
+        near = GateMeasurement(t, 0, np.array([3.0, -2.9, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=12.0)
+        far = GateMeasurement(t + 0.02, 0, np.array([-8.0, -0.5, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=22.0)
+        assert est.on_gate_measurement(near, t + 0.05) is near_taken, (declared, passed)
+        assert est.on_gate_measurement(far, t + 0.05) is far_taken, (declared, passed)
+        assert est.counts["fixes_implausible"] == (not near_taken) + (not far_taken)
 
 
 def test_a_declared_gate_yaw_error_bounds_fixes_by_the_turn_about_the_gate():
     """Gates declared turned up to 20 deg: a gate 12 m ahead so turned moves its fixes up to
     2 x 12 x sin(10 deg) = 4.2 m about it; a fix 4 m aside is taken, one 7 m aside (a far gate
-    seen where this one was expected) is not. The bound grows with the distance to the gate."""
+    seen where this one was expected) is not. The bound grows with the distance to the gate.
+    An exact map, before its first passage, bounds by the podium's placement alone."""
     centre = np.array([12.0, 0.0, -1.5])
-    for declared, aside_m, taken in ((20.0, 4.0, True), (20.0, 7.0, False), (40.0, 7.0, True), (0.0, 7.0, True)):
+    for declared, aside_m, taken in ((20.0, 4.0, True), (20.0, 7.0, False), (40.0, 7.0, True), (0.0, 7.0, False), (0.0, 1.0, True)):
         est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -1.5]), 0.0, gate_yaw_error_deg=declared)
         est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
         m = GateMeasurement(0.1, 0, np.array([0.0, aside_m, -1.5]), 0.0, 0.0, 8, 1.0, None, distance_m=12.0)

@@ -49,13 +49,14 @@ def test_the_window_decides_only_on_near_steady_agreeing_samples():
 
 
 def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
-    """Measured with GateNet version 8, seeds 0-5: seeds 1 and 5 turn the believed mount by
-    -10.2 and -10.1 deg and finish; the others hit the first gate before any turn (version 7
-    turned seed 0 by -13.1 deg, version 6 by -10.9). Without the estimate none of seeds 0-9
-    finished; with it about half do (racer campaign calibration)."""
+    """Measured with GateNet version 8, seeds 0-5: every flight turns the believed mount by
+    -9 to -14 deg, and all but seed 1 finish (it crashes into gate 1 after the turn, with the
+    estimate 0.35 m off: the S-turn out of gate 0 at 10 m/s). Before the podium's bound
+    (the estimator's reach before the first passage) the fixes 3 m off made the MHE jump, and
+    only seeds 1 and 5 turned. Without the estimate none of seeds 0-9 finished."""
     track, cams = load_track("austin"), load_camera_set()
     believed = perturbed_cameras(cams, yaw_deg=10.0)
-    turned = 0
+    turned = finished = 0
     for seed in range(6):
         r = fly_sim(track, load_vehicle(), load_tuning("s5"), seed, state="vision", cameras=cams, believed_cameras=believed,
                     params=EstimatorParams.load(), environment=environment(track_hall(track.name)), runtime=GateNetRuntime())
@@ -64,5 +65,6 @@ def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
         if turns:
             turned += 1
             assert -14.0 < sum(turns) < -7.0, (seed, turns)  # back towards the true mount, 10 deg the other way
-            assert summary["finished"], (seed, summary["end"])
-    assert turned >= 2
+            finished += summary["finished"]
+    assert turned >= 5
+    assert finished >= 4

@@ -269,10 +269,14 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
-        if self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0:
+        if self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0 or self.counts["passages"] == 0:
             # a gate the declared map error and the drift cannot put there: another gate, seen
             # where this one was expected (baltimore's g2 through g1's place, 3 m off). A gate
-            # turned by Y turns its fixes about it: 2 d sin(Y / 2) from a drone d m away
+            # turned by Y turns its fixes about it: 2 d sin(Y / 2) from a drone d m away. Before
+            # the first passage every map is bounded, the odometry being the podium's placement
+            # and its drift (baltimore from its podium: 4 corners of g1 and the gate seen
+            # through it, a fix 9 m off); after it an exact map's corrections are the drift's,
+            # and the MHE's RANSAC judges
             reach = self.gate_position_error_m + 3.0 * math.sqrt(self._drift_var_at(t_pair)) + p.inlier_position_m
             if self.gate_yaw_error_deg > 0:
                 d = math.inf if gate_centre_ned_m is None else math.hypot(px - float(gate_centre_ned_m[0]), py - float(gate_centre_ned_m[1]))
