@@ -1,6 +1,7 @@
 """Flight reports: a finished, a crashed and a killed flight's logs each give a page that says
 how the run ended, with its plots; a real headless browser opens it where one is installed."""
 
+import re
 import shutil
 from pathlib import Path
 import subprocess
@@ -67,17 +68,41 @@ def test_a_killed_flight_s_cut_log_still_reports(logs, tmp_path):
     assert res.returncode == 2 and "no such log" in res.stderr
 
 
-@pytest.mark.skipif(not (shutil.which("chromium") or shutil.which("chromium-browser")), reason="no headless browser installed")
+def _browser() -> str | None:
+    """A headless Chromium: a system one, or the private copy `scripts/dev test` unpacks beside
+    the environment's Python (.venv/bin/chromium-headless-shell)."""
+    for name in ("chromium", "chromium-browser", "chromium-headless-shell"):
+        if found := shutil.which(name):
+            return found
+    own = Path(sys.executable).parent / "chromium-headless-shell"
+    return str(own) if own.exists() else None
+
+
+def _headless(browser: str, page: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000", *args, page.as_uri()],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.skipif(_browser() is None, reason="no headless browser installed (scripts/dev test unpacks one on Debian)")
 def test_a_real_headless_browser_renders_the_page(logs, tmp_path):
+    import cv2
+
     _, done, _, _ = logs
+    browser = _browser()
     page = make_report(done, tmp_path / "r")
-    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    dom = _headless(browser, page, "--dump-dom")
+    assert 'id="verdict">FINISHED' in dom.stdout and dom.stdout.count("<img") >= 3, dom.stderr[-500:]
+    # every plot decoded: a copy of the page beside it writes each image's decoded width into the DOM
+    probe = page.with_name("probe.html")
+    script = "<script>onload=()=>document.body.dataset.widths=[...document.images].map(i=>i.naturalWidth).join(' ')</script>"
+    probe.write_text(page.read_text().replace("</body>", script + "</body>"))
+    widths = re.search(r'data-widths="([0-9 ]*)"', _headless(browser, probe, "--dump-dom").stdout)
+    assert widths and len(widths[1].split()) >= 3 and all(int(w) >= 400 for w in widths[1].split()), widths
     shot = tmp_path / "shot.png"
-    res = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}", "--window-size=1000,3000", page.as_uri()],
-                         capture_output=True, text=True, timeout=120)
-    assert shot.exists() and shot.stat().st_size > 20000, res.stderr[-500:]
-    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120)
-    assert 'id="verdict">FINISHED' in dom.stdout and dom.stdout.count("<img") >= 3
+    res = _headless(browser, page, f"--screenshot={shot}", "--window-size=1000,3000")
+    img = cv2.imread(str(shot))
+    assert img is not None and img.shape[:2] == (3000, 1000), res.stderr[-500:]
+    assert ((img.max(axis=2).astype(int) - img.min(axis=2)) > 60).sum() > 5000  # the plots' coloured lines, drawn
 
 
 def test_a_report_never_writes_over_a_file_of_someone_else_s(logs, tmp_path):
