@@ -18,6 +18,7 @@ import hashlib
 import json
 import math
 import os
+import socket
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -374,6 +375,8 @@ def _ray_start(workers: int, address: str | None):  # noqa: ANN202 - (the ray mo
         raise ConfigError("--backend", "", "ray is not installed (pip install 'racer[ray]')") from None
     address = address or os.environ.get("RAY_ADDRESS")
     started = not ray.is_initialized()
+    if started and address:
+        _probe_ray_address(address)
     if started:
         # a cluster's nodes need racer installed, as the local workers have it
         try:
@@ -381,6 +384,21 @@ def _ray_start(workers: int, address: str | None):  # noqa: ANN202 - (the ray mo
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise ConfigError("--address", str(address or ""), f"no Ray cluster there ({type(exc).__name__}: {str(exc)[:200]})") from None
     return ray, started
+
+
+def _probe_ray_address(address: str) -> None:
+    """A TCP connection to the cluster's head first: Ray itself retries a dead address for
+    minutes (ray 2.61: a GCS client waiting with no deadline), where a user wants an answer."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.removeprefix("ray://")
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError("--address", address, "expected host:port (or ray://host:port, auto)")
+    try:
+        socket.create_connection((host, int(port)), timeout=3.0).close()
+    except OSError as exc:
+        raise ConfigError("--address", address, f"no Ray cluster there (nothing answers at {hostport}: {exc.strerror or type(exc).__name__})") from None
 
 
 def _ray_runs(ray, todo: list[tuple[Setting, int]], sdict: dict, record: Callable[[dict], None]) -> None:  # noqa: ANN001 - the ray module
