@@ -296,6 +296,8 @@ def test_a_campaign_on_a_local_ray_gives_the_runs_the_pool_gives(small, tmp_path
     pool = {run_key(r): r.get("lap_time_s") for r in run_campaign(spec, tmp_path / "pool", workers=2)}
     with pytest.raises(ConfigError, match="no Ray cluster"):
         run_campaign(spec, tmp_path / "nowhere", workers=1, backend="ray", address="127.0.0.1:9")
+    with pytest.raises(ConfigError, match="expected host:port"):
+        run_campaign(spec, tmp_path / "nowhere", workers=1, backend="ray", address="head-node")
     assert not (tmp_path / "nowhere").exists()  # a bad address leaves no folder behind
     on_ray = run_campaign(spec, tmp_path / "ray", workers=2, backend="ray")  # starts a local Ray of 2 CPUs, and stops it
     assert {run_key(r): r.get("lap_time_s") for r in on_ray} == pool
