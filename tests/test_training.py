@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from racer.training.augment import AugmentParams, augment, motion_blur_kernel
-from racer.vision.config import LITE, PAPER, GateNetConfig
+from racer.vision.config import LITE, LITE_EFFNET, LITE_EFFNET_224, PAPER, GateNetConfig
 from racer.training.dataset import DatasetError, data_mask_shows, list_pairs, make_dataset, read_pair
 from racer.vision.preprocess import centre_crop_square, iou, to_network
 
@@ -120,7 +120,9 @@ def test_what_the_masks_show_is_part_of_the_config_not_the_network():
     assert GateNetConfig.from_dict(face.to_dict()) == face
     legacy = {k: v for k, v in LITE.to_dict().items() if k != "mask_shows"}  # a checkpoint from before
     assert GateNetConfig.from_dict(legacy).mask_shows == "silhouette"
-    assert face.same_network(LITE) and face != LITE and not replace(LITE, width=0.5).same_network(LITE)
+    assert face.weights_fit(LITE) and face != LITE and not replace(LITE, width=0.5).weights_fit(LITE)
+    # every config is fully convolutional: the weights fit at another input size, not another encoder
+    assert LITE_EFFNET_224.weights_fit(LITE_EFFNET) and not LITE_EFFNET.weights_fit(LITE)
     with pytest.raises(ValueError, match="mask_shows"):
         replace(LITE, mask_shows="outline")
 
@@ -319,6 +321,26 @@ def test_train_grows_a_checkpoint_into_a_deeper_config(tiny_set, tmp_path, monke
     with pytest.raises(training.TrainError, match="lose convolutions"):
         training.train(tiny_set, tmp_path / "back", training.TrainOptions(config="tiny", epochs=1, max_train=8),
                        init=tmp_path / "run" / "last.pt", report=said.append)
+
+
+def test_train_fine_tunes_a_checkpoint_at_another_input_size(tiny_set, tmp_path, monkeypatch):
+    from racer.training import train as training
+    from racer.training.gatenet import GateNet
+
+    bigger = replace(TINY, name="tiny-96", input_size_px=96)
+    monkeypatch.setitem(training.CONFIGS, "tiny-96", bigger)
+    torch.manual_seed(0)
+    start = tmp_path / "tiny.pt"
+    weights = GateNet(TINY).state_dict()
+    torch.save({"config": TINY.to_dict(), "model": weights}, start)
+    said: list[str] = []
+    training.train(tiny_set, tmp_path / "run", training.TrainOptions(config="tiny-96", epochs=1, batch_size=4, max_train=8, learning_rate=1e-9, weight_decay=0.0),
+                   init=start, report=said.append)
+    assert "(trained at 64 px)" in said[0]
+    ck = training.load_checkpoint(tmp_path / "run" / "last.pt")
+    assert ck["config"]["input_size_px"] == 96
+    # the 64 px weights were the start: a learning rate of 1e-9 leaves them where they were
+    assert max(float((ck["model"][k].float() - weights[k].float()).abs().max()) for k in weights if weights[k].is_floating_point() and "running_" not in k) < 1e-4
 
 
 @pytest.fixture(scope="module")

@@ -221,12 +221,12 @@ def train(data: Path, out_dir: Path, opts: TrainOptions, resume: Path | None = N
         report(f"resumed from {resume} after epoch {start_epoch}")
     elif init_ck is not None:
         ck = init_ck
-        if GateNetConfig.from_dict(ck["config"]).same_network(config):  # the weights fit, whatever masks they learned
+        old = GateNetConfig.from_dict(ck["config"])
+        if old.weights_fit(config):  # whatever masks they learned, and at whatever input size
             model.load_state_dict(ck["model"])
-            report(f"fine-tuning from the weights of {init}")
+            report(f"fine-tuning from the weights of {init}" + (f" (trained at {old.input_size_px} px)" if old.input_size_px != config.input_size_px else ""))
         else:
             # A deeper config may start from a shallower one's weights (see grow_from).
-            old = GateNetConfig.from_dict(ck["config"])
             try:
                 added = grow_from(model, ck["model"], old)
             except ValueError as exc:

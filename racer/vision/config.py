@@ -72,9 +72,10 @@ class GateNetConfig:
                    width=float(d["width"]), convs_per_level=_counts(d["convs_per_level"]), encoder=str(d.get("encoder", "plain")),
                    mask_shows=str(d.get("mask_shows", "silhouette")))
 
-    def same_network(self, other: GateNetConfig) -> bool:
-        """The same shape of network (weights fit both), whatever their masks showed."""
-        return replace(self, mask_shows=other.mask_shows) == other
+    def weights_fit(self, other: GateNetConfig) -> bool:
+        """Each weight has the same shape in both: the same network but for its name and input
+        size (every configuration is fully convolutional), whatever their masks showed."""
+        return replace(self, name=other.name, input_size_px=other.input_size_px, mask_shows=other.mask_shows) == other
 
 
 def _counts(value: object) -> int | tuple[int, int, int, int]:
@@ -96,4 +97,8 @@ LITE = GateNetConfig("lite", 160, filters=(8, 16, 48, 64), width=1.0, convs_per_
 # reality gap (issue 13).
 LITE_EFFNET = GateNetConfig("lite-effnet", 160, encoder="efficientnet-lite0")
 
-CONFIGS = {c.name: c for c in (PAPER, LITE, LITE_EFFNET)}
+# Ours: the same network fed 224 px, for small far gates and corners finer than the 160 px
+# output's 4.5 frame pixels (the encoder is fully convolutional: lite-effnet's weights start it).
+LITE_EFFNET_224 = GateNetConfig("lite-effnet-224", 224, encoder="efficientnet-lite0")
+
+CONFIGS = {c.name: c for c in (PAPER, LITE, LITE_EFFNET, LITE_EFFNET_224)}
