@@ -104,7 +104,7 @@ def main() -> None:
 @click.option("--environment", "environment_name", default=None, help="Rendered hall for the camera (default: the track's own hall, else warehouse).")
 @click.option("--look", default="flat", show_default=True, type=click.Choice(["flat", "real"]),
               help="How the hall is drawn: flat colours, or the real look (AIRR artwork, textures; about 7 ms more a frame).")
-@click.option("--model", default=None, help="GateNet ONNX model (default: version 8, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU; version 4: models/gatenet-lite.onnx).")
+@click.option("--model", default=None, help="GateNet ONNX model (default: version 9, models/gatenet-lite-effnet-int8.onnx on the CPU, the float gatenet-lite-effnet.onnx on a GPU; version 4: models/gatenet-lite.onnx).")
 @click.option("--vision-latency", default="0.020", show_default=True, help="Lockstep: seconds from frame arrival to the fix reaching the estimator, or 'measured' (wall time; not reproducible).")
 @click.option("--realtime", is_flag=True, help="Run the onboard program as threads on the wall clock, the simulator beside it.")
 @click.option("--fault", "fault_specs", multiple=True, metavar="KIND@T[+DURATION]", help="Inject a fault at T s for DURATION s (default: to the end); repeatable. Kinds: imu-nan, imu-silent, imu-stuck, camera-freeze, camera-lost, link-loss, vision-stall, gatenet-nan.")

@@ -49,9 +49,9 @@ def test_the_window_decides_only_on_near_steady_agreeing_samples():
 
 
 def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
-    """Measured with GateNet version 8, seeds 0-5: every flight turns the believed mount by
-    -9 to -14 deg, and all but seed 1 finish (it crashes into gate 1 after the turn, with the
-    estimate 0.35 m off: the S-turn out of gate 0 at 10 m/s). Before the podium's bound
+    """Measured with GateNet version 9, seeds 0-5: seeds 1-5 turn the believed mount by -9.7 to
+    -11.3 deg and finish; seed 0 hits gate 1 before any turn (the S-turn out of gate 0). With
+    version 8 every seed turned and seed 1 crashed after its turn. Before the podium's bound
     (the estimator's reach before the first passage) the fixes 3 m off made the MHE jump, and
     only seeds 1 and 5 turned. Without the estimate none of seeds 0-9 finished."""
     track, cams = load_track("austin"), load_camera_set()

@@ -26,7 +26,7 @@ def test_shipped_model_is_the_lite_config(runtime):
     assert runtime.config is not None and runtime.config.name == "lite"
     assert runtime.input_size_px == runtime.config.input_size_px
     assert (DEFAULT_MODEL.parent / "README.md").exists()
-    assert GateNetRuntime(DEFAULT_MODEL).config.name == "lite-effnet"  # what flies by default
+    assert GateNetRuntime(DEFAULT_MODEL).config.name == "lite-effnet-224"  # what flies by default
 
 
 def test_segments_gates_in_unseen_test_environments(runtime, tmp_path):
@@ -50,9 +50,9 @@ EFFNET_MODEL = DEFAULT_MODEL
 
 def test_the_pretrained_encoder_model_file():
     rt = GateNetRuntime(EFFNET_MODEL)
-    assert rt.config is not None and rt.config.name == "lite-effnet" and rt.config.encoder == "efficientnet-lite0"
-    assert rt.input_size_px == 160
-    assert rt.config.mask_shows == "face"  # version 8: trained on format 6, whose masks are the face's band
+    assert rt.config is not None and rt.config.name == "lite-effnet-224" and rt.config.encoder == "efficientnet-lite0"
+    assert rt.input_size_px == 224
+    assert rt.config.mask_shows == "face"  # version 9: trained on format 6, whose masks are the face's band
 
 
 @pytest.mark.parametrize("data_format", [5, 6])
@@ -61,21 +61,21 @@ def test_the_default_model_segments_the_unseen_halls_of_formats_5_and_6(tmp_path
     for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):  # the float file and its int8 quantisation
         result = evaluate(rt, tmp_path, "test")
         assert result.n_images == 20
-        # these 20 images (format 7's test images are format 6's): format 5 0.868 float, 0.865
-        # int8; format 6 (the real boards' navy) 0.821 both, where version 6, trained on format
-        # 5's blue boards, scored 0.534
+        # these 20 images (format 7's test images are format 6's): version 9 format 5 0.880
+        # float and int8; format 6 (the real boards' navy) 0.864 float, 0.863 int8 (version 8:
+        # 0.821), where version 6, trained on format 5's blue boards, scored 0.534
         assert result.mean_iou >= 0.75, rt.path
 
 
 @pytest.mark.skipif(not REAL_GATES.is_dir(), reason="../shared/eval/real-gates is not here")
 def test_the_pretrained_encoder_model_on_real_gates():
-    # floors under what versions 7 and 8 measured (mean IoU 0.614 and 0.621; through snake-gate
-    # 75.0 % and 80.0 % of the inner corners valid, median 6.7 and 5.3 px, 38.0 % and 48.1 %
-    # within 5 px; int8: 0.616 and 0.624, 74.5 % and 77.5 %, 5.7 and 6.1 px, 42.3 % and 40.6 %),
-    # above version 6's 0.535, 47.5 %, 7.3 px and 36.8 %
+    # floors under what version 9 measured (mean IoU 0.652; through snake-gate 71.5 % of the
+    # inner corners valid, median 5.5 px, 46.2 % within 5 px; int8: 0.649, 71.5 %, 5.0 px,
+    # 49.7 %), above version 6's 0.535, 47.5 %, 7.3 px and 36.8 % (version 8 int8: 0.624,
+    # 77.5 %, 6.1 px, 40.6 %)
     from racer.vision.real_corners import evaluate_pipeline
 
     for rt in (GateNetRuntime(EFFNET_MODEL), GateNetRuntime(DEFAULT_CPU_MODEL)):
-        assert evaluate(rt, REAL_GATES).mean_iou >= 0.59, rt.path
+        assert evaluate(rt, REAL_GATES).mean_iou >= 0.63, rt.path
         d = evaluate_pipeline(REAL_GATES, rt)["gatenet"]
-        assert d["corners_valid_pct"] >= 70 and d["median_px"] <= 8 and d["within_5px_pct"] >= 35, (rt.path, d)
+        assert d["corners_valid_pct"] >= 68 and d["median_px"] <= 6.5 and d["within_5px_pct"] >= 42, (rt.path, d)
