@@ -139,6 +139,28 @@ def test_after_a_passage_fewer_fixes_make_the_jump():
     assert m.min_fixes == 3 and Mhe().min_fixes_after_passage == 4
 
 
+def test_on_an_uncertain_map_the_first_fix_after_a_passage_jumps():
+    """A map declared off jumps on min_fixes_after_passage_uncertain_map fixes after a passage
+    (the next gate may be seen for a few frames only); an exact map still waits, and from the
+    podium both wait for min_fixes_to_jump."""
+    params = Mhe(min_fixes_to_jump=8, min_fixes_after_passage=4, min_fixes_after_passage_uncertain_map=1)
+    for uncertain, jumps_after in ((True, 1), (False, 4)):
+        m = MovingHorizon(params, uncertain_map=uncertain)
+        for k in range(7):
+            m.add(k * 0.02, 2.0, -1.0, 0.0)
+        assert not m.active
+        m.reset(passage=True)
+        for k in range(jumps_after):
+            assert not m.active
+            m.add(1.0 + k * 0.02, -4.5, 3.0, 0.0)
+        shrink = jumps_after / (jumps_after + params.ridge_offset)  # the offset's ridge, in samples
+        assert m.active and m.correction["px"].at(1.0) == pytest.approx(-4.5 * shrink, abs=0.05) and m.correction["py"].at(1.0) == pytest.approx(3.0 * shrink, abs=0.05)
+    assert Mhe().min_fixes_after_passage_uncertain_map == 1
+    declared = StateEstimator(EstimatorParams(), np.zeros(3), 0.0, gate_position_error_m=5.0)
+    assert declared.mhe.uncertain_map and not StateEstimator(EstimatorParams(), np.zeros(3), 0.0).mhe.uncertain_map
+    assert StateEstimator(EstimatorParams(), np.zeros(3), 0.0, gate_yaw_error_deg=40.0).mhe.uncertain_map
+
+
 # ---- attitude, odometry, altitude -----------------------------------------------------------
 
 def test_attitude_from_accel_at_rest_and_gyro_integration():

@@ -78,7 +78,7 @@ class StateEstimator:
         o = params.odometry
         self.odometry = Odometry(OdometryModel.ALPHA, o.drag_x_per_s, o.drag_y_per_s, o.alpha, float(self.start_ned_m[0]), float(self.start_ned_m[1]))
         self.altitude = AltitudeFilter(params.altitude, -float(self.start_ned_m[2]))
-        self.mhe = MovingHorizon(params.mhe, seed)
+        self.mhe = MovingHorizon(params.mhe, seed, uncertain_map=self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0)
         self.attitude: ComplementaryFilter | None = None
         self.t_s: float | None = None
         self._r = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]

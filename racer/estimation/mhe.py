@@ -3,11 +3,12 @@ estimation"); the fit itself is rust/mhe through `racer._native.mhe_fit`.
 
 Per axis (px, py, yaw) the buffer holds vision fixes paired with the odometry's prediction at
 the same instant: at most `buffer_samples` of them and none older than `buffer_s`. Once at
-least `min_fixes_to_jump` fixes are in (`min_fixes_after_passage` once a gate has been passed;
-counted from the last reset), each new fix refits the axis; the position corrections apply at
-once (offset + velocity x time since the fit's reference); the yaw correction is the heading's
-error, which the estimator turns in gradually between passages and what is left of it at a
-passage (`take_yaw`).
+least `min_fixes_to_jump` fixes are in (`min_fixes_after_passage` once a gate has been passed,
+`min_fixes_after_passage_uncertain_map` on a map declared off; counted from the last reset),
+each new fix refits the axis; the position corrections apply at once (offset + velocity x
+time since the fit's reference); the yaw correction is the heading's error, which the
+estimator turns in gradually between passages and what is left of it at a passage
+(`take_yaw`).
 """
 
 from __future__ import annotations
@@ -38,8 +39,11 @@ class AxisCorrection:
 
 
 class MovingHorizon:
-    def __init__(self, params: Mhe, seed: int = 0) -> None:
+    def __init__(self, params: Mhe, seed: int = 0, uncertain_map: bool = False) -> None:
+        """`uncertain_map`: the map's gates are declared off (the threshold after a passage is
+        then `min_fixes_after_passage_uncertain_map`)."""
         self.params = params
+        self.uncertain_map = uncertain_map
         self.seed = seed
         self._fits = 0
         self.buffer: deque[tuple[float, float, float, float, float]] = deque(maxlen=params.buffer_samples)  # t, dpx, dpy, dyaw, weight
@@ -52,7 +56,8 @@ class MovingHorizon:
         """Start from zero: at a gate passage (`passage`) the prediction now holds the corrected
         state, so the buffers and the corrections start again."""
         if passage:
-            self.min_fixes = self.params.min_fixes_after_passage
+            p = self.params
+            self.min_fixes = p.min_fixes_after_passage_uncertain_map if self.uncertain_map else p.min_fixes_after_passage
         self.buffer.clear()
         self.correction = {a: AxisCorrection() for a in AXES}
         self.active = False
