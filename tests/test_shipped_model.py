@@ -71,9 +71,10 @@ def test_the_default_model_segments_the_unseen_halls_of_formats_5_and_6(tmp_path
 def test_the_pretrained_encoder_model_on_real_gates():
     # floors under what version 9 measured (mean IoU 0.652; through snake-gate 71.5 % of the
     # inner corners valid, median 5.5 px, 46.2 % within 5 px), above version 6's 0.535, 47.5 %,
-    # 7.3 px and 36.8 %. The int8 file's own floors: on onnxruntime 1.32 it measures 0.636,
-    # 67.0 %, 5.75 px, 42.5 % (on the release before, 0.649, 71.5 %, 5.0 px, 49.7 %; the float
-    # file's figures did not move)
+    # 7.3 px and 36.8 %. The int8 file's own floors: its integer kernels differ by CPU, and on an
+    # AMD EPYC with AVX2 and no VNNI it measures 0.636, 67.0 %, 5.75 px, 42.5 % (onnxruntime
+    # 1.22 to 1.32 alike; where it was made, 0.649, 71.5 %, 5.0 px, 49.7 %); the float file's
+    # figures are the same on both
     from racer.vision.real_corners import evaluate_pipeline
 
     for rt, iou, valid, within in ((GateNetRuntime(EFFNET_MODEL), 0.63, 68, 42), (GateNetRuntime(DEFAULT_CPU_MODEL), 0.62, 64, 40)):
