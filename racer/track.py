@@ -244,6 +244,12 @@ class Track:
         return turns
 
 
+def map_declared_off(gate_position_error_m: float, gate_yaw_error_deg: float) -> bool:
+    """A map whose gates may stand metres off or turned from their listed place: the gate-prior
+    gives way sooner, and the estimator bounds its fixes and jumps sooner after a passage."""
+    return gate_position_error_m > 0 or gate_yaw_error_deg > 0
+
+
 def build_track(spec: TrackSpec, source: str) -> Track:
     by_name = {g.name: g for g in spec.gates}
     names = spec.order if spec.order is not None else [g.name for g in spec.gates]

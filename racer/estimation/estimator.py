@@ -21,6 +21,7 @@ from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
 from racer.estimation.params import EstimatorParams
 from racer.geometry import clamp
 from racer.messages import StateSample
+from racer.track import map_declared_off
 from racer.vision.pnp import GateMeasurement
 
 HISTORY_MARGIN_S = 0.5
@@ -73,12 +74,13 @@ class StateEstimator:
         self.params = params
         self.gate_position_error_m = float(gate_position_error_m)
         self.gate_yaw_error_deg = float(gate_yaw_error_deg)
+        self.map_declared_off = map_declared_off(self.gate_position_error_m, self.gate_yaw_error_deg)
         self.start_ned_m = np.asarray(start_ned_m, dtype=float)
         self.start_yaw_rad = float(start_yaw_rad)
         o = params.odometry
         self.odometry = Odometry(OdometryModel.ALPHA, o.drag_x_per_s, o.drag_y_per_s, o.alpha, float(self.start_ned_m[0]), float(self.start_ned_m[1]))
         self.altitude = AltitudeFilter(params.altitude, -float(self.start_ned_m[2]))
-        self.mhe = MovingHorizon(params.mhe, seed, uncertain_map=self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0)
+        self.mhe = MovingHorizon(params.mhe, seed, uncertain_map=self.map_declared_off)
         self.attitude: ComplementaryFilter | None = None
         self.t_s: float | None = None
         self._r = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
@@ -269,7 +271,7 @@ class StateEstimator:
             self.counts["fixes_stale"] += 1
             return False
         px, py, yaw, applied = pred[0], pred[1], pred[2], pred[6]
-        if self.gate_position_error_m > 0 or self.gate_yaw_error_deg > 0 or self.counts["passages"] == 0:
+        if self.map_declared_off or self.counts["passages"] == 0:
             # a gate the declared map error and the drift cannot put there: another gate, seen
             # where this one was expected (baltimore's g2 through g1's place, 3 m off). A gate
             # turned by Y turns its fixes about it: 2 d sin(Y / 2) from a drone d m away. Before

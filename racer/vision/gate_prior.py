@@ -30,7 +30,7 @@ import numpy as np
 
 from racer._native import SnakeGateDetection, judge_gate_corners, judge_gate_in_image, project_fisheye
 from racer.camera import FisheyeCamera
-from racer.track import Gate
+from racer.track import Gate, map_declared_off
 
 # The 8 labelled corners: outer TL, TR, BR, BL, inner TL, TR, BR, BL (Gate.corners_gate_m).
 # The geometry (sides, angles, the similarity fit) is rust/gate_prior; this class keeps the
@@ -170,7 +170,7 @@ UNCERTAIN_MAP_RECOVERY_S = 0.1
 
 def prior_for_map(gate_position_error_m: float, gate_yaw_error_deg: float = 0.0) -> GatePrior:
     """The gate-prior for a map whose gates may be this far off (m) and turned (deg)."""
-    return GatePrior(recovery_s=UNCERTAIN_MAP_RECOVERY_S) if gate_position_error_m > 0 or gate_yaw_error_deg > 0 else GatePrior()
+    return GatePrior(recovery_s=UNCERTAIN_MAP_RECOVERY_S) if map_declared_off(gate_position_error_m, gate_yaw_error_deg) else GatePrior()
 
 
 def flag_bits(flags: np.ndarray) -> int:
