@@ -48,10 +48,24 @@ def test_the_window_decides_only_on_near_steady_agreeing_samples():
     assert m.corrected_rad == turns[9]
 
 
+def test_the_window_slides_so_spread_samples_hold_a_decision_back_only_while_they_are_in_it():
+    m = MountYaw(samples=10)
+    # take-off: samples spread from -2 to 18 deg, then agreeing ones at 10 deg
+    spread = [m.add(math.radians(v), 5.0, 0.2) for v in np.linspace(-2.0, 18.0, 10)]
+    assert spread == [None] * 10
+    steady = [m.add(math.radians(10.0), 5.0, 0.2) for _ in range(10)]
+    # a batch window would wait for all ten; the sliding one turns once enough spread samples
+    # left it: after three (the window then 4.7 to 18 deg and three 10s, interquartile 3.7 deg)
+    k = next(i for i, t in enumerate(steady) if t is not None)
+    assert k == 2 and math.degrees(steady[k]) == pytest.approx(-10.0, abs=1e-9)
+    assert steady[k + 1:] == [None] * (9 - k)  # the window starts again after a turn
+    assert m.corrected_rad == pytest.approx(math.radians(-10.0))
+
+
 def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
-    """Measured with GateNet version 9, seeds 0-5: seeds 1-5 turn the believed mount by -9.7 to
-    -11.3 deg and finish; seed 0 hits gate 1 before any turn (the S-turn out of gate 0). With
-    version 8 every seed turned and seed 1 crashed after its turn. Before the podium's bound
+    """Measured with GateNet version 9, seeds 0-5: all six turn the believed mount by -9.7 to
+    -13.4 deg and finish. Before the window slid, seed 0 hit gate 2 before any turn (the S-turn
+    out of gate 1). With version 8 every seed turned and seed 1 crashed after its turn. Before the podium's bound
     (the estimator's reach before the first passage) the fixes 3 m off made the MHE jump, and
     only seeds 1 and 5 turned. Without the estimate none of seeds 0-9 finished."""
     track, cams = load_track("austin"), load_camera_set()
@@ -67,4 +81,4 @@ def test_flights_with_the_camera_believed_10_deg_off_turn_it_back():
             assert -14.0 < sum(turns) < -7.0, (seed, turns)  # back towards the true mount, 10 deg the other way
             finished += summary["finished"]
     assert turned >= 5
-    assert finished >= 4
+    assert finished >= 5

@@ -6,9 +6,9 @@ podium, where it looks like a heading error. Tilted in flight, though, the camer
 vertical tells: the world's down as plain PnP sees it (six degrees of freedom; gates stand
 upright), taken into the body through the believed mount, is the IMU's body-frame down turned
 about the body's z axis by the mount's error (`mount_yaw_sample`). Every fix gives a sample
-while the body leans enough; their median over `samples` of them, when beyond
-`min_correction_deg` and their spread within `max_spread_deg`, turns the believed mount back,
-and the samples start again.
+while the body leans enough; the median of the last `samples` of them (a sliding window), when
+beyond `min_correction_deg` and their spread within `max_spread_deg`, turns the believed mount
+back, and the samples start again.
 
 Measured on austin (S.5, on vision, seeds 0-1, fixes within 8 m): with the believed mount
 turned 10 deg the samples' medians were 10.9 and 7.9 deg (17 and 149 samples); with the exact
@@ -16,6 +16,14 @@ calibration -0.5 and -1.6 deg (IQR about 3 deg: the accelerometer's bias tilts t
 by about a degree). With this estimate the calibration campaign's camera yaw 10 deg finishes
 8 of 10 (none without), and 50 flights on the exact calibration (austin 0-9, 8 of each
 generated kind) turned nothing.
+
+The window slides (it was a batch of 20, emptied after each look, so one spread sample kept a
+batch from deciding and the next batch came too late: the failures hit gate 2 with nothing
+turned). Austin, camera yaw 10 deg, GateNet version 9, seeds 100-131: 30 of 32 finish against
+25. Replayed on the exact calibration's flights, the sliding window turns what the batch turns:
+nothing on austin (seeds 100-131), and 3 of 40 generated tracks (8 of each kind, the racer
+tuning, seeds 1000-1007: climb 6.7 and 14.8 deg, random 20.5 deg, each turned back later in
+its flight, all three finished).
 """
 
 from __future__ import annotations
@@ -64,11 +72,13 @@ class MountYaw:
                 and tilt_rate_radps <= math.radians(self.max_tilt_rate_dps)):
             return None
         self._window.append(sample_rad)
+        if len(self._window) > self.samples:  # a sliding window: one sample that spreads it holds no decision back for a whole window
+            self._window.popleft()
         if len(self._window) < self.samples:
             return None
         q25, median, q75 = (float(v) for v in np.percentile(self._window, [25, 50, 75]))
-        self._window.clear()
         if abs(median) < math.radians(self.min_correction_deg) or q75 - q25 > math.radians(self.max_spread_deg):
             return None
+        self._window.clear()  # its samples saw the mount before this turn
         self.corrected_rad -= median
         return -median
