@@ -519,9 +519,10 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Rendered data set (`racer dataset make`): frames of its training split calibrate the int8 ranges.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="int8 ONNX file to write (models/gatenet-lite-effnet-int8.onnx flies on the CPU, with --force).")
 @click.option("--frames", default=256, show_default=True, type=click.IntRange(min=1, max=100000), help="Calibration frames, spread evenly over the training split.")
+@click.option("--reduce-range", is_flag=True, help="Weights in 7 bits: the same results on x86 CPUs without VNNI as on those with it.")
 @click.option("--force", is_flag=True, help="Overwrite --out when it is there.")
 @_fails_cleanly
-def quantize_cmd(model: Path, data: Path, out: Path, frames: int, force: bool) -> None:
+def quantize_cmd(model: Path, data: Path, out: Path, frames: int, reduce_range: bool, force: bool) -> None:
     """Quantise a GateNet model to int8 for the CPU (onnxruntime, static, per channel).
 
     Decide on the rendered validation split (`racer eval gatenet --split val`), never on the
@@ -532,8 +533,8 @@ def quantize_cmd(model: Path, data: Path, out: Path, frames: int, force: bool) -
     if Path(model).resolve() == Path(out).resolve():
         raise RacerError("quantize: --model and --out must be different files")
     out = new_file(out, force, "quantize", has_force=True)
-    r = quantize_model(model, data, out, frames)
-    click.echo(f"{r.out_path}: int8, calibrated on {r.frames} frames; {r.bytes_in / 1e6:.2f} MB -> {r.bytes_out / 1e6:.2f} MB")
+    r = quantize_model(model, data, out, frames, reduce_range)
+    click.echo(f"{r.out_path}: int8{' (7-bit weights)' if reduce_range else ''}, calibrated on {r.frames} frames; {r.bytes_in / 1e6:.2f} MB -> {r.bytes_out / 1e6:.2f} MB")
 
 
 @main.group("eval")

@@ -145,6 +145,32 @@ def test_quantize_writes_an_int8_model_that_loads_and_refuses_to_overwrite(tmp_p
         calibration_inputs(real_like, 160)  # the real-gate layout is for evaluation only
 
 
+def test_reduce_range_keeps_the_weights_in_7_bits(tmp_path):
+    import json
+
+    import onnx
+    from onnx import numpy_helper
+
+    from racer.training.dataset import make_dataset
+    from racer.training.quantize import quantize_model
+    from racer.vision.runtime import QUANTIZED_KEY
+
+    data = tmp_path / "data"
+    make_dataset(data, 20, seed=3, block=10)
+    spans = {}
+    for reduce in (False, True):
+        out = tmp_path / f"int8-{reduce}.onnx"
+        quantize_model(DEFAULT_MODEL, data, out, 4, reduce_range=reduce)
+        proto = onnx.load(str(out))
+        weights = [numpy_helper.to_array(t) for t in proto.graph.initializer if t.data_type == onnx.TensorProto.INT8]
+        assert len(weights) > 20  # every convolution's
+        spans[reduce] = (min(int(w.min()) for w in weights), max(int(w.max()) for w in weights))
+        meta = json.loads({p.key: p.value for p in proto.metadata_props}[QUANTIZED_KEY])
+        assert ("reduce_range" in meta["weights"]) == reduce
+    assert spans[False][0] <= -100 or spans[False][1] >= 100  # the full int8 range is used
+    assert -64 <= spans[True][0] and spans[True][1] <= 64
+
+
 def test_a_gpu_gets_the_float_file_and_an_int8_file_is_kept_off_it(monkeypatch):
     import racer.vision.runtime as rt_mod
     from racer.vision.runtime import DEFAULT_CPU_MODEL

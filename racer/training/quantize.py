@@ -57,10 +57,12 @@ def calibration_inputs(data: Path, size_px: int, n_frames: int = CALIBRATION_FRA
     return [to_network(img, size_px) for _, img, _ in iter_pairs([pairs[i] for i in pick])]
 
 
-def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATION_FRAMES) -> QuantizeResult:
+def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATION_FRAMES, reduce_range: bool = False) -> QuantizeResult:
     """The int8 model of `model` calibrated on `data`'s training split, written to `out`
     (the caller has checked it may be written: racer/outputs.py's new_file); checked by
-    loading it as the flight does before it replaces `out`."""
+    loading it as the flight does before it replaces `out`. `reduce_range`: weights in 7 bits
+    (-64..63), so that x86 CPUs without VNNI, whose u8 x s8 multiply-adds saturate at 16 bits,
+    compute what the others do."""
     import onnx
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -86,12 +88,12 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
         try:
             quant_pre_process(str(model), str(pre), skip_symbolic_shape=True)  # the shapes are static; and no sympy needed
             quantize_static(str(pre), str(raw), Frames(), quant_format=QuantFormat.QOperator, activation_type=QuantType.QUInt8,
-                            weight_type=QuantType.QInt8, per_channel=True)
+                            weight_type=QuantType.QInt8, per_channel=True, reduce_range=reduce_range)
             proto = onnx.load(str(raw))
         except Exception as exc:  # noqa: BLE001 - onnxruntime's quantiser fails in many ways; say so in one line
             raise QuantizeError(f"{model}: onnxruntime could not quantise it ({exc.__class__.__name__}: {str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
     meta = {p.key: p.value for p in source_proto.metadata_props if p.key != WEIGHTS_DIGEST_KEY}
-    meta[QUANTIZED_KEY] = json.dumps({"format": "QOperator", "weights": "int8 per channel", "activations": "uint8", "calibration_frames": len(inputs),
+    meta[QUANTIZED_KEY] = json.dumps({"format": "QOperator", "weights": "int7 per channel (reduce_range)" if reduce_range else "int8 per channel", "activations": "uint8", "calibration_frames": len(inputs),
                                       "source_sha256": hashlib.sha256(model.read_bytes()).hexdigest()})
     meta[WEIGHTS_DIGEST_KEY] = weights_digest(proto)
     del proto.metadata_props[:]

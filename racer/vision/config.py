@@ -101,4 +101,7 @@ LITE_EFFNET = GateNetConfig("lite-effnet", 160, encoder="efficientnet-lite0")
 # output's 4.5 frame pixels (the encoder is fully convolutional: lite-effnet's weights start it).
 LITE_EFFNET_224 = GateNetConfig("lite-effnet-224", 224, encoder="efficientnet-lite0")
 
-CONFIGS = {c.name: c for c in (PAPER, LITE, LITE_EFFNET, LITE_EFFNET_224)}
+# Ours: fed 288 px, an output pixel 2.5 frame pixels, for corners nearer the 3 px asked of them.
+LITE_EFFNET_288 = GateNetConfig("lite-effnet-288", 288, encoder="efficientnet-lite0")
+
+CONFIGS = {c.name: c for c in (PAPER, LITE, LITE_EFFNET, LITE_EFFNET_224, LITE_EFFNET_288)}
