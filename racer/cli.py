@@ -519,7 +519,7 @@ def export_cmd(checkpoint: Path, out: Path, weights: Path | None, force: bool) -
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="Rendered data set (`racer dataset make`): frames of its training split calibrate the int8 ranges.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="int8 ONNX file to write (models/gatenet-lite-effnet-int8.onnx flies on the CPU, with --force).")
 @click.option("--frames", default=256, show_default=True, type=click.IntRange(min=1, max=100000), help="Calibration frames, spread evenly over the training split.")
-@click.option("--reduce-range", is_flag=True, help="Weights in 7 bits: the same results on x86 CPUs without VNNI as on those with it.")
+@click.option("--reduce-range", is_flag=True, help="Weights in 7 bits, which x86 CPUs without VNNI multiply without saturating.")
 @click.option("--force", is_flag=True, help="Overwrite --out when it is there.")
 @_fails_cleanly
 def quantize_cmd(model: Path, data: Path, out: Path, frames: int, reduce_range: bool, force: bool) -> None:

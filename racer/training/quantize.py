@@ -61,8 +61,8 @@ def quantize_model(model: Path, data: Path, out: Path, n_frames: int = CALIBRATI
     """The int8 model of `model` calibrated on `data`'s training split, written to `out`
     (the caller has checked it may be written: racer/outputs.py's new_file); checked by
     loading it as the flight does before it replaces `out`. `reduce_range`: weights in 7 bits
-    (-64..63), so that x86 CPUs without VNNI, whose u8 x s8 multiply-adds saturate at 16 bits,
-    compute what the others do."""
+    (-64..63), which the u8 x s8 multiply-adds of x86 CPUs without VNNI cannot saturate at 16
+    bits (on renders the 8-bit file still matched the float file better: models/README.md)."""
     import onnx
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process

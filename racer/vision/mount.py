@@ -13,17 +13,10 @@ back, and the samples start again.
 Measured on austin (S.5, on vision, seeds 0-1, fixes within 8 m): with the believed mount
 turned 10 deg the samples' medians were 10.9 and 7.9 deg (17 and 149 samples); with the exact
 calibration -0.5 and -1.6 deg (IQR about 3 deg: the accelerometer's bias tilts the IMU's down
-by about a degree). With this estimate the calibration campaign's camera yaw 10 deg finishes
-8 of 10 (none without), and 50 flights on the exact calibration (austin 0-9, 8 of each
-generated kind) turned nothing.
-
-The window slides (it was a batch of 20, emptied after each look, so one spread sample kept a
-batch from deciding and the next batch came too late: the failures hit gate 2 with nothing
-turned). Austin, camera yaw 10 deg, GateNet version 9, seeds 100-131: 30 of 32 finish against
-25. Replayed on the exact calibration's flights, the sliding window turns what the batch turns:
-nothing on austin (seeds 100-131), and 3 of 40 generated tracks (8 of each kind, the racer
-tuning, seeds 1000-1007: climb 6.7 and 14.8 deg, random 20.5 deg, each turned back later in
-its flight, all three finished).
+by about a degree). The window slides: a spread sample (take-off, a wild solution) holds a
+decision back only while it is in it; a batch emptied after each look decided after austin's
+S-turn, too late for gate 2. On the exact calibration it turns nothing on austin; on generated
+tracks a few flights turn falsely just after take-off and turn back later.
 """
 
 from __future__ import annotations
@@ -72,7 +65,7 @@ class MountYaw:
                 and tilt_rate_radps <= math.radians(self.max_tilt_rate_dps)):
             return None
         self._window.append(sample_rad)
-        if len(self._window) > self.samples:  # a sliding window: one sample that spreads it holds no decision back for a whole window
+        if len(self._window) > self.samples:  # sliding: the oldest sample leaves
             self._window.popleft()
         if len(self._window) < self.samples:
             return None
