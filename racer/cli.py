@@ -182,15 +182,18 @@ def _print_flight(summary: dict) -> None:
 @click.option("--objective", type=click.Choice(["gates", "truth"]), default="gates", show_default=True, help="Match the integrated path to the gate positions at each passage (as the paper did), or to ground truth over 1.8 s windows.")
 @click.option("--track", default=None, help="Track of the logs, when they do not name a shipped one.")
 @click.option("--estimator", default="racer_ai", show_default=True, help="Estimator parameters to start from (shipped name or YAML path).")
+@click.option("--model", "model_name", type=click.Choice(["rotor_plane", "alpha"]), default=None,
+              help="The odometry whose drag to fit: ours in the rotor plane, or the paper's flat-body one (default: the one the estimator flies on).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None, help="Write the estimator parameters with the fitted drag here (never overwritten).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit as one JSON object.")
 @_fails_cleanly
-def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, estimator: str, out: Path | None, as_json: bool) -> None:
+def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, estimator: str, model_name: str | None, out: Path | None, as_json: bool) -> None:
     """Fit the linear drag d_x, d_y of the odometry from flight logs."""
     import yaml
 
     from racer.errors import ConfigError
     from racer.estimation.analysis import fit_drag, read_flight
+    from racer.estimation.odometry import OdometryModel
     from racer.estimation.params import EstimatorParams
     from racer.outputs import new_file
     from racer.track import load_track, same_gates
@@ -206,18 +209,20 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
         if trk is not None:
             f.track_name = f"{trk.name}@{p}"
             tracks[f.track_name] = trk
-    fit = fit_drag(flights, params, tracks, objective)
+    model = OdometryModel(model_name) if model_name else params.odometry.model
+    fit = fit_drag(flights, params, tracks, objective, model=model)
     result = fit.to_dict() | {"logs": [str(p) for p in logs]}
     if out is not None:
         new_file(out, command="fit-drag")
-        new = params.model_copy(update={"odometry": params.odometry.model_copy(update={"drag_x_per_s": round(fit.drag_x_per_s, 4), "drag_y_per_s": round(fit.drag_y_per_s, 4)})})
+        fields = ("rotor_drag_x_per_s", "rotor_drag_y_per_s") if model is OdometryModel.ROTOR_PLANE else ("drag_x_per_s", "drag_y_per_s")
+        new = params.model_copy(update={"odometry": params.odometry.model_copy(update={fields[0]: round(fit.drag_x_per_s, 4), fields[1]: round(fit.drag_y_per_s, 4)})})
         body = new.model_dump(mode="json")
         out.write_text(f"# racer fit-drag ({objective}) on {len(logs)} log(s): {', '.join(p.name for p in logs)}\n" + yaml.safe_dump(body, sort_keys=False))
         result["out"] = str(out)
     if as_json:
         echo_json(result)
         return
-    click.echo(f"d_x = {fit.drag_x_per_s:.3f} 1/s, d_y = {fit.drag_y_per_s:.3f} 1/s  (objective {objective}, rms error {fit.rms_error_m:.2f} m over {fit.samples} passages)")
+    click.echo(f"{model.value}: d_x = {fit.drag_x_per_s:.3f} 1/s, d_y = {fit.drag_y_per_s:.3f} 1/s  (objective {objective}, rms error {fit.rms_error_m:.2f} m over {fit.samples} passages)")
     if out is not None:
         click.echo(f"wrote {out}")
 
@@ -229,8 +234,8 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as one JSON object.")
 @_fails_cleanly
 def odometry_cmd(logs: tuple[Path, ...], estimator: str, plot: Path | None, as_json: bool) -> None:
-    """Compare inertial, flat-body and alpha odometry on flight logs (the paper's Fig. 3)."""
-    from racer.estimation.analysis import compare_odometry, plot_odometry, read_flight
+    """Compare inertial, flat-body, alpha and rotor-plane odometry on flight logs (the paper's Fig. 3)."""
+    from racer.estimation.analysis import MODELS, compare_odometry, plot_odometry, read_flight
     from racer.estimation.params import EstimatorParams
 
     report = compare_odometry([read_flight(p) for p in logs], EstimatorParams.load(estimator))
@@ -244,13 +249,14 @@ def odometry_cmd(logs: tuple[Path, ...], estimator: str, plot: Path | None, as_j
     if as_json:
         echo_json(report)
         return
-    click.echo(f"odometry on {report['flights']} flight(s): d_x {report['drag_x_per_s']:.3f}, d_y {report['drag_y_per_s']:.3f} 1/s, alpha {report['alpha']:.2f}")
-    click.echo(f"{'model':10s} {'after ' + str(report['window_s']) + ' s (m)':>22s} {'podium to gate (m)':>22s}")
-    click.echo(f"{'':10s} {'mean':>8s} {'median':>7s} {'max':>6s} {'mean':>8s} {'median':>7s} {'max':>6s}")
-    for m in ("inertial", "flat_body", "alpha"):
+    click.echo(f"odometry on {report['flights']} flight(s): flat-body drag d_x {report['drag_x_per_s']:.3f}, d_y {report['drag_y_per_s']:.3f} 1/s; rotor-plane drag "
+               f"d_x {report['rotor_drag_x_per_s']:.3f}, d_y {report['rotor_drag_y_per_s']:.3f} 1/s; alpha {report['alpha']:.2f}")
+    click.echo(f"{'model':11s} {'after ' + str(report['window_s']) + ' s (m)':>22s} {'podium to gate (m)':>22s}")
+    click.echo(f"{'':11s} {'mean':>8s} {'median':>7s} {'max':>6s} {'mean':>8s} {'median':>7s} {'max':>6s}")
+    for m in (m.value for m in MODELS):
         w, a = report["window_error"][m], report["accumulated_error"][m]
         f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
-        click.echo(f"{m:10s} {f(w['mean_m']):>8s} {f(w['median_m']):>7s} {f(w['max_m']):>6s} {f(a['mean_m']):>8s} {f(a['median_m']):>7s} {f(a['max_m']):>6s}")
+        click.echo(f"{m:11s} {f(w['mean_m']):>8s} {f(w['median_m']):>7s} {f(w['max_m']):>6s} {f(a['mean_m']):>8s} {f(a['median_m']):>7s} {f(a['max_m']):>6s}")
     lo, la = report["alpha_longitudinal"], report["alpha_lateral"]
     if lo["n"]:
         click.echo(f"alpha after {report['window_s']} s: longitudinal {lo['mean_m']:.2f} m, lateral {la['mean_m']:.2f} m (mean of {lo['n']} windows)")

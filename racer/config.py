@@ -5,6 +5,7 @@ Every failure becomes one ConfigError naming the file, the field and what was ex
 
 from __future__ import annotations
 
+import enum
 import os
 import re
 import reprlib
@@ -91,6 +92,8 @@ def _takes(annotation: object, kind: type) -> bool:
     Annotated and Literal)."""
     if annotation is kind or (kind is str and annotation is typing.Any):
         return True
+    if isinstance(annotation, type) and issubclass(annotation, enum.Enum):  # an enum of texts takes its values' kind
+        return any(isinstance(m.value, kind) for m in annotation)
     if typing.get_origin(annotation) is typing.Literal:
         return any(isinstance(a, kind) for a in typing.get_args(annotation))
     return any(_takes(a, kind) for a in typing.get_args(annotation))

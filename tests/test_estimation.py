@@ -212,6 +212,74 @@ def test_flat_body_ignores_the_accelerometer_and_inertial_ignores_drag():
     assert flat.vx == pytest.approx(4.0 - 0.02) and inertial.vx == pytest.approx(4.0 + 0.01)
 
 
+
+def _pitched(theta_rad):
+    """Rows of R_W_B for a body pitched by theta about its y axis."""
+    c, s = math.cos(theta_rad), math.sin(theta_rad)
+    return [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+
+
+def test_a_leaning_quad_whose_drag_acts_in_the_rotor_plane_holds_its_speed_only_in_the_rotor_plane_model():
+    # steady level flight leaning 35 deg, the rotor drag -d v_B in the body x-y plane balancing
+    # the thrust's horizontal part: the accelerometer reads f_B = R^T (0, 0, -g)
+    d, theta = 0.5, math.radians(-35.0)
+    r = _pitched(theta)
+    v = -G_MPS2 * math.tan(theta) / d  # -d (cos(theta) v) = g sin(theta): 13.7 m/s
+    accel = (G_MPS2 * math.sin(theta), 0.0, -G_MPS2 * math.cos(theta))
+    assert -d * (r[0][0] * v) == pytest.approx(accel[0])
+    rotor = Odometry(OdometryModel.ROTOR_PLANE, d, d, 0.85, vx=v)
+    flat = Odometry(OdometryModel.ALPHA, d, d, 0.85, vx=v)
+    for _ in range(500):  # 1 s
+        rotor.step(0.002, r, accel)
+        flat.step(0.002, r, accel)
+    assert rotor.vx == pytest.approx(v, abs=1e-9) and rotor.vy == pytest.approx(0.0, abs=1e-12)
+    # the flat-body frame's drag is the level body's, too strong by 1/cos^2 at this lean: the
+    # estimate loses 1.6 m/s in a second that the drone does not
+    assert v - flat.vx > 1.0
+
+
+def test_the_rotor_plane_model_turns_a_climb_into_the_body_frame():
+    # pitched up with a vertical velocity: the body x velocity, and so the drag, holds vz's part
+    r = _pitched(math.radians(20.0))
+    o = Odometry(OdometryModel.ROTOR_PLANE, 0.5, 0.5, 1.0, vx=5.0)
+    ax_level, _, _ = o.step(1e-9, r, (0.0, 0.0, -G_MPS2), vz_ned_mps=0.0)
+    ax_climb, _, _ = o.step(1e-9, r, (0.0, 0.0, -G_MPS2), vz_ned_mps=-3.0)
+    vbx = lambda vz: r[0][0] * 5.0 + r[2][0] * vz  # noqa: E731
+    assert ax_climb - ax_level == pytest.approx(r[0][0] * -0.5 * (vbx(-3.0) - vbx(0.0)), rel=1e-6)
+
+
+def test_log_integration_and_the_onboard_odometry_agree_for_every_model():
+    from racer.estimation.analysis import FlightData, Lanes, integrate
+
+    rng = np.random.default_rng(3)
+    n, dt = 400, 1 / 430
+    t = np.arange(n) * dt
+    imu = np.column_stack([t, rng.normal(0, 2.0, (n, 2)), rng.normal(-G_MPS2, 1.0, n), np.zeros((n, 3))])
+    rot = np.array([_pitched(math.radians(-30.0 + 10.0 * math.sin(k / 50))) for k in range(n)])
+    data = FlightData("synthetic", None, imu, None, None, None, None, [], np.zeros(3), 0.0)
+    v0 = np.array([6.0, -1.0, 0.0])
+    for model in OdometryModel:
+        lanes = Lanes.of(model, 0.45, 0.55, 0.85)
+        logged = integrate(data, rot, lanes, 0.0, np.zeros(3), v0, np.array([t[-1] + dt]))[0, 0]
+        o = Odometry(model, 0.45, 0.55, 0.85, vx=6.0, vy=-1.0)
+        for k in range(1, n):
+            o.step(t[k] - t[k - 1], rot[k].tolist(), imu[k, 1:4].tolist())
+        assert logged == pytest.approx([o.px, o.py], abs=1e-9), model
+
+
+def test_log_attitude_is_calibrated_at_rest_before_the_logged_take_off():
+    from racer.estimation.analysis import FlightData, attitude_track
+
+    n_rest, n, dt, bias = 430, 430 * 6, 1 / 430, 0.01
+    t = np.arange(n) * dt
+    imu = np.column_stack([t, np.zeros((n, 2)), np.full(n, -G_MPS2), np.full(n, bias), np.zeros(n), np.zeros(n)])  # level, still, a biased gyro
+    params = EstimatorParams.load()
+    flight = lambda takeoff: FlightData("synthetic", None, imu, None, None, None, None, [], np.zeros(3), 0.3, takeoff)  # noqa: E731
+    tilt = lambda rot: math.degrees(math.acos(min(1.0, rot[-1][2, 2])))  # noqa: E731
+    calibrated, uncalibrated = attitude_track(flight(t[n_rest]), params), attitude_track(flight(None), params)
+    assert tilt(calibrated) < 1e-6 and tilt(uncalibrated) > 1.0  # the bias rolls the uncalibrated one by degrees in 5 s
+    assert math.atan2(calibrated[-1][1, 0], calibrated[-1][0, 0]) == pytest.approx(0.3)
+
 def test_altitude_filter_tracks_range_and_handles_invalid_and_boot_delay():
     alt = AltitudeFilter(Altitude(), height_m=1.0)
     t, dt = 0.0, 1 / 430

@@ -62,7 +62,7 @@ CAMPAIGNS: dict[str, Campaign] = {c.name: c for c in (
         Setting("mask dilated 2 px", {"mask_px": 2}),
         Setting("mask dilated 4 px", {"mask_px": 4}),
     ), vision_only=True),
-    Campaign("odometry", "the three odometry models (inertial, flat-body, alpha) on every run's log (paper Fig. 3A/B)", (
+    Campaign("odometry", "the paper's three odometry models (inertial, flat-body, alpha) and ours (rotor-plane) on every run's log (paper Fig. 3A/B)", (
         Setting("flights", {"log": True}, "alpha the best (Fig. 3A/B)"),
     )),
     Campaign("tracks", "generated tracks of every kind, a new track each run (racer track generate; 8 gates)", tuple(

@@ -458,7 +458,7 @@ def markdown(campaign: Campaign, spec: CampaignSpec, rows: list[dict]) -> str:
 
 def odometry_table(out_dir: Path, records: list[dict]) -> tuple[dict, str]:
     """The odometry study over the logs of the campaign's runs (racer odometry's comparison)."""
-    from racer.estimation.analysis import compare_odometry, read_flight
+    from racer.estimation.analysis import MODELS, compare_odometry, read_flight
     from racer.estimation.params import EstimatorParams
 
     paths = sorted({log_path(Path(out_dir), str(r["setting"]), int(r["seed"])) for r in records if r.get("end") != "error"})
@@ -466,7 +466,7 @@ def odometry_table(out_dir: Path, records: list[dict]) -> tuple[dict, str]:
     report = compare_odometry([read_flight(p) for p in paths], EstimatorParams.load())
     lines = ["", f"## Odometry over the {report['flights']} logs (after {report['window_s']} s of prediction before each gate; podium to each gate)", "",
              "| model | after the window, mean m | median m | podium to gate, mean m | median m |", "|---|---|---|---|---|"]
-    for m in ("inertial", "flat_body", "alpha"):
+    for m in (m.value for m in MODELS):
         w, a = report["window_error"][m], report["accumulated_error"][m]
         f = lambda x: "—" if x is None else f"{x:.2f}"  # noqa: E731
         lines.append(f"| {m} | {f(w['mean_m'])} | {f(w['median_m'])} | {f(a['mean_m'])} | {f(a['median_m'])} |")

@@ -1,11 +1,13 @@
 """Odometry from flight logs: the drag-model identification (`racer fit-drag`) and the
-comparison of inertial-only, drag-only ("flat-body") and fused ("alpha") odometry (`racer
-odometry`, the paper's Fig. 3).
+comparison of inertial-only, drag-only ("flat-body"), fused ("alpha") and ours, fused with the
+drag in the rotor plane ("rotor_plane"), odometry (`racer odometry`, the paper's Fig. 3).
 
 Both integrate the horizontal odometry of `racer.estimation.odometry` from the logged IMU with
-the attitude of the onboard complementary filter (what the drone itself would have), for many
-parameter sets at once: every candidate is one lane of numpy arrays, so a grid of a thousand
-drag values costs one pass over the log.
+the attitude of the onboard complementary filter (what the drone itself would have: calibrated
+at rest before the logged take-off, as the flight program does), for many parameter sets at
+once: every candidate is one lane of numpy arrays, so a grid of a thousand drag values costs
+one pass over the log. The rotor-plane model turns the velocity into the body frame with the
+truth's vertical velocity where the log has it (the estimator: its altitude filter's), else 0.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ class FlightData:
     passages: list[tuple[int, float]]  # (gate index, t_s)
     start_ned_m: np.ndarray
     start_yaw_rad: float
+    takeoff_t_s: float | None = None  # the summary's: the IMU before it is the drone at rest on its podium
+    calibrated_yaw_rad: float | None = None  # the heading the flight's calibration at rest took
 
     @property
     def has_truth(self) -> bool:
@@ -99,8 +103,18 @@ def read_flight(path: Path) -> FlightData:
         start, yaw = tr[0, 1:4], euler_from_quat(tr[0, 7:11])[2]
     else:
         start, yaw = np.zeros(3), 0.0
+    cal = summary.get("calibration")
+    cal_yaw = cal.get("yaw_rad") if isinstance(cal, dict) and cal.get("calibrated") is True else None
     return FlightData(str(path), summary.get("track"), imu_a, None if tr is None else tr[:, 0], None if tr is None else tr[:, 1:4],
-                      None if tr is None else tr[:, 4:7], None if tr is None else tr[:, 7:11], passages, start, yaw)
+                      None if tr is None else tr[:, 4:7], None if tr is None else tr[:, 7:11], passages, start, yaw,
+                      _finite_or_none(summary.get("takeoff_t_s")), _finite_or_none(cal_yaw))
+
+
+def _finite_or_none(v: object) -> float | None:
+    """A summary's number, or None where it holds none (an older log, a damaged field)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        return None
+    return float(v)
 
 
 def _number(v: object) -> float:
@@ -119,13 +133,24 @@ def _numbers(v: object, n: int) -> list[float]:
 
 
 def attitude_track(data: FlightData, params: EstimatorParams) -> np.ndarray:
-    """Rows of R_W_B (N, 3, 3) of the complementary filter over the log's IMU samples."""
+    """Rows of R_W_B (N, 3, 3) of the complementary filter over the log's IMU samples. With
+    10 or more samples before the logged take-off, calibrated on them as the flight program's
+    estimator is (StateEstimator.calibrate_at_rest: the mean gyroscope reading is the bias, the
+    mean specific force the tilt), and held there until take-off; else from the first sample."""
     imu = data.imu
-    filt = ComplementaryFilter(params.attitude, quat_from_accel(imu[0, 1:4], data.start_yaw_rad))
+    rest = int(np.searchsorted(imu[:, 0], data.takeoff_t_s)) if data.takeoff_t_s is not None else 0
+    yaw = data.calibrated_yaw_rad if data.calibrated_yaw_rad is not None else data.start_yaw_rad
+    if rest >= 10:
+        filt = ComplementaryFilter(params.attitude, quat_from_accel(imu[:rest, 1:4].mean(axis=0), yaw))
+        filt.gyro_bias_radps = [float(b) for b in imu[:rest, 4:7].mean(axis=0)]
+        first = rest
+    else:
+        filt = ComplementaryFilter(params.attitude, quat_from_accel(imu[0, 1:4], data.start_yaw_rad))
+        first = 1
     out = np.empty((len(imu), 3, 3))
-    out[0] = filt.matrix()
+    out[:first] = filt.matrix()
     rows = imu.tolist()
-    for k in range(1, len(rows)):
+    for k in range(first, len(rows)):
         filt.step(rows[k][0] - rows[k - 1][0], rows[k][1:4], rows[k][4:7])
         out[k] = filt.matrix()
     return out
@@ -133,16 +158,28 @@ def attitude_track(data: FlightData, params: EstimatorParams) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Lanes:
-    """Parameter sets integrated side by side."""
+    """Parameter sets integrated side by side; `rotor_plane` (bool per lane) picks the
+    rotor-plane drag, else the paper's flat-body one (its alpha 0 is inertial, 1 flat-body)."""
 
     alpha: np.ndarray
     drag_x_per_s: np.ndarray
     drag_y_per_s: np.ndarray
+    rotor_plane: np.ndarray
 
     @classmethod
     def of(cls, model: OdometryModel, drag_x: float, drag_y: float, alpha: float) -> Lanes:
-        a = {OdometryModel.INERTIAL: 0.0, OdometryModel.FLAT_BODY: 1.0, OdometryModel.ALPHA: alpha}[model]
-        return cls(np.array([a]), np.array([drag_x]), np.array([drag_y]))
+        a = {OdometryModel.INERTIAL: 0.0, OdometryModel.FLAT_BODY: 1.0}.get(model, alpha)
+        return cls(np.array([a]), np.array([drag_x]), np.array([drag_y]), np.array([model is OdometryModel.ROTOR_PLANE]))
+
+    @classmethod
+    def grid(cls, model: OdometryModel, drag_x: np.ndarray, drag_y: np.ndarray, alpha: float) -> Lanes:
+        """One lane per (drag_x[k], drag_y[k]) of one model."""
+        one = cls.of(model, 0.0, 0.0, alpha)
+        return cls(np.full(drag_x.size, one.alpha[0]), np.asarray(drag_x, dtype=float), np.asarray(drag_y, dtype=float), np.full(drag_x.size, one.rotor_plane[0]))
+
+    @classmethod
+    def concat(cls, lanes: list[Lanes]) -> Lanes:
+        return cls(*(np.concatenate([getattr(x, f) for x in lanes]) for f in ("alpha", "drag_x_per_s", "drag_y_per_s", "rotor_plane")))
 
 
 def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: np.ndarray, v0: np.ndarray, at_t_s: np.ndarray) -> np.ndarray:
@@ -158,7 +195,8 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
     py = np.full(len(lanes.alpha), float(p0[1]))
     vx = np.full(len(lanes.alpha), float(v0[0]))
     vy = np.full(len(lanes.alpha), float(v0[1]))
-    a, dxs, dys = lanes.alpha, lanes.drag_x_per_s, lanes.drag_y_per_s
+    a, dxs, dys, rotor = lanes.alpha, lanes.drag_x_per_s, lanes.drag_y_per_s, lanes.rotor_plane
+    flat = ~rotor
     # per-sample quantities shared by all lanes
     r = rot
     f = imu[:, 1:4]
@@ -166,6 +204,8 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
     meas = np.einsum("nij,nj->ni", r[:, :2, :2], f[:, :2])
     yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
     c, s = np.cos(yaw), np.sin(yaw)
+    # the rotor-plane model's vertical velocity: the truth's where the log has it
+    vz = np.interp(t, data.truth_t_s, data.truth_vel_ned_mps[:, 2]) if data.has_truth and rotor.any() else np.zeros(len(t))
     j = 0
     while j < len(order) and at[order[j]] < t0_s:
         j += 1
@@ -181,6 +221,12 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
         afy = -dys * (-sk * vx + ck * vy)
         ax = thrust[k, 0] + a * (ck * afx - sk * afy) + (1 - a) * meas[k, 0]
         ay = thrust[k, 1] + a * (sk * afx + ck * afy) + (1 - a) * meas[k, 1]
+        if rotor.any():
+            rk = r[k]
+            bx = a * -dxs * (rk[0, 0] * vx + rk[1, 0] * vy + rk[2, 0] * vz[k]) + (1 - a) * f[k, 0]
+            by = a * -dys * (rk[0, 1] * vx + rk[1, 1] * vy + rk[2, 1] * vz[k]) + (1 - a) * f[k, 1]
+            ax = np.where(flat, ax, rk[0, 0] * bx + rk[0, 1] * by + thrust[k, 0])
+            ay = np.where(flat, ay, rk[1, 0] * bx + rk[1, 1] * by + thrust[k, 1])
         vx = vx + ax * dt
         vy = vy + ay * dt
         px = px + vx * dt
@@ -200,6 +246,7 @@ class DragFit:
     objective: str  # gates | truth
     rms_error_m: float
     samples: int
+    model: str = OdometryModel.ALPHA.value  # the odometry model the drag is of
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -235,11 +282,15 @@ def _window_errors(data: FlightData, rot: np.ndarray, lanes: Lanes) -> np.ndarra
 
 
 def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[str, Track], objective: str = "gates",
-             grid_max_per_s: float = 1.5) -> DragFit:
-    """d_x, d_y of the alpha model that best match the gates (or the truth) over all flights:
-    a coarse grid, then a fine one around its best."""
+             grid_max_per_s: float = 1.5, model: OdometryModel | None = None) -> DragFit:
+    """d_x, d_y of `model` (default: the one the estimator flies on; the paper's flat-body drag
+    for alpha and flat_body) that best match the gates (or the truth) over all flights: a coarse
+    grid, then a fine one around its best."""
+    model = params.odometry.model if model is None else OdometryModel(model)
     if objective not in ("gates", "truth"):
         raise ValueError(objective)
+    if model is OdometryModel.INERTIAL:
+        raise ValueError("the inertial odometry has no drag to fit")
     for f in flights:  # what the fit needs, said once per log rather than as a numpy error mid-fit
         if objective == "gates":
             track = tracks.get(f.track_name) if f.track_name is not None else None
@@ -257,7 +308,7 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
     rots = [attitude_track(f, params) for f in flights]
 
     def cost(dx: np.ndarray, dy: np.ndarray) -> tuple[np.ndarray, int]:
-        lanes = Lanes(np.full(dx.size, params.odometry.alpha), dx, dy)
+        lanes = Lanes.grid(model, dx, dy, params.odometry.alpha)
         errs = []
         for f, r in zip(flights, rots):
             if objective == "gates":
@@ -271,7 +322,7 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
         c, n = cost(gx.ravel(), gy.ravel())
         if not np.isfinite(c).any():
-            raise LogError(f"{', '.join(f.path for f in flights)[:200]}: no drag coefficients give a finite error (the logs hold too few usable samples)")
+            raise LogError(f"{', '.join(f.source for f in flights)[:200]}: no drag coefficients give a finite error (the logs hold too few usable samples)")
         k = int(np.nanargmin(c))
         return float(gx.ravel()[k]), float(gy.ravel()[k]), float(c[k]), n
 
@@ -283,19 +334,21 @@ def fit_drag(flights: list[FlightData], params: EstimatorParams, tracks: dict[st
     bx, by, best, n = grid(fine_x, fine_y)
     if not flights or n == 0:
         raise LogError("no gate passages to fit the drag to")
-    return DragFit(bx, by, objective, best, n)
+    return DragFit(bx, by, objective, best, n, model.value)
 
 
 # ---- the odometry comparison (paper Fig. 3) ---------------------------------------------
 
-MODELS = (OdometryModel.INERTIAL, OdometryModel.FLAT_BODY, OdometryModel.ALPHA)
+MODELS = (OdometryModel.INERTIAL, OdometryModel.FLAT_BODY, OdometryModel.ALPHA, OdometryModel.ROTOR_PLANE)
 
 
 def compare_odometry(flights: list[FlightData], params: EstimatorParams) -> dict:
-    """Per model: errors after 1.8 s of prediction before each gate (with the alpha model's
-    longitudinal and lateral parts), and the accumulated error from the podium to each gate."""
+    """Per model, each with its drag (`Odometry.drag_of`): errors after 1.8 s of prediction
+    before each gate (with the alpha model's longitudinal and lateral parts), and the
+    accumulated error from the podium to each gate."""
     o = params.odometry
-    lanes = Lanes(np.array([0.0, 1.0, o.alpha]), np.full(3, o.drag_x_per_s), np.full(3, o.drag_y_per_s))
+    lanes = Lanes.concat([Lanes.of(m, *o.drag_of(m), o.alpha) for m in MODELS])
+    alpha_lane = MODELS.index(OdometryModel.ALPHA)
     window = {m.value: [] for m in MODELS}
     lon, lat = [], []
     accumulated = {m.value: [] for m in MODELS}
@@ -307,14 +360,14 @@ def compare_odometry(flights: list[FlightData], params: EstimatorParams) -> dict
             for m, e in zip(MODELS, err):
                 window[m.value].append(float(np.linalg.norm(e)))
             u = vt / max(np.linalg.norm(vt), 1e-6)
-            lon.append(float(abs(err[2] @ u)))
-            lat.append(float(abs(err[2, 0] * -u[1] + err[2, 1] * u[0])))
+            lon.append(float(abs(err[alpha_lane] @ u)))
+            lat.append(float(abs(err[alpha_lane, 0] * -u[1] + err[alpha_lane, 1] * u[0])))
         times = np.array([t for _, t in f.passages])
         if len(times):
             pos = integrate(f, rot, lanes, f.imu[0, 0], f.truth_pos_ned_m[0], f.truth_vel_ned_mps[0], times)
             for n, (gi, tg) in enumerate(f.passages):
                 pt, _ = f.truth_at(tg)
-                for m, k in zip(MODELS, range(3)):
+                for k, m in enumerate(MODELS):
                     accumulated[m.value].append({"gate": n, "error_m": float(np.linalg.norm(pos[n, k] - pt[:2]))})
 
     def stats(xs: list[float]) -> dict:
@@ -334,7 +387,10 @@ def compare_odometry(flights: list[FlightData], params: EstimatorParams) -> dict
         "window_s": PREDICTION_WINDOW_S,
         "drag_x_per_s": o.drag_x_per_s,
         "drag_y_per_s": o.drag_y_per_s,
+        "rotor_drag_x_per_s": o.rotor_drag_x_per_s,
+        "rotor_drag_y_per_s": o.rotor_drag_y_per_s,
         "alpha": o.alpha,
+        "estimator_model": o.model.value,
         "window_error": {m.value: stats(window[m.value]) for m in MODELS},
         "alpha_longitudinal": stats(lon),
         "alpha_lateral": stats(lat),
@@ -350,20 +406,20 @@ def plot_odometry(report: dict, path: Path) -> None:
 
     w, h = 1000, 420
     img = np.full((h, w, 3), 255, np.uint8)
-    colours = {"inertial": (60, 60, 200), "flat_body": (60, 160, 60), "alpha": (200, 100, 30)}
+    colours = {"inertial": (60, 60, 200), "flat_body": (60, 160, 60), "alpha": (200, 100, 30), "rotor_plane": (150, 40, 150)}
     font = cv2.FONT_HERSHEY_SIMPLEX
     # left: bars
-    x0, y0, bw = 60, 360, 90
+    x0, y0, bw, gap = 50, 360, 90, 15
     vals = {m: report["window_error"][m]["mean_m"] or 0.0 for m in colours}
     top = max(max(vals.values()), 1e-3) * 1.15
     cv2.putText(img, f"error after {report['window_s']} s (m, mean)", (x0 - 20, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.line(img, (x0 - 10, y0), (x0 + 3 * (bw + 30), y0), (0, 0, 0), 1)
+    cv2.line(img, (x0 - 10, y0), (x0 + len(vals) * (bw + gap), y0), (0, 0, 0), 1)
     for i, (m, v) in enumerate(vals.items()):
-        xa = x0 + i * (bw + 30)
+        xa = x0 + i * (bw + gap)
         ya = int(y0 - (y0 - 60) * v / top)
         cv2.rectangle(img, (xa, ya), (xa + bw, y0), colours[m], -1)
         cv2.putText(img, f"{v:.2f}", (xa + 15, ya - 8), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(img, m, (xa + 5, y0 + 22), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, m, (xa + 2, y0 + 22), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     # right: lines over gates
     px0, px1, py0, py1 = 520, 970, 360, 60
     cv2.putText(img, "accumulated error from the podium (m)", (px0 - 10, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)

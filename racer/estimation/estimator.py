@@ -17,7 +17,7 @@ import numpy as np
 from racer.estimation.altitude import AltitudeFilter
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.mhe import MovingHorizon
-from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
+from racer.estimation.odometry import G_MPS2, Odometry
 from racer.estimation.params import EstimatorParams
 from racer.geometry import clamp
 from racer.messages import StateSample
@@ -78,7 +78,7 @@ class StateEstimator:
         self.start_ned_m = np.asarray(start_ned_m, dtype=float)
         self.start_yaw_rad = float(start_yaw_rad)
         o = params.odometry
-        self.odometry = Odometry(OdometryModel.ALPHA, o.drag_x_per_s, o.drag_y_per_s, o.alpha, float(self.start_ned_m[0]), float(self.start_ned_m[1]))
+        self.odometry = Odometry(o.model, *o.drag_of(o.model), o.alpha, float(self.start_ned_m[0]), float(self.start_ned_m[1]))
         self.altitude = AltitudeFilter(params.altitude, -float(self.start_ned_m[2]))
         self.mhe = MovingHorizon(params.mhe, seed, uncertain_map=self.map_declared_off)
         self.attitude: ComplementaryFilter | None = None
@@ -173,7 +173,7 @@ class StateEstimator:
         self.attitude.step(dt, accel, gyro)
         self._turn_towards_fit(dt)
         self._r = self.attitude.matrix()
-        self.odometry.step(dt, self._r, accel)
+        self.odometry.step(dt, self._r, accel, -self.altitude.v)
         # vertical: the whole measured specific force turned into the world (the drag model
         # is horizontal only, so the alpha mix would drop 85 % of the drag's vertical part)
         r = self._r
@@ -197,7 +197,7 @@ class StateEstimator:
         b = self.attitude.gyro_bias_radps
         self.attitude.step(dt, (0.0, 0.0, 0.0), [rates_body_radps[k] + b[k] for k in range(3)])  # a zero accelerometer skips the tilt correction
         self._r = self.attitude.matrix()
-        o.step(dt, self._r, accel)
+        o.step(dt, self._r, accel, -self.altitude.v)
         self.altitude.predict(dt, -self.altitude.v / COAST_CLIMB_DECAY_S)  # the failsafe holds the weight: climb or sink dies out
         self.t_s = t_s
         self._remember(t_s)

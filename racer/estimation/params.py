@@ -12,8 +12,7 @@ from pathlib import Path
 from pydantic import Field
 
 from racer.config import SafeName, StrictModel, bounded as _p, load_model, resolve
-
-
+from racer.estimation.odometry import OdometryModel
 
 
 class Attitude(StrictModel):
@@ -28,9 +27,22 @@ class Attitude(StrictModel):
 
 
 class Odometry(StrictModel):
-    drag_x_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_x of a_fb = -diag(d_x, d_y) R(psi) v, fitted from flight logs (racer fit-drag)")
-    drag_y_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_y, fitted from flight logs (racer fit-drag)")
-    alpha: float = _p(0.85, 0.0, 1.0, "paper: alpha = 85 %, weight of the drag model against the accelerometer")
+    # ours: the rotor-plane model (racer/estimation/odometry.py). Measured on 32 austin vision
+    # flights' logs, predicting 1.8 s before each passage from the truth with the estimator's
+    # attitude (fitted on 16 logs, scored on the other 16): 0.32 m RMS against the alpha model's
+    # 0.50 m (0.49 m at its best drag on those logs)
+    model: OdometryModel = Field(OdometryModel.ROTOR_PLANE, description="ours: the odometry the estimator flies on: rotor_plane (ours), or the paper's alpha (or flat_body, inertial)")
+    drag_x_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_x of a_fb = -diag(d_x, d_y) R(psi) v, fitted from flight logs (racer fit-drag --model alpha); the paper's three models")
+    drag_y_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_y, fitted from flight logs (racer fit-drag --model alpha)")
+    rotor_drag_x_per_s: float = _p(0.5, 0.0, 10.0, "ours: d_x of the rotor-plane model, a_B = -diag(d_x, d_y) v_B, fitted from flight logs (racer fit-drag --model rotor_plane)")
+    rotor_drag_y_per_s: float = _p(0.5, 0.0, 10.0, "ours: d_y of the rotor-plane model (racer fit-drag --model rotor_plane)")
+    alpha: float = _p(0.85, 0.0, 1.0, "paper: alpha = 85 %, weight of the drag model against the accelerometer (both alpha models)")
+
+    def drag_of(self, model: OdometryModel) -> tuple[float, float]:
+        """(d_x, d_y) a model integrates with: the rotor plane's, or the paper's flat-body drag."""
+        if model is OdometryModel.ROTOR_PLANE:
+            return self.rotor_drag_x_per_s, self.rotor_drag_y_per_s
+        return self.drag_x_per_s, self.drag_y_per_s
 
 
 class Altitude(StrictModel):
