@@ -525,3 +525,12 @@ def test_far_fixes_are_not_buffered():
     near = GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 8, 1.0, None, distance_m=6.0)
     assert not est.on_gate_measurement(far, 0.15) and est.counts["fixes_far"] == 1
     assert est.on_gate_measurement(near, 0.15)
+
+
+def test_the_estimator_flies_the_model_its_file_names_with_that_model_drag():
+    ours, paper = EstimatorParams.load(), EstimatorParams.load("racer_ai_paper")
+    a = StateEstimator(ours, np.zeros(3), 0.0).odometry
+    b = StateEstimator(paper, np.zeros(3), 0.0).odometry
+    assert a.model is OdometryModel.ROTOR_PLANE and (a.drag_x_per_s, a.drag_y_per_s) == (ours.odometry.rotor_drag_x_per_s, ours.odometry.rotor_drag_y_per_s)
+    assert b.model is OdometryModel.ALPHA and (b.drag_x_per_s, b.drag_y_per_s) == (paper.odometry.drag_x_per_s, paper.odometry.drag_y_per_s)
+    assert paper.model_dump(exclude={"name", "odometry"}) == ours.model_dump(exclude={"name", "odometry"})  # the rest is racer_ai's

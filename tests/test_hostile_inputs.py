@@ -212,6 +212,9 @@ ESTIMATOR_CASES = [
     ({"mhe": {"max_residual_px": INF}}, "mhe.max_residual_px"),
     ({"mhe": {"weight_distance_m": True}}, "mhe.weight_distance_m"),
     ({"mhe": {"nonsense": 1}}, "mhe.nonsense"),
+    ({"odometry": {"model": "kalman"}}, "odometry.model"),
+    ({"odometry": {"model": 2}}, "odometry.model"),
+    ({"odometry": {"model": True}}, "odometry.model"),
 ]
 
 
