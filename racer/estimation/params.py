@@ -27,10 +27,8 @@ class Attitude(StrictModel):
 
 
 class Odometry(StrictModel):
-    # ours: the rotor-plane model (racer/estimation/odometry.py). Measured on 32 austin vision
-    # flights' logs, predicting 1.8 s before each passage from the truth with the estimator's
-    # attitude (fitted on 16 logs, scored on the other 16): 0.32 m RMS against the alpha model's
-    # 0.50 m (0.49 m at its best drag on those logs)
+    # ours: the rotor-plane model (racer/estimation/odometry.py): 0.31 m off after 1.8 s of
+    # prediction against the alpha model's 0.49 m (racer odometry, 16 austin vision logs)
     model: OdometryModel = Field(OdometryModel.ROTOR_PLANE, description="ours: the odometry the estimator flies on: rotor_plane (ours), or the paper's alpha (or flat_body, inertial)")
     drag_x_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_x of a_fb = -diag(d_x, d_y) R(psi) v, fitted from flight logs (racer fit-drag --model alpha); the paper's three models")
     drag_y_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_y, fitted from flight logs (racer fit-drag --model alpha)")
