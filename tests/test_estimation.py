@@ -528,9 +528,10 @@ def test_far_fixes_are_not_buffered():
 
 
 def test_the_estimator_flies_the_model_its_file_names_with_that_model_drag():
-    ours, paper = EstimatorParams.load(), EstimatorParams.load("racer_ai_paper")
-    a = StateEstimator(ours, np.zeros(3), 0.0).odometry
-    b = StateEstimator(paper, np.zeros(3), 0.0).odometry
-    assert a.model is OdometryModel.ROTOR_PLANE and (a.drag_x_per_s, a.drag_y_per_s) == (ours.odometry.rotor_drag_x_per_s, ours.odometry.rotor_drag_y_per_s)
-    assert b.model is OdometryModel.ALPHA and (b.drag_x_per_s, b.drag_y_per_s) == (paper.odometry.drag_x_per_s, paper.odometry.drag_y_per_s)
-    assert paper.model_dump(exclude={"name", "odometry"}) == ours.model_dump(exclude={"name", "odometry"})  # the rest is racer_ai's
+    paper, rotor = EstimatorParams.load(), EstimatorParams.load("racer_ai_rotor_plane")
+    a = StateEstimator(paper, np.zeros(3), 0.0).odometry
+    b = StateEstimator(rotor, np.zeros(3), 0.0).odometry
+    assert a.model is OdometryModel.ALPHA and (a.drag_x_per_s, a.drag_y_per_s) == (paper.odometry.drag_x_per_s, paper.odometry.drag_y_per_s)
+    assert b.model is OdometryModel.ROTOR_PLANE and (b.drag_x_per_s, b.drag_y_per_s) == (rotor.odometry.rotor_drag_x_per_s, rotor.odometry.rotor_drag_y_per_s)
+    assert rotor.odometry.model_dump(exclude={"model"}) == paper.odometry.model_dump(exclude={"model"})  # the same fitted drags
+    assert rotor.model_dump(exclude={"name", "odometry"}) == paper.model_dump(exclude={"name", "odometry"})  # the rest is racer_ai's

@@ -65,11 +65,14 @@ def test_fit_drag_identifies_a_plausible_drag_and_writes_a_file(truth_logs, tmp_
     # lands above the rotor part and below a few 1/s
     assert 0.3 <= fit["drag_x_per_s"] <= 1.0 and 0.3 <= fit["drag_y_per_s"] <= 1.0
     loaded = EstimatorParams.load(out)
-    # the estimator's own model by default: the rotor plane's drag is written, the paper's kept
-    assert fit["model"] == "rotor_plane" and loaded.odometry.rotor_drag_x_per_s == pytest.approx(fit["drag_x_per_s"], abs=1e-3)
-    assert loaded.odometry.drag_x_per_s == EstimatorParams.load().odometry.drag_x_per_s
-    paper = json.loads(run("fit-drag", *map(str, truth_logs), "--model", "alpha", "--json").stdout)
-    assert paper["model"] == "alpha" and 0.3 <= paper["drag_x_per_s"] <= 1.0 and paper["drag_x_per_s"] != fit["drag_x_per_s"]
+    # the estimator's own model by default (the paper's alpha); the rotor plane's is kept
+    assert fit["model"] == "alpha" and loaded.odometry.drag_x_per_s == pytest.approx(fit["drag_x_per_s"], abs=1e-3)
+    assert loaded.odometry.rotor_drag_x_per_s == EstimatorParams.load().odometry.rotor_drag_x_per_s
+    rotor_out = tmp_path / "rotor.yaml"
+    rotor = json.loads(run("fit-drag", *map(str, truth_logs), "--model", "rotor_plane", "--out", str(rotor_out), "--json").stdout)
+    assert rotor["model"] == "rotor_plane" and 0.3 <= rotor["drag_x_per_s"] <= 1.0 and rotor["drag_x_per_s"] != fit["drag_x_per_s"]
+    rotor_loaded = EstimatorParams.load(rotor_out).odometry
+    assert rotor_loaded.rotor_drag_x_per_s == pytest.approx(rotor["drag_x_per_s"], abs=1e-3) and rotor_loaded.drag_x_per_s == EstimatorParams.load().odometry.drag_x_per_s
     again = run("fit-drag", *map(str, truth_logs), "--out", str(out))
     assert again.returncode == 2 and "never overwrites" in again.stderr and "Traceback" not in again.stderr
     truth = json.loads(run("fit-drag", *map(str, truth_logs), "--objective", "truth", "--json").stdout)

@@ -27,9 +27,12 @@ class Attitude(StrictModel):
 
 
 class Odometry(StrictModel):
-    # ours: the rotor-plane model (racer/estimation/odometry.py): 0.31 m off after 1.8 s of
-    # prediction against the alpha model's 0.49 m (racer odometry, 16 austin vision logs)
-    model: OdometryModel = Field(OdometryModel.ROTOR_PLANE, description="ours: the odometry the estimator flies on: rotor_plane (ours), or the paper's alpha (or flat_body, inertial)")
+    # The paper's alpha model flies by default. Ours, rotor_plane (racer/estimation/odometry.py),
+    # predicts 1.8 s better (racer odometry on 16 austin vision logs: 0.31 m against 0.49 m) but
+    # drifts further from the podium to a gate (2.14 m against 2.02 m, the odometry campaign),
+    # and on maps 5 m off, where the estimator leans on the odometry, it finished 50 of 64
+    # austin flights against 61 (seeds 0-63); racer_ai_rotor_plane.yaml flies it
+    model: OdometryModel = Field(OdometryModel.ALPHA, description="the odometry the estimator flies on: the paper's alpha (or flat_body, inertial), or ours, rotor_plane")
     drag_x_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_x of a_fb = -diag(d_x, d_y) R(psi) v, fitted from flight logs (racer fit-drag --model alpha); the paper's three models")
     drag_y_per_s: float = _p(0.45, 0.0, 10.0, "paper: d_y, fitted from flight logs (racer fit-drag --model alpha)")
     rotor_drag_x_per_s: float = _p(0.5, 0.0, 10.0, "ours: d_x of the rotor-plane model, a_B = -diag(d_x, d_y) v_B, fitted from flight logs (racer fit-drag --model rotor_plane)")
