@@ -210,6 +210,8 @@ def fit_drag_cmd(logs: tuple[Path, ...], objective: str, track: str | None, esti
             f.track_name = f"{trk.name}@{p}"
             tracks[f.track_name] = trk
     model = OdometryModel(model_name) if model_name else params.odometry.model
+    if model is OdometryModel.INERTIAL:
+        raise RacerError(f"{estimator}: odometry.model is inertial, which has no drag to fit; give --model rotor_plane or --model alpha")
     fit = fit_drag(flights, params, tracks, objective, model=model)
     result = fit.to_dict() | {"logs": [str(p) for p in logs]}
     if out is not None:

@@ -550,6 +550,10 @@ def test_fit_drag_uses_the_log_own_track_and_refuses_another(tmp_path):
     RUNNER.invoke(main, ["fly", "--track", write(tmp_path, short, "short.yaml"), "--state", "truth", "--log", str(crashed)])
     res = RUNNER.invoke(main, ["fit-drag", str(crashed)])
     assert res.exit_code == 2 and "passed no gate" in res.stderr, res.stderr
+    est = shipped("estimators", "racer_ai")
+    est["odometry"] = {**est["odometry"], "model": "inertial"}
+    res = RUNNER.invoke(main, ["fit-drag", str(log), "--estimator", write(tmp_path, est, "inertial.yaml")])
+    assert res.exit_code == 2 and "no drag to fit" in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
 def test_a_calibration_without_the_camera_the_track_needs_is_refused_before_flying(tmp_path):
