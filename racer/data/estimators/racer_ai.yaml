@@ -4,7 +4,7 @@
 name: racer_ai
 odometry:
   model: alpha
-  # racer fit-drag --model alpha on 3 austin flights, objective gates (truth objective: 0.41, 0.39); on the 16 below 0.39, 0.42
+  # racer fit-drag --model alpha on 3 austin flights, objective gates (truth objective: 0.41, 0.39; on the 16 flights named below, gates: 0.39, 0.42)
   drag_x_per_s: 0.39
   drag_y_per_s: 0.41
   # racer fit-drag --model rotor_plane, objective gates, on 16 austin vision flights (seeds 100-130 even; truth objective: 0.51, 0.53)
