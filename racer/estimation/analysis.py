@@ -196,7 +196,7 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
     vx = np.full(len(lanes.alpha), float(v0[0]))
     vy = np.full(len(lanes.alpha), float(v0[1]))
     a, dxs, dys, rotor = lanes.alpha, lanes.drag_x_per_s, lanes.drag_y_per_s, lanes.rotor_plane
-    flat = ~rotor
+    any_rotor, any_flat = bool(rotor.any()), bool((~rotor).any())  # each formula only where a lane needs it
     # per-sample quantities shared by all lanes
     r = rot
     f = imu[:, 1:4]
@@ -205,7 +205,7 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
     yaw = np.arctan2(r[:, 1, 0], r[:, 0, 0])
     c, s = np.cos(yaw), np.sin(yaw)
     # the rotor-plane model's vertical velocity: the truth's where the log has it
-    vz = np.interp(t, data.truth_t_s, data.truth_vel_ned_mps[:, 2]) if data.has_truth and rotor.any() else np.zeros(len(t))
+    vz = np.interp(t, data.truth_t_s, data.truth_vel_ned_mps[:, 2]) if data.has_truth and any_rotor else np.zeros(len(t))
     j = 0
     while j < len(order) and at[order[j]] < t0_s:
         j += 1
@@ -216,17 +216,18 @@ def integrate(data: FlightData, rot: np.ndarray, lanes: Lanes, t0_s: float, p0: 
         if j >= len(order):
             break
         dt = t[k] - t[k - 1]
-        ck, sk = c[k], s[k]
-        afx = -dxs * (ck * vx + sk * vy)
-        afy = -dys * (-sk * vx + ck * vy)
-        ax = thrust[k, 0] + a * (ck * afx - sk * afy) + (1 - a) * meas[k, 0]
-        ay = thrust[k, 1] + a * (sk * afx + ck * afy) + (1 - a) * meas[k, 1]
-        if rotor.any():
+        if any_flat:
+            ck, sk = c[k], s[k]
+            afx = -dxs * (ck * vx + sk * vy)
+            afy = -dys * (-sk * vx + ck * vy)
+            ax = thrust[k, 0] + a * (ck * afx - sk * afy) + (1 - a) * meas[k, 0]
+            ay = thrust[k, 1] + a * (sk * afx + ck * afy) + (1 - a) * meas[k, 1]
+        if any_rotor:
             rk = r[k]
             bx = a * -dxs * (rk[0, 0] * vx + rk[1, 0] * vy + rk[2, 0] * vz[k]) + (1 - a) * f[k, 0]
             by = a * -dys * (rk[0, 1] * vx + rk[1, 1] * vy + rk[2, 1] * vz[k]) + (1 - a) * f[k, 1]
-            ax = np.where(flat, ax, rk[0, 0] * bx + rk[0, 1] * by + thrust[k, 0])
-            ay = np.where(flat, ay, rk[1, 0] * bx + rk[1, 1] * by + thrust[k, 1])
+            rx, ry = rk[0, 0] * bx + rk[0, 1] * by + thrust[k, 0], rk[1, 0] * bx + rk[1, 1] * by + thrust[k, 1]
+            ax, ay = (np.where(rotor, rx, ax), np.where(rotor, ry, ay)) if any_flat else (rx, ry)
         vx = vx + ax * dt
         vy = vy + ay * dt
         px = px + vx * dt
