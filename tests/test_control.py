@@ -95,6 +95,19 @@ def test_thrust_feedforward_over_cos_bank_and_limits():
     assert a == pytest.approx(b)
 
 
+def test_the_thrust_loop_follows_a_climb_it_is_given_and_feeds_forward_its_acceleration():
+    """The D term damps the climb rate's error, not the climb rate: climbing at the rate asked
+    for costs nothing extra, while without it the same climb is braked. An upward
+    acceleration of g asks for twice the hover throttle, a fall at g for none."""
+    p = Thrust(ki_per_ms=0.0)
+    on_rate = ThrustLoop(p, 0.5).step(2.0, 2.0, 1.0, 1.0, 0.02, climb_cmd_mps=1.0)
+    braked = ThrustLoop(p, 0.5).step(2.0, 2.0, 1.0, 1.0, 0.02)
+    assert on_rate == pytest.approx(0.5)
+    assert braked == pytest.approx(0.5 - p.kd_per_mps * 1.0)
+    assert ThrustLoop(p, 0.4).step(2.0, 2.0, 0.0, 1.0, 0.02, accel_up_mps2=9.80665) == pytest.approx(0.8)
+    assert ThrustLoop(p, 0.4).step(2.0, 2.0, 0.0, 1.0, 0.02, accel_up_mps2=-9.80665) == pytest.approx(p.min_throttle_frac)
+
+
 def test_no_integration_while_thrust_saturated():
     loop = ThrustLoop(Thrust(), hover_throttle_frac=0.67)
     for _ in range(100):
@@ -169,6 +182,33 @@ def test_yaw_yields_to_thrust_while_it_saturates():
         yaw_rates[name] = cmd.yaw_rate_radps
     assert abs(yaw_rates["classic"]) > 0.1
     assert yaw_rates["yields"] == pytest.approx(0.2 * yaw_rates["classic"], rel=0.05)
+
+
+def test_yaw_yields_near_full_throttle_only_below_the_threshold_it_is_given():
+    """With yaw_yields_above_throttle_frac below 1 yaw also yields while the throttle is near
+    full but not saturated (the racer tuning: from 85 %); at 1 (the paper's tunings) it does not."""
+    from racer.control.controller import RaceController
+    from racer.messages import StateSample
+
+    track = load_track("austin")
+    q = np.array([math.cos(0.5), 0.0, 0.0, math.sin(0.5)])
+    # level at the altitude target, banked 45 deg: hover over cos(45) is 95 % throttle, below saturation
+    bank = np.array([math.cos(D(22.5)), math.sin(D(22.5)), 0.0, 0.0])
+    qb = np.array([q[0] * bank[0], q[0] * bank[1], q[3] * bank[1], q[3] * bank[0]])  # yaw then roll
+    state = StateSample(2.0, np.array([-2.0, 0.0, -track.altitude_m]), np.array([3.0, 0.0, 0.0]), qb, np.zeros(3))
+    yaw_rates = {}
+    for frac in (1.0, 0.85):
+        tun = load_tuning("s5")
+        tun = tun.model_copy(update={"additions": tun.additions.model_copy(update={"boost": False}),
+                                     "heading": tun.heading.model_copy(update={"yaw_yields_above_throttle_frac": frac}),
+                                     "takeoff": tun.takeoff.model_copy(update={"level_until_height_m": 0.0})})
+        ctl = RaceController(track, tun)
+        for _ in range(5):
+            cmd = ctl.step(state)
+        assert not ctl.thrust.saturated_high and 0.85 <= cmd.throttle_frac < 1.0
+        yaw_rates[frac] = cmd.yaw_rate_radps
+    assert abs(yaw_rates[1.0]) > 0.1
+    assert yaw_rates[0.85] == pytest.approx(0.2 * yaw_rates[1.0], rel=0.05)
 
 
 def test_close_to_a_gate_the_racer_tuning_turns_the_camera_to_the_gate_after_it():
@@ -333,6 +373,37 @@ def test_the_path_follower_pulls_back_onto_the_path_and_slows_when_far_off():
     assert off.tilt.roll_rad < on.tilt.roll_rad  # banks right, towards it
     far = PathFollower(ref, tu).step(p + side * (tu.path.risk_full_m + 0.5), t * 6.0, yaw)
     assert far.mode == "risk" and far.speed_mps == pytest.approx(min(tu.speed.align_mps, on.speed_mps), rel=0.05)
+
+
+def test_with_vertical_feedforward_the_path_follower_asks_for_the_paths_climb_and_its_curve():
+    """On a straight climb the follower hands the thrust loop the reference's climb rate
+    (speed times the sine of the slope) and the upward part of its speeding up; where the path levels off
+    over a crest it asks for a downward one; switched off, both are zero."""
+    import numpy as np
+
+    from racer.control.follow import PathFollower
+    from racer.control.reference import PointMass, build_reference
+
+    tu = load_tuning("racer")
+    on = tu.model_copy(update={"path": tu.path.model_copy(update={"vertical_feedforward": True})})
+    slope = math.atan2(5.0, 20.0)
+    up = np.array([math.cos(slope), 0.0, -math.sin(slope)])
+    ref = build_reference(np.zeros(3), np.array([[20.0, 0.0, -5.0]]), up[None], PointMass(14.0, 0.0, 0.0, 100.0), run_out_m=1.0)
+    i = ref.index(10.0)
+    cmd = PathFollower(ref, on).step(ref.p_ned_m[i], ref.tangent_ned[i] * 5.0, 0.0)
+    assert cmd.climb_mps == pytest.approx(cmd.speed_mps * math.sin(slope), rel=0.02)
+    # the straight line has no curvature: what is up is the speeding up along the slope
+    ia = ref.index(ref.s_m[i] + 5.0 * math.cos(slope) * tu.path.lookahead_s)
+    a_t = (ref.speed_mps[ia + 1] ** 2 - ref.speed_mps[ia] ** 2) / (2 * ref.ds_m)
+    assert a_t > 1.0
+    assert cmd.accel_up_mps2 == pytest.approx(a_t * math.sin(slope), rel=0.02)
+    off = PathFollower(ref, tu).step(ref.p_ned_m[i], ref.tangent_ned[i] * 5.0, 0.0)
+    assert (off.climb_mps, off.accel_up_mps2) == (0.0, 0.0)
+    crest = build_reference(np.zeros(3), np.array([[15.0, 0.0, -4.0], [30.0, 0.0, -4.0]]), np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+                            PointMass(14.0, 0.0, 0.0, 100.0), run_out_m=1.0)
+    j = crest.index(crest.gate_s_m[0] - 2.0)  # arriving at the crest, the climb bending over into level flight
+    over = PathFollower(crest, on).step(crest.p_ned_m[j], crest.tangent_ned[j] * 5.0, 0.0)
+    assert over.accel_up_mps2 < -0.5
 
 
 @pytest.mark.parametrize("kind", ["slalom", "hairpin", "climb"])

@@ -99,6 +99,7 @@ class RaceController:
         self._boosting = tuning.additions.boost
         self._taking_off = not tuning.additions.boost
         self.internals: ControlInternals | None = None
+        self._throttle_prev = 0.0  # the last step's throttle command
         self._t_first_s: float | None = None  # the boost is timed from the first step (take-off)
 
     @property
@@ -215,8 +216,10 @@ class RaceController:
             self._boosting = False
         flight_yaw_cmd = self._heading(state, distance_m)
         offset = predicted_pass_offset_m(gate, state.position_ned_m, state.velocity_ned_mps)
+        climb_cmd = accel_up = 0.0
         if self.follower is not None:
             follow = self.follower.step(state.position_ned_m, state.velocity_ned_mps, flight_yaw_cmd)
+            climb_cmd, accel_up = follow.climb_mps, follow.accel_up_mps2
             altitude_m = follow.altitude_m
             target_ned_m = list(follow.target_ned_m)
             v_lat = follow.lateral_mps
@@ -251,17 +254,20 @@ class RaceController:
         euler_cmd = body_attitude(tilt, flight_yaw_cmd, self.camera_yaw_rad)
         rates = attitude_to_rates(euler_cmd, self._euler_cmd_prev, (roll, pitch, yaw), tu.attitude, math.radians(tu.heading.max_yaw_rate_degps), self.dt_s)
         self._euler_cmd_prev = euler_cmd
-        if add.yaw_yields_to_thrust and self.thrust.saturated_high:
+        near_full = tu.heading.yaw_yields_above_throttle_frac < 1.0 and self._throttle_prev >= tu.heading.yaw_yields_above_throttle_frac
+        if add.yaw_yields_to_thrust and (self.thrust.saturated_high or near_full):
             # The rate controller's airmode keeps every torque by lowering the collective: a
             # yaw demand at full throttle costs the thrust the altitude needs (the S-turns of
-            # austin sank the drone 0.5 m). While the thrust loop saturates, yaw waits.
+            # austin sank the drone 0.5 m). While the thrust loop saturates (or the throttle is
+            # near full, yaw_yields_above_throttle_frac), yaw waits.
             rates = (rates[0], rates[1], rates[2] * tu.heading.yaw_rate_when_saturated_frac)
 
         _w, qx, qy, _z = state.attitude_world_from_body.tolist()
         cos_bank = 1 - 2 * (qx * qx + qy * qy)  # world_from_body[2, 2]
-        throttle = self.thrust.step(altitude_m, -pz, climb, cos_bank, self.dt_s)
+        throttle = self.thrust.step(altitude_m, -pz, climb, cos_bank, self.dt_s, climb_cmd, accel_up)
         if phase == "boost":
             throttle = tu.boost.throttle_frac
+        self._throttle_prev = throttle
 
         self.internals = ControlInternals(
             t_s=state.t_s,

@@ -59,6 +59,8 @@ class FollowCommand:
     s_m: float  # progress along the path
     target_ned_m: tuple[float, float, float]
     mode: str  # path | risk
+    climb_mps: float = 0.0  # the reference's climb rate a little ahead, up positive
+    accel_up_mps2: float = 0.0  # and its upward acceleration there
 
 
 class PathFollower:
@@ -128,4 +130,9 @@ class PathFollower:
         lateral = -s * (pull * ux) + c * (pull * uy)
         altitude = -float(ref.p_ned_m[ia][2])
         target = tuple(float(x) for x in ref.p_ned_m[ia])
-        return FollowCommand(TiltCommand(pitch, roll), altitude, v_ref, lateral, off, s_m, target, mode)  # type: ignore[arg-type]
+        climb = accel_up = 0.0
+        if p.vertical_feedforward:
+            tz = float(ref.tangent_ned[ia][2])
+            climb = -v_ref * tz
+            accel_up = -(v_ref * v_ref * float(ref.curvature_ned_per_m[ia][2]) + a_t * tz)
+        return FollowCommand(TiltCommand(pitch, roll), altitude, v_ref, lateral, off, s_m, target, mode, climb, accel_up)  # type: ignore[arg-type]

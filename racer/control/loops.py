@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from racer.control.tuning import Attitude, PitchForAltitude, Thrust, Velocity
 from racer.geometry import clamp, wrap_angle
 
+GRAVITY_MPS2 = 9.80665
+
 
 @dataclass(frozen=True)
 class TiltCommand:
@@ -106,13 +108,18 @@ class ThrustLoop:
     saturated_high: bool = False
     saturated: bool = False
 
-    def step(self, altitude_cmd_m: float, altitude_m: float, climb_rate_mps: float, cos_bank: float, dt_s: float) -> float:
+    def step(self, altitude_cmd_m: float, altitude_m: float, climb_rate_mps: float, cos_bank: float, dt_s: float,
+             climb_cmd_mps: float = 0.0, accel_up_mps2: float = 0.0) -> float:
+        """`climb_cmd_mps` and `accel_up_mps2`: the climb rate and upward acceleration a path
+        asks for (0 for a constant altitude): the D term damps the climb rate's error, and the
+        hover feed-forward is scaled to the specific force that acceleration needs."""
         p = self.params
         err = clamp(altitude_cmd_m - altitude_m, -p.max_altitude_error_m, p.max_altitude_error_m)
         if not self.saturated:
             self.integral_ms += err * dt_s
-        u = p.kp_per_m * err + p.ki_per_ms * self.integral_ms - p.kd_per_mps * climb_rate_mps
-        raw = (self.hover_throttle_frac + u) / max(cos_bank, 0.3)
+        u = p.kp_per_m * err + p.ki_per_ms * self.integral_ms + p.kd_per_mps * (climb_cmd_mps - climb_rate_mps)
+        hover = self.hover_throttle_frac * max(1.0 + accel_up_mps2 / GRAVITY_MPS2, 0.0)
+        raw = (hover + u) / max(cos_bank, 0.3)
         throttle = clamp(raw, p.min_throttle_frac, p.max_throttle_frac)
         self.saturated_high = raw >= p.max_throttle_frac
         self.saturated = raw >= p.max_throttle_frac or raw <= p.min_throttle_frac

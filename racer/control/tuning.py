@@ -46,6 +46,7 @@ class Heading(StrictModel):
     max_yaw_rate_degps: float = _p(180.0, 1.0, 1000.0, "paper: yaw rate limited to 180 deg/s")
     max_yaw_accel_degps2: float = _p(360.0, 1.0, 100000.0, "ours: heading command's yaw acceleration bound; yaw torque is the weakest axis and saturating it costs thrust")
     yaw_rate_when_saturated_frac: float = _p(0.2, 0.0, 1.0, "ours: yaw-rate command scale while thrust saturates high; measured on austin S.5 (10 seeds): 1.0 -> 6.87 m/s, 0.5 -> 7.04, 0.2 -> 7.07, 0.1 -> 7.09, 0 -> 7.04")
+    yaw_yields_above_throttle_frac: float = _p(1.0, 0.1, 1.0, "ours: below 1, yaw also yields (additions.yaw_yields_to_thrust) while the last throttle command was at least this: at 90 % throttle a 3 rad/s yaw command already costs airmode half the collective")
     no_realign_distance_m: float = _p(2.2, 0.0, 20.0, "paper: stop aligning the camera closer than 2.2 m")
     next_gate_when_close: bool = False  # ours: closer than no_realign_distance_m the camera turns to the gate after this one instead of holding (paper: holds)
     camera_half_fov_deg: float = _p(45.0, 5.0, 90.0, "ours: half field of view of the 720x720 crop, for 'out of sight'")
@@ -142,7 +143,7 @@ class LookAhead(StrictModel):
 class PathFollowing(StrictModel):
     """The path follower of additions.path_following (ours, racer/control/follow.py)."""
 
-    accel_frac: float = _p(0.454, 0.05, 1.0, "ours: the reference asks for this fraction of the horizontal acceleration the thrust has in level flight, the rest is left to feedback and the drag it does not model (generated tracks on truth, 16 a kind, at sea level: 0.454 (75 % of the thrust) finished 80/80, 0.54 (78 %) 70/80 with most hairpins lost)")
+    accel_frac: float = _p(0.5, 0.05, 1.0, "ours: the reference asks for this fraction of the horizontal acceleration the thrust has in level flight, the rest is left to feedback and the drag it does not model (0.5 with yaw yielding from 85 % throttle; more loses slaloms and hairpins)")
     reference_bank_deg: float = _p(40.0, 5.0, 60.0, "ours: and no more than level flight at this bank needs (g / cos); on the Racer AI the thrust binds first")
     tangent_scale: float = _p(1.0, 0.2, 2.0, "ours: each Hermite tangent this many times its segment's chord")
     drag_linear_per_s: float = _p(0.3, 0.0, 5.0, "ours: believed rotor drag per unit mass (the Racer AI: 0.9 kg/s over 3 kg)")
@@ -154,6 +155,7 @@ class PathFollowing(StrictModel):
     velocity_gain_per_s: float = _p(2.5, 0.0, 20.0, "ours: acceleration per m/s of velocity error")
     risk_free_m: float = _p(0.5, 0.0, 10.0, "ours: off the path by up to this, the reference speed is flown")
     risk_full_m: float = _p(1.5, 0.0, 20.0, "ours: off by this or more, the speed falls to speed.align_mps")
+    vertical_feedforward: bool = Field(False, description="ours: the thrust loop is given the path's climb rate and upward acceleration ahead (else it holds each height as a constant altitude and damps every climb)")
 
     @model_validator(mode="after")
     def _risk_range(self) -> PathFollowing:
