@@ -143,7 +143,7 @@ class LookAhead(StrictModel):
 class PathFollowing(StrictModel):
     """The path follower of additions.path_following (ours, racer/control/follow.py)."""
 
-    accel_frac: float = _p(0.5, 0.05, 1.0, "ours: the reference asks for this fraction of the horizontal acceleration the thrust has in level flight, the rest is left to feedback and the drag it does not model (0.5 with yaw yielding from 85 % throttle; more loses slaloms and hairpins)")
+    accel_frac: float = _p(0.454, 0.05, 1.0, "ours: the reference asks for this fraction of the horizontal acceleration the thrust has in level flight (75 % of the thrust), the rest is left to feedback and the drag it does not model (0.5 lost slaloms on vision, 0.54 hairpins on truth)")
     reference_bank_deg: float = _p(40.0, 5.0, 60.0, "ours: and no more than level flight at this bank needs (g / cos); on the Racer AI the thrust binds first")
     tangent_scale: float = _p(1.0, 0.2, 2.0, "ours: each Hermite tangent this many times its segment's chord")
     drag_linear_per_s: float = _p(0.3, 0.0, 5.0, "ours: believed rotor drag per unit mass (the Racer AI: 0.9 kg/s over 3 kg)")
