@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from racer.control.reference import GRAVITY_MPS2
 from racer.control.tuning import Attitude, PitchForAltitude, Thrust, Velocity
 from racer.geometry import clamp, wrap_angle
-
-GRAVITY_MPS2 = 9.80665
 
 
 @dataclass(frozen=True)
