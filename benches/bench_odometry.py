@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from racer.estimation.estimator import StateEstimator
-from racer.estimation.odometry import G_MPS2, OdometryModel
+from racer.estimation.odometry import OdometryModel
+from racer.geometry import GRAVITY_MPS2
 from racer.estimation.params import EstimatorParams
 
 RATE_HZ = 430.0
@@ -25,7 +26,7 @@ def imu_second(seed: int) -> np.ndarray:
     """1 s of IMU rows (t, accel xyz, gyro xyz) of a quad leaning and turning."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(RATE_HZ)) / RATE_HZ
-    accel = np.column_stack([rng.normal(-3.0, 1.0, t.size), rng.normal(0.0, 1.0, t.size), rng.normal(-1.3 * G_MPS2, 1.0, t.size)])
+    accel = np.column_stack([rng.normal(-3.0, 1.0, t.size), rng.normal(0.0, 1.0, t.size), rng.normal(-1.3 * GRAVITY_MPS2, 1.0, t.size)])
     gyro = np.column_stack([0.5 * np.sin(3 * t), 0.3 * np.cos(2 * t), np.full(t.size, 0.4)])
     return np.column_stack([t, accel, gyro])
 

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+GRAVITY_MPS2 = 9.80665  # standard gravity: the simulator's, the estimator's and the controller's
+
 
 def clamp(x: float, lo: float, hi: float) -> float:
     """x limited to [lo, hi], as np.clip gives for a float (NaN stays NaN), at a tenth of its

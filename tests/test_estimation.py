@@ -12,9 +12,9 @@ from racer.estimation.altitude import AltitudeFilter
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.estimator import StateEstimator, passage_gain
 from racer.estimation.mhe import MovingHorizon
-from racer.estimation.odometry import G_MPS2, Odometry, OdometryModel
+from racer.estimation.odometry import Odometry, OdometryModel
 from racer.estimation.params import Altitude, Attitude, EstimatorParams, Mhe
-from racer.geometry import euler_from_quat
+from racer.geometry import GRAVITY_MPS2, euler_from_quat
 from racer.vision.pnp import GateMeasurement
 
 
@@ -166,22 +166,22 @@ def test_on_an_uncertain_map_the_first_fix_after_a_passage_jumps():
 def test_attitude_from_accel_at_rest_and_gyro_integration():
     roll, pitch = math.radians(10), math.radians(-20)
     # specific force at rest: -g along the world's down, seen in the body
-    f = -G_MPS2 * np.array([-math.sin(pitch), math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
+    f = -GRAVITY_MPS2 * np.array([-math.sin(pitch), math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)])
     q = quat_from_accel(f, 0.3)
     r, p, y = euler_from_quat(q)
     assert (r, p, y) == pytest.approx((roll, pitch, 0.3), abs=1e-9)
-    filt = ComplementaryFilter(Attitude(accel_gain_per_s=0.0), quat_from_accel(np.array([0, 0, -G_MPS2]), 0.0))
+    filt = ComplementaryFilter(Attitude(accel_gain_per_s=0.0), quat_from_accel(np.array([0, 0, -GRAVITY_MPS2]), 0.0))
     for _ in range(500):
-        filt.step(0.002, (0.0, 0.0, -G_MPS2), (0.0, 0.0, 0.5))
+        filt.step(0.002, (0.0, 0.0, -GRAVITY_MPS2), (0.0, 0.0, 0.5))
     assert filt.yaw_rad == pytest.approx(0.5, abs=1e-6)
 
 
 def test_complementary_filter_pulls_a_wrong_tilt_back_at_rest():
-    filt = ComplementaryFilter(Attitude(accel_gain_per_s=2.0), quat_from_accel(np.array([0, 0, -G_MPS2]), 0.0))
+    filt = ComplementaryFilter(Attitude(accel_gain_per_s=2.0), quat_from_accel(np.array([0, 0, -GRAVITY_MPS2]), 0.0))
     filt.rotate_yaw(0.0)
-    filt.q = list(quat_from_accel(np.array([G_MPS2 * math.sin(0.2), 0, -G_MPS2 * math.cos(0.2)]), 0.0))  # 0.2 rad pitch error
+    filt.q = list(quat_from_accel(np.array([GRAVITY_MPS2 * math.sin(0.2), 0, -GRAVITY_MPS2 * math.cos(0.2)]), 0.0))  # 0.2 rad pitch error
     for _ in range(2000):  # 4 s at rest, level
-        filt.step(0.002, (0.0, 0.0, -G_MPS2), (0.0, 0.0, 0.0))
+        filt.step(0.002, (0.0, 0.0, -GRAVITY_MPS2), (0.0, 0.0, 0.0))
     _, pitch, _ = euler_from_quat(filt.quat)
     assert abs(pitch) < 0.2 * math.exp(-2.0 * 4) * 3
 
@@ -195,7 +195,7 @@ def test_odometry_matches_analytic_drag_decay(model):
     dt, T = 1e-3, 2.0
     for _ in range(int(T / dt)):
         body_v = (odo.vx, odo.vy)
-        odo.step(dt, level, (-d * body_v[0], -d * body_v[1], -G_MPS2))
+        odo.step(dt, level, (-d * body_v[0], -d * body_v[1], -GRAVITY_MPS2))
     decay = math.exp(-d * T)
     assert odo.vx == pytest.approx(6.0 * decay, rel=2e-3) and odo.vy == pytest.approx(-2.0 * decay, rel=2e-3)
     assert odo.px == pytest.approx(6.0 * (1 - decay) / d, rel=2e-3)
@@ -207,7 +207,7 @@ def test_flat_body_ignores_the_accelerometer_and_inertial_ignores_drag():
     inertial = Odometry(OdometryModel.INERTIAL, 0.5, 0.5, 0.85, vx=4.0)
     alpha = Odometry(OdometryModel.ALPHA, 0.5, 0.5, 0.85, vx=4.0)
     for o in (flat, inertial, alpha):
-        ax, ay, az = o.step(0.01, level, (1.0, 0.0, -G_MPS2))  # accelerometer says +1 forward
+        ax, ay, az = o.step(0.01, level, (1.0, 0.0, -GRAVITY_MPS2))  # accelerometer says +1 forward
     assert ax == pytest.approx(0.85 * -2.0 + 0.15 * 1.0)  # the last one, alpha
     assert flat.vx == pytest.approx(4.0 - 0.02) and inertial.vx == pytest.approx(4.0 + 0.01)
 
@@ -224,8 +224,8 @@ def test_a_leaning_quad_whose_drag_acts_in_the_rotor_plane_holds_its_speed_only_
     # the thrust's horizontal part: the accelerometer reads f_B = R^T (0, 0, -g)
     d, theta = 0.5, math.radians(-35.0)
     r = _pitched(theta)
-    v = -G_MPS2 * math.tan(theta) / d  # -d (cos(theta) v) = g sin(theta): 13.7 m/s
-    accel = (G_MPS2 * math.sin(theta), 0.0, -G_MPS2 * math.cos(theta))
+    v = -GRAVITY_MPS2 * math.tan(theta) / d  # -d (cos(theta) v) = g sin(theta): 13.7 m/s
+    accel = (GRAVITY_MPS2 * math.sin(theta), 0.0, -GRAVITY_MPS2 * math.cos(theta))
     assert -d * (r[0][0] * v) == pytest.approx(accel[0])
     rotor = Odometry(OdometryModel.ROTOR_PLANE, d, d, 0.85, vx=v)
     flat = Odometry(OdometryModel.ALPHA, d, d, 0.85, vx=v)
@@ -242,8 +242,8 @@ def test_the_rotor_plane_model_turns_a_climb_into_the_body_frame():
     # pitched up with a vertical velocity: the body x velocity, and so the drag, holds vz's part
     r = _pitched(math.radians(20.0))
     o = Odometry(OdometryModel.ROTOR_PLANE, 0.5, 0.5, 1.0, vx=5.0)
-    ax_level, _, _ = o.step(1e-9, r, (0.0, 0.0, -G_MPS2), vz_ned_mps=0.0)
-    ax_climb, _, _ = o.step(1e-9, r, (0.0, 0.0, -G_MPS2), vz_ned_mps=-3.0)
+    ax_level, _, _ = o.step(1e-9, r, (0.0, 0.0, -GRAVITY_MPS2), vz_ned_mps=0.0)
+    ax_climb, _, _ = o.step(1e-9, r, (0.0, 0.0, -GRAVITY_MPS2), vz_ned_mps=-3.0)
     vbx = lambda vz: r[0][0] * 5.0 + r[2][0] * vz  # noqa: E731
     assert ax_climb - ax_level == pytest.approx(r[0][0] * -0.5 * (vbx(-3.0) - vbx(0.0)), rel=1e-6)
 
@@ -254,7 +254,7 @@ def test_log_integration_and_the_onboard_odometry_agree_for_every_model():
     rng = np.random.default_rng(3)
     n, dt = 400, 1 / 430
     t = np.arange(n) * dt
-    imu = np.column_stack([t, rng.normal(0, 2.0, (n, 2)), rng.normal(-G_MPS2, 1.0, n), np.zeros((n, 3))])
+    imu = np.column_stack([t, rng.normal(0, 2.0, (n, 2)), rng.normal(-GRAVITY_MPS2, 1.0, n), np.zeros((n, 3))])
     rot = np.array([_pitched(math.radians(-30.0 + 10.0 * math.sin(k / 50))) for k in range(n)])
     data = FlightData("synthetic", None, imu, None, None, None, None, [], np.zeros(3), 0.0)
     v0 = np.array([6.0, -1.0, 0.0])
@@ -272,7 +272,7 @@ def test_log_attitude_is_calibrated_at_rest_before_the_logged_take_off():
 
     n_rest, n, dt, bias = 430, 430 * 6, 1 / 430, 0.01
     t = np.arange(n) * dt
-    imu = np.column_stack([t, np.zeros((n, 2)), np.full(n, -G_MPS2), np.full(n, bias), np.zeros(n), np.zeros(n)])  # level, still, a biased gyro
+    imu = np.column_stack([t, np.zeros((n, 2)), np.full(n, -GRAVITY_MPS2), np.full(n, bias), np.zeros(n), np.zeros(n)])  # level, still, a biased gyro
     params = EstimatorParams.load()
     flight = lambda takeoff: FlightData("synthetic", None, imu, None, None, None, None, [], np.zeros(3), 0.3, takeoff)  # noqa: E731
     tilt = lambda rot: math.degrees(math.acos(min(1.0, rot[-1][2, 2])))  # noqa: E731
@@ -311,7 +311,7 @@ def hover_imu(t0, t1, rate=430.0):
     t = np.arange(t0, t1, 1 / rate)
     rows = np.zeros((t.size, 7))
     rows[:, 0] = t
-    rows[:, 3] = -G_MPS2
+    rows[:, 3] = -GRAVITY_MPS2
     return rows
 
 
@@ -470,7 +470,7 @@ def test_calibration_at_rest_takes_the_gyro_bias_and_the_tilt():
     g = np.random.default_rng(3)
     rows = hover_imu(0.0, 1.0)
     roll = math.radians(2.0)
-    rows[:, 1:4] = -G_MPS2 * np.array([0.0, math.sin(roll), math.cos(roll)]) + g.normal(0, 0.025, (len(rows), 3))
+    rows[:, 1:4] = -GRAVITY_MPS2 * np.array([0.0, math.sin(roll), math.cos(roll)]) + g.normal(0, 0.025, (len(rows), 3))
     rows[:, 4:7] = np.array([0.004, -0.006, 0.002]) + g.normal(0, 0.0036, (len(rows), 3))
     out = est.calibrate_at_rest(rows)
     assert out["calibrated"] and out["gyro_bias_radps"] == pytest.approx([0.004, -0.006, 0.002], abs=5e-4)
@@ -506,7 +506,7 @@ def test_the_podium_heading_comes_from_fixes_turned_about_their_gate():
     assert podium_heading(np.zeros(2), math.radians(20.0), fixes, 10.0) is None  # 23 deg from the map's: not trusted
     est = StateEstimator(EstimatorParams.load(), np.array([0.0, 0.0, -0.1]), 0.0)
     rows = hover_imu(0.0, 1.0)
-    rows[:, 1:4] = np.array([0.0, 0.0, -G_MPS2])
+    rows[:, 1:4] = np.array([0.0, 0.0, -GRAVITY_MPS2])
     rows[:, 4:7] = 0.0
     est.watch_podium()
     est.on_sensors(rows, np.zeros((0, 3)))

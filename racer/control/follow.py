@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from racer.control.loops import TiltCommand
-from racer.control.reference import GRAVITY_MPS2, PointMass, Reference, build_reference
+from racer.control.reference import PointMass, Reference, build_reference
 from racer.control.tuning import Tuning
+from racer.geometry import GRAVITY_MPS2
 from racer.track import Track
 
 SEARCH_BACK_M = 1.0  # the progress may slip back this far (an estimate's jump)

@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from racer.control.reference import GRAVITY_MPS2
 from racer.control.tuning import Attitude, PitchForAltitude, Thrust, Velocity
-from racer.geometry import clamp, wrap_angle
+from racer.geometry import GRAVITY_MPS2, clamp, wrap_angle
 
 
 @dataclass(frozen=True)

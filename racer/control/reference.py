@@ -21,8 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from racer import _native
-
-GRAVITY_MPS2 = 9.80665
+from racer.geometry import GRAVITY_MPS2
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,7 @@ import math
 import numpy as np
 
 from racer.estimation.params import Attitude
-
-G_MPS2 = 9.80665
+from racer.geometry import GRAVITY_MPS2
 
 
 def quat_from_accel(accel_body_mps2: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -51,7 +50,7 @@ class ComplementaryFilter:
         fx, fy, fz = accel_body_mps2
         n = math.sqrt(fx * fx + fy * fy + fz * fz)
         p = self.params
-        if n > 1e-6 and abs(n - G_MPS2) < p.accel_gate_g * G_MPS2 and dt_s > 0:
+        if n > 1e-6 and abs(n - GRAVITY_MPS2) < p.accel_gate_g * GRAVITY_MPS2 and dt_s > 0:
             # measured "down" in the body (gravity reaction points up) and the estimated one
             mx, my, mz = -fx / n, -fy / n, -fz / n
             ex_, ey_, ez_ = 2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z

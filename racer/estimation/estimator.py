@@ -17,9 +17,9 @@ import numpy as np
 from racer.estimation.altitude import AltitudeFilter
 from racer.estimation.attitude import ComplementaryFilter, quat_from_accel
 from racer.estimation.mhe import MovingHorizon
-from racer.estimation.odometry import G_MPS2, Odometry
+from racer.estimation.odometry import Odometry
 from racer.estimation.params import EstimatorParams
-from racer.geometry import clamp
+from racer.geometry import GRAVITY_MPS2, clamp
 from racer.messages import StateSample
 from racer.track import map_declared_off
 from racer.vision.pnp import GateMeasurement
@@ -177,7 +177,7 @@ class StateEstimator:
         # vertical: the whole measured specific force turned into the world (the drag model
         # is horizontal only, so the alpha mix would drop 85 % of the drag's vertical part)
         r = self._r
-        az = r[2][0] * accel[0] + r[2][1] * accel[1] + r[2][2] * accel[2] + G_MPS2
+        az = r[2][0] * accel[0] + r[2][1] * accel[1] + r[2][2] * accel[2] + GRAVITY_MPS2
         self.altitude.predict(dt, -az)
         self._remember(t)
 
@@ -193,7 +193,7 @@ class StateEstimator:
         o = self.odometry
         vbx = r[0][0] * o.vx + r[1][0] * o.vy
         vby = r[0][1] * o.vx + r[1][1] * o.vy
-        accel = (-o.drag_x_per_s * vbx, -o.drag_y_per_s * vby, -G_MPS2 / max(r[2][2], 0.5))
+        accel = (-o.drag_x_per_s * vbx, -o.drag_y_per_s * vby, -GRAVITY_MPS2 / max(r[2][2], 0.5))
         b = self.attitude.gyro_bias_radps
         self.attitude.step(dt, (0.0, 0.0, 0.0), [rates_body_radps[k] + b[k] for k in range(3)])  # a zero accelerometer skips the tilt correction
         self._r = self.attitude.matrix()

@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-G_MPS2 = 9.80665
+from racer.geometry import GRAVITY_MPS2
 
 
 class OdometryModel(str, Enum):
@@ -53,9 +53,9 @@ def acceleration_ned(model: OdometryModel, r_world_from_body, accel_body_mps2, v
         bx = alpha * -drag_x_per_s * (r[0][0] * vx + r[1][0] * vy + r[2][0] * vz) + (1 - alpha) * fx
         by = alpha * -drag_y_per_s * (r[0][1] * vx + r[1][1] * vy + r[2][1] * vz) + (1 - alpha) * fy
         return (r[0][0] * bx + r[0][1] * by + r[0][2] * fz, r[1][0] * bx + r[1][1] * by + r[1][2] * fz,
-                r[2][0] * bx + r[2][1] * by + r[2][2] * fz + G_MPS2)
+                r[2][0] * bx + r[2][1] * by + r[2][2] * fz + GRAVITY_MPS2)
     # thrust axis: R_W_B [0, 0, a_z]
-    tx, ty, tz = r[0][2] * fz, r[1][2] * fz, r[2][2] * fz + G_MPS2
+    tx, ty, tz = r[0][2] * fz, r[1][2] * fz, r[2][2] * fz + GRAVITY_MPS2
     mx = r[0][0] * fx + r[0][1] * fy
     my = r[1][0] * fx + r[1][1] * fy
     mz = r[2][0] * fx + r[2][1] * fy

@@ -15,8 +15,8 @@ from pydantic import Field
 
 from racer.config import SafeName, StrictModel, load_model, resolve
 from racer.errors import ConfigError
+from racer.geometry import GRAVITY_MPS2
 
-G0_MPS2 = 9.80665
 MIN_THRUST_TO_WEIGHT = 1.2  # ours: hover at 83 % throttle or less (the Racer AI: 1.46); below, a run would sit on the podium
 
 # section -> key -> (unit, number of values, lower bound, upper bound)
@@ -165,7 +165,7 @@ def native_params(vehicle: Vehicle, air_density_kgpm3: float) -> dict[str, dict[
     rc = v["rate_controller"]
     rc["max_rate_radps"] = tuple(math.radians(x) for x in rc.pop("max_rate_degps"))  # type: ignore[union-attr]
     imu = v["imu"]
-    imu["accel_range_mps2"] = float(imu.pop("accel_range_g")) * G0_MPS2  # type: ignore[arg-type]
-    imu["accel_resolution_mps2"] = float(imu.pop("accel_resolution_g")) * G0_MPS2  # type: ignore[arg-type]
+    imu["accel_range_mps2"] = float(imu.pop("accel_range_g")) * GRAVITY_MPS2  # type: ignore[arg-type]
+    imu["accel_resolution_mps2"] = float(imu.pop("accel_resolution_g")) * GRAVITY_MPS2  # type: ignore[arg-type]
     v["environment"]["air_density_kgpm3"] = air_density_kgpm3
     return v  # type: ignore[return-value]
