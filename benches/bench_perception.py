@@ -1,7 +1,9 @@
 """Perception's accuracy in flight: rendered lockstep flights on vision, every frame that gave a
 fix scored against the simulator's truth at its exposure. Corners the gate-prior accepted as
 snake-gate found them, against the exact near face's and the frame's silhouette's (outer and
-inner apart); the fixes' position error by the gate's distance. What to decide a perception
+inner apart); the fixes' position error by the gate's distance; and each fix solved again
+from the same corners at the true attitude with every corner and with one wrong corner left
+out (racer.vision.pnp OUTLIER_ABOVE_PX), the PnP's part alone. What to decide a perception
 change on: thousands of frames, where a flight campaign's finishes move by chance. A table,
 not a timed test.
 
@@ -26,7 +28,12 @@ from racer.sim.scenery import environment, track_hall
 from racer.sim.vehicle import load_vehicle
 from racer.simflight import fly_sim
 from racer.track import load_track, track_from_text
+from racer.errors import GeometryError
+from racer.geometry import euler_from_matrix
 from racer.trackgen import KINDS, generate
+from racer.vision.gate_prior import flags_from_bits
+from racer.vision.pipeline import PerceptionPipeline
+from racer.vision.pnp import solve
 from racer.vision.runtime import GateNetRuntime
 
 BANDS_M = ((0, 4), (4, 6), (6, 8), (8, 11), (11, 15), (15, math.inf))
@@ -38,6 +45,7 @@ class Collect(OnboardRecorder):
     def __init__(self) -> None:
         self.truth_rows: list[np.ndarray] = []
         self.frames: list[tuple] = []
+        self.results: list = []  # the PerceptionResult of each frame that gave a fix
 
     def truth(self, samples) -> None:  # noqa: ANN001 - TruthSamples
         self.truth_rows.append(np.array(samples.rows, copy=True))
@@ -50,6 +58,7 @@ class Collect(OnboardRecorder):
         if m is not None:
             self.frames.append((frame.camera, frame.t_exposure_s, np.array(result.corners_px), result.accepted_bits, m.gate_index,
                                 np.array(m.position_ned_m), m.distance_m))
+            self.results.append(result)
 
 
 def truth_at(rows: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -92,6 +101,28 @@ def score(rec: Collect, track, cameras) -> dict[str, list]:  # noqa: ANN001 - Tr
     return out
 
 
+def resolve(rec: Collect, track, cameras, runtime) -> list[tuple]:  # noqa: ANN001 - Track, CameraSet, GateNetRuntime
+    """Each fix's corners solved again as the pipeline solved them (which corners, the yaw held
+    or free), from the true attitude and position, with every corner and with one wrong corner
+    left out: (distance, error with all, error left out, whether one was left out)."""
+    rows = np.concatenate(rec.truth_rows)
+    ref = PerceptionPipeline.for_map(runtime, cameras.cameras[0], track)  # the flight's settings
+    out = []
+    for (name, t, *_), result in zip(rec.frames, rec.results):
+        pos, wfb = truth_at(rows, t)
+        roll, pitch, yaw = euler_from_matrix(wfb)
+        held = ref.solve_without_corrected and result.corrected_bits and result.accepted_bits.bit_count() >= 3
+        usable = flags_from_bits(result.accepted_bits) if held else np.asarray(result.usable, dtype=bool)
+        gate = track.gates[result.measurement.gate_index]
+        try:
+            m = [solve(t, gate, cameras.camera(name), result.corners_px, usable, roll, pitch, pos, yaw, ref.mask_shows, ref.silhouette_corners,
+                       hold_yaw=bool(held and ref.hold_yaw_without_corrected), drop_outlier=drop) for drop in (False, True)]
+        except GeometryError:
+            continue
+        out.append((m[1].distance_m, *(float(np.linalg.norm(f.position_ned_m[:2] - pos[:2])) for f in m), m[1].dropped_corner is not None))
+    return out
+
+
 def parse_flights(text: str) -> list[tuple[str, int]]:
     flights = []
     for part in text.split(","):
@@ -108,12 +139,13 @@ def main() -> None:
     args = ap.parse_args()
     cameras, runtime = load_camera_set(), GateNetRuntime(None, threads=1)
     total: dict[str, list] = {}
-    ends = []
+    ends, resolved = [], []
     for spec, seed in parse_flights(args.flights):
         rec, track, end = fly(spec, seed, args.tuning, cameras, runtime)
         ends.append(end)
         for k, v in score(rec, track, cameras).items():
             total.setdefault(k, []).extend(v)
+        resolved += resolve(rec, track, cameras, runtime)
     n_frames = len(total["fix"])
     print(f"perception in flight: {len(ends)} flights ({sum(e == 'finished' for e in ends)} finished), {n_frames} frames with a fix")
     print(f"{'corners as found (full-frame px)':34s} {'n':>7s} {'median':>7s} {'p75':>7s} {'p90':>7s} {'<5 px':>7s} {'>15 px':>7s}")
@@ -126,6 +158,14 @@ def main() -> None:
         e = fix[(fix[:, 0] >= lo) & (fix[:, 0] < hi), 1]
         if len(e):
             print(f"{f'  {lo}-{hi} m':34s} {len(e):7d} {np.median(e):7.2f} {np.percentile(e, 75):7.2f} {np.percentile(e, 90):7.2f} {np.mean(e > 1):7.1%}")
+    r = np.asarray(resolved, dtype=float).reshape(-1, 4)
+    print(f"the same corners solved again at the true attitude (m): every corner | one wrong corner left out ({np.mean(r[:, 3]):.1%} of fixes lose one)")
+    print(f"{'  by distance':34s} {'n':>7s} {'median':>7s} {'p90':>7s} {'>0.4 m':>7s} | {'median':>7s} {'p90':>7s} {'>0.4 m':>7s}")
+    for lo, hi in BANDS_M:
+        e = r[(r[:, 0] >= lo) & (r[:, 0] < hi)]
+        if len(e):
+            cols = " | ".join(f"{np.median(x):7.2f} {np.percentile(x, 90):7.2f} {np.mean(x > 0.4):7.1%}" for x in (e[:, 1], e[:, 2]))
+            print(f"{f'  {lo}-{hi} m':34s} {len(e):7d} {cols}")
 
 
 if __name__ == "__main__":

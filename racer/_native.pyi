@@ -176,12 +176,15 @@ def gate_fix(
     silhouette_rounds: int = 1,
     silhouette_corners: npt.NDArray[np.bool_] | None = None,
     max_iter: int = 30,
-) -> tuple[npt.NDArray[np.float64], float, float, int, npt.NDArray[np.float64] | None, float]:
+    drop_outlier: tuple[float, float, int] | None = None,
+) -> tuple[npt.NDArray[np.float64], float, float, int, npt.NDArray[np.float64] | None, float, int | None, float]:
     """One frame's attitude-aided gate fix (rust/pnp gate_fix): (body position (3,), yaw_rad,
     rms in normalised image units, corners used, OpenCV's body position or None, distance to
-    the gate's centre); `opencv` = (rvec, tvec, world_from_gate, gate centre) starts it at
-    solvePnP's pose; the silhouette rounds move the corners flagged in `silhouette_corners`
-    (None: all)."""
+    the gate's centre, the corner left out as an outlier or None, the rms with every corner
+    in); `opencv` = (rvec, tvec, world_from_gate, gate centre) starts it at solvePnP's pose;
+    the silhouette rounds move the corners flagged in `silhouette_corners` (None: all);
+    `drop_outlier` = (above_rms, keep_below_frac, min_corners) leaves out one wrong corner
+    (rust/pnp OutlierDrop)."""
 
 def pnp_inputs(
     corners_px: npt.NDArray[np.float64],

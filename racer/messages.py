@@ -212,6 +212,13 @@ class GateMeasurement:
     plain_position_ned_m: np.ndarray | None  # OpenCV's six-DoF solution, for comparison
     distance_m: float = math.nan  # from the drone to the gate's centre, by this solution
     mount_yaw_rad: float = math.nan  # the believed camera mount's yaw error plain PnP's view of the vertical shows (racer.vision.mount); NaN: not seen
+    dropped_corner: int | None = None  # the corner (0-7, outer then inner) the PnP left out as an outlier, if any
+    residual_all_px: float | None = None  # where one was left out, the residual with every corner in (what the estimator judges the fix by)
+
+    @property
+    def judged_residual_px(self) -> float:
+        """The residual the estimator takes or refuses the fix by: every corner's."""
+        return self.residual_px if self.residual_all_px is None else self.residual_all_px
 
     @property
     def t_s(self) -> float:
@@ -229,6 +236,8 @@ class GateMeasurement:
             "plain_position_ned_m": None if self.plain_position_ned_m is None else self.plain_position_ned_m.tolist(),
             "distance_m": self.distance_m,
             "mount_yaw_rad": self.mount_yaw_rad,
+            "dropped_corner": self.dropped_corner,
+            "residual_all_px": self.residual_all_px,
         }
 
 

@@ -215,7 +215,8 @@ def perception_facts(vision: list[dict], fixes: list[dict], internals: list[dict
             ("rejected by the gate-prior", str(found - accepted)), ("corrected by the gate-prior", str(corrected))]
     prior = summary.get("gate_prior") or {}
     rows += [(f"gate-prior {k}", str(prior[k])) for k in ("misplaced", "recoveries") if k in prior]
-    rows += [("PnP fixes", str(len(fixes))), ("fixes into the MHE", str(sum(1 for f in fixes if f.get("buffered"))))]
+    rows += [("PnP fixes", str(len(fixes))), ("fixes with a wrong corner left out", str(sum(1 for f in fixes if f.get("dropped_corner") is not None))),
+             ("fixes into the MHE", str(sum(1 for f in fixes if f.get("buffered"))))]
     if internals:
         counts = internals[-1].get("counts") or {}
         rows += [(f"MHE {k[4:]}", str(counts[k])) for k in ("mhe_fits", "mhe_resets") if k in counts]

@@ -7,7 +7,7 @@ use crate::arrays::{fisheye, fixed, flags, vec3, Lens};
 use crate::errors::NativeError;
 
 /// (body position (3,), yaw, rms, corners used, OpenCV's body position (3,) or None, distance to the gate).
-type Fix<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, usize, Option<Bound<'py, PyArray1<f64>>>, f64);
+type Fix<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, usize, Option<Bound<'py, PyArray1<f64>>>, f64, Option<usize>, f64);
 
 /// (rvec (3, 1), tvec (3, 1)) as OpenCV takes them.
 type PoseArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
@@ -57,7 +57,7 @@ pub fn pnp_inputs<'py>(
     Ok((obj.into_pyarray(py), pts.into_pyarray(py), used.to_vec().into_pyarray(py), start))
 }
 
-/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30)
+/// gate_fix(corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30, drop_outlier=None)
 ///
 /// One frame's position fix in one call (rust/pnp gate_fix): the attitude-aided solve of the
 /// usable corners (8, 2 full-frame pixels) against the gate's near face `near_world` (8, 3),
@@ -68,10 +68,11 @@ pub fn pnp_inputs<'py>(
 /// the gate's map pose) and finite, else at the prediction. A positive `yaw_prior_weight` holds the yaw
 /// near `predicted_yaw_rad`. Returns (body position (3,), yaw_rad, rms in normalised image
 /// units, the number of corners used, OpenCV's body position or None, the distance from the
-/// body to the gate's centre). Raises GeometryError when there
-/// is no solution.
+/// body to the gate's centre, the corner left out as an outlier or None, the rms with every
+/// corner in). `drop_outlier` = (above_rms, keep_below_frac, min_corners) tries the fix
+/// without each corner when its rms is above `above_rms` (rust/pnp OutlierDrop). Raises GeometryError when there is no solution.
 #[pyfunction]
-#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30))]
+#[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30, drop_outlier=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn gate_fix<'py>(
     py: Python<'py>,
@@ -91,6 +92,7 @@ pub fn gate_fix<'py>(
     silhouette_rounds: usize,
     silhouette_corners: Option<PyReadonlyArray1<'py, bool>>,
     max_iter: usize,
+    drop_outlier: Option<(f64, f64, usize)>,
 ) -> Result<Fix<'py>, NativeError> {
     let corners = fixed::<8, 2>(&corners_px, "corners_px")?;
     let usable = flags::<8>(&usable, "usable")?;
@@ -123,10 +125,11 @@ pub fn gate_fix<'py>(
         silhouette_rounds,
         silhouette_corners,
         max_iter,
+        drop_outlier: drop_outlier.map(|(above_rms, keep_below_frac, min_corners)| ::pnp::OutlierDrop { above_rms, keep_below_frac, min_corners }),
     };
     // ~0.1-0.3 ms of Levenberg-Marquardt: the GIL is released so the estimator and control
     // threads run meanwhile (the inputs are owned copies above)
     let f = py.detach(|| ::pnp::gate_fix(&problem)).map_err(NativeError::Pnp)?;
     let arr = |v: [f64; 3]| v.to_vec().into_pyarray(py);
-    Ok((arr(f.body_world_m), f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m.map(arr), f.distance_m))
+    Ok((arr(f.body_world_m), f.yaw_rad, f.rms, f.used.iter().filter(|&&u| u).count(), f.opencv_body_world_m.map(arr), f.distance_m, f.dropped, f.rms_all))
 }

@@ -401,6 +401,35 @@ def test_a_face_network_s_opening_is_solved_as_the_silhouette_s(world):
     assert min(errors["none"]) > 3 * max(errors["inner"]) + 0.02
 
 
+def test_the_pnp_leaves_out_one_wrong_corner_and_keeps_a_fix_that_fits(world):
+    """A corner snake-gate put 25 px off (slid onto a board edge, a gate behind) pulls a fix
+    from all 8 by decimetres; left out, the other 7 fix the drone exactly, and the estimator
+    still judges the fix by all 8's residual. Corners a little off all alike (noise) are all
+    kept, and a fix from 5 corners keeps them all (the 4 left would fit a distant gate's blur)."""
+    cam, track, r, crop = world
+    gate = track.gates[1]
+    rng = np.random.default_rng(3)
+    for k, (frame, pos, (roll, pitch, yaw)) in enumerate(side_views(world, gate)):
+        for wrong in (1 + k, 6 - k):
+            seen = frame.corners_px[gate.index].copy()
+            seen[wrong] += (25.0, -10.0)
+            kept = solve(0.0, gate, cam, seen, np.ones(8, bool), roll, pitch, pos, yaw, mask_shows="face", drop_outlier=False)
+            left = solve(0.0, gate, cam, seen, np.ones(8, bool), roll, pitch, pos, yaw, mask_shows="face")
+            assert kept.dropped_corner is None and kept.corners_used == 8 and kept.residual_px > 6.0
+            e_kept, e_left = np.linalg.norm(kept.position_ned_m - pos), np.linalg.norm(left.position_ned_m - pos)
+            assert left.dropped_corner == wrong and left.corners_used == 7 and left.residual_px < 0.5
+            assert left.judged_residual_px == pytest.approx(kept.residual_px) and kept.judged_residual_px == kept.residual_px
+            assert e_kept > 0.02 and e_left < 0.005
+            assert math.isnan(left.mount_yaw_rad)  # plain PnP solved with the wrong corner in
+        five = np.arange(8) < 4
+        five[wrong] = True  # the outer four and the wrong inner one
+        m = solve(0.0, gate, cam, seen, five, roll, pitch, pos, yaw, mask_shows="face")
+        assert wrong >= 4 and m.dropped_corner is None and m.corners_used == 5 and m.residual_px > 6.0
+        noisy = frame.corners_px[gate.index] + rng.normal(0.0, 8.0, (8, 2))
+        m = solve(0.0, gate, cam, noisy, np.ones(8, bool), roll, pitch, pos, yaw, mask_shows="face")
+        assert m.residual_px > 6.0 and m.dropped_corner is None and m.corners_used == 8
+
+
 def test_prior_projection_matches_the_renderer(world):
     cam, track, r, crop = world
     gate = track.gates[3]

@@ -2,6 +2,7 @@
 odometry and altitude filters against analytic cases, and the estimator as a whole."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -462,6 +463,10 @@ def test_poor_fixes_are_not_buffered():
     est.on_sensors(hover_imu(0.0, 0.2), np.zeros((0, 3)))
     assert not est.on_gate_measurement(GateMeasurement(0.1, 0, np.zeros(3), 0.0, 0.0, 4, 500.0, None), 0.15)
     assert est.counts["fixes_poor"] == 1
+    # a corner left out does not rescue a fix: it is judged by every corner's residual
+    left_out = GateMeasurement(0.12, 0, np.zeros(3), 0.0, 0.0, 6, 3.0, None, dropped_corner=2, residual_all_px=25.0)
+    assert not est.on_gate_measurement(left_out, 0.17) and est.counts["fixes_poor"] == 2
+    assert est.on_gate_measurement(replace(left_out, residual_all_px=12.0), 0.17) and est.counts["fixes_poor"] == 2
     assert not est.on_gate_measurement(GateMeasurement(5.0, 0, np.zeros(3), 0.0, 0.0, 4, 1.0, None), 5.0)  # no prediction then
 
 

@@ -82,12 +82,14 @@ def test_gate_fix_never_calls_nonsense_a_fix():
         usable = rng.random(8) < 0.8
         t0 = time.perf_counter()
         f = call(n.gate_fix, corners, usable, near, far, float(rng.choice(ODD)), float(rng.normal()), bfc, [0.1, 0.0, 0.0], LENS,
-                 odd(rng, (3,), 5.0).tolist(), float(rng.normal()), silhouette_rounds=int(rng.integers(0, 4)), max_iter=int(rng.integers(1, 60)))
+                 odd(rng, (3,), 5.0).tolist(), float(rng.normal()), silhouette_rounds=int(rng.integers(0, 4)), max_iter=int(rng.integers(1, 60)),
+                 drop_outlier=None if k % 4 == 0 else (float(rng.choice(ODD)) if k % 4 == 1 else 0.0, float(rng.choice([0.5, 1.0, math.nan, -1.0, 1e9])), int(rng.integers(0, 9))))
         assert time.perf_counter() - t0 < 0.5
         if f is not None:
             fixes += 1
-            pos, yaw, rms, used, _ocv, dist = f
+            pos, yaw, rms, used, _ocv, dist, dropped, rms_all = f
             assert finite(pos) and math.isfinite(yaw) and used >= 3 and dist <= 200.0, f
+            assert (rms_all == rms) if dropped is None else (0 <= dropped < 8 and used >= 4 and math.isfinite(rms_all)), f
     with pytest.raises(RacerError):  # an endless refinement is refused, not run
         n.gate_fix(np.full((8, 2), 600.0), np.ones(8, bool), near, far, 0.0, 0.0, bfc, [0.1, 0, 0], LENS, [0, 0, -2], 0.0, silhouette_rounds=2**64 - 1)
     with pytest.raises(RacerError):  # all eight corners on one pixel: no fix 5 km away

@@ -113,3 +113,15 @@ def test_a_report_never_writes_over_a_file_of_someone_else_s(logs, tmp_path):
     with pytest.raises(Exception, match="exists|already"):
         make_report(done, out)
     assert (out / "top_view.png").read_bytes() == b"my picture" and not (out / "index.html").exists()
+
+
+def test_the_perception_table_counts_what_the_log_s_records_say():
+    from racer.report import perception_facts
+
+    vision = [{"detected_bits": 0xFF, "accepted_bits": 0x7F, "corrected_bits": 0x01}, {"detected_bits": 0, "accepted_bits": 0, "corrected_bits": 0}]
+    fixes = [{"dropped_corner": 5, "buffered": True}, {"dropped_corner": None, "buffered": True}, {"buffered": False}]  # the last: a log from before the field
+    rows = dict(perception_facts(vision, fixes, [], {"gate_prior": {"misplaced": 2}}))
+    assert rows["frames"] == "2" and rows["frames with a gate found"] == "1"
+    assert rows["corners found by snake-gate"] == "8" and rows["rejected by the gate-prior"] == "1" and rows["corrected by the gate-prior"] == "1"
+    assert rows["PnP fixes"] == "3" and rows["fixes with a wrong corner left out"] == "1" and rows["fixes into the MHE"] == "2"
+    assert rows["gate-prior misplaced"] == "2" and "gate-prior recoveries" not in rows

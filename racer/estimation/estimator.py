@@ -259,7 +259,7 @@ class StateEstimator:
         entered the MHE buffers."""
         p = self.params.mhe
         self.counts["fixes_in"] += 1
-        if not (m.residual_px <= p.max_residual_px):
+        if not (m.judged_residual_px <= p.max_residual_px):
             self.counts["fixes_poor"] += 1
             return False
         if m.distance_m > p.max_fix_distance_m:

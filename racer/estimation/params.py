@@ -76,7 +76,7 @@ class Mhe(StrictModel):
     odometry_drift_m2_per_s: float = _p(0.1, 1e-6, 100.0, "ours: how fast the variance of the odometry's horizontal position error grows between passages (m^2/s, per axis), weighed against a map's declared gate errors at each passage. On austin's exact map the estimate is 0.1-0.4 m from the truth at a passage, after a 1.2-1.6 s segment")
     podium_placement_m: float = _p(0.3, 0.0, 10.0, "ours: the podium's placement error (std, per axis), the first passage's prior")
     max_fix_distance_m: float = _p(30.0, 0.5, 1000.0, "ours: fixes of gates farther than this are not buffered. A 10 m bound (PnP errors grow with distance, paper Fig. 3D) was measured worse on austin (5-7 of 16 seeds finish against 7-10 without): early far fixes still help the first approach")
-    max_residual_px: float = _p(20.0, 0.1, 1000.0, "ours: fixes with a larger PnP reprojection residual are not buffered")
+    max_residual_px: float = _p(20.0, 0.1, 1000.0, "ours: fixes with a larger PnP reprojection residual (with every corner in) are not buffered")
     podium_heading_max_deg: float = _p(10.0, 0.0, 90.0, "ours: the heading the fixes seen from the podium give replaces the map's podium yaw when within this of it (the podiums were placed to 5 deg); 0 keeps the map's")
     weight_distance_m: float = _p(5.0, 0.0, 1000.0, "ours: weigh each fix by 1 / (1 + (d / this)^2)^2 for a gate d m away (PnP's position error grows about as d^2: 0.01 m at 2 m, 0.14 m at 10 m), so that the last metres of an approach count most; 0: all fixes alike, as the paper. Measured on austin on vision, seeds 0-31: 0 finishes 30 of 32, 3, 5 and 8 finish 16 of 16 on seeds 0-15; 5 finishes 32 of 32, gate error median 0.21-0.23 m against 0.24-0.26")
 

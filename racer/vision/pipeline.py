@@ -119,6 +119,7 @@ class PerceptionPipeline:
     # then off by the gate's turn; held, the fix keeps it while fixes from all 8 corners turn
     # with the gate, and the two disagree by metres (3 m at 8 m from a gate turned 20 deg)
     hold_yaw_without_corrected: bool = True
+    drop_outlier: bool = True  # ours: the PnP leaves out one wrong corner (racer.vision.pnp OUTLIER_ABOVE_PX); False: the paper's, every corner
 
     @classmethod
     def for_map(cls, runtime: GateNetRuntime, camera: FisheyeCamera, track: Track, **kwargs) -> PerceptionPipeline:  # noqa: ANN003 - the other fields
@@ -196,9 +197,10 @@ class PerceptionPipeline:
             try:
                 if self.solve_without_corrected and corrected and accepted.bit_count() >= 3:
                     measurement = solve(t_frame_s, gate, self.camera, corners, flags_from_bits(accepted), roll, pitch, predicted_ned_m, yaw, self.mask_shows,
-                                        self.silhouette_corners, hold_yaw=self.hold_yaw_without_corrected)
+                                        self.silhouette_corners, hold_yaw=self.hold_yaw_without_corrected, drop_outlier=self.drop_outlier)
                 else:
-                    measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners)
+                    measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners,
+                                        drop_outlier=self.drop_outlier)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
             t3 = time.perf_counter()

@@ -38,6 +38,18 @@ YAW_PRIOR_WEIGHT = 0.02
 # as the gyroscope's heading is far better than 3 corners' yaw
 HELD_YAW_PRIOR_WEIGHT = 1.0
 SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
+# ours: a fix from 6 or more corners whose residual is above OUTLIER_ABOVE_PX is solved again
+# without each corner in turn, and the best subset kept when its residual is below
+# OUTLIER_KEEP_BELOW_FRAC of the whole set's (rust/pnp OutlierDrop); the estimator still judges
+# the fix by the whole set's residual. Re-solved so offline from 14391 logged fixes' corners
+# (austin on vision, seeds 100-131, at the true attitude): 11 % lose a corner; fixes more than
+# 0.4 m off among those buffered 17.7 -> 12.4 %, more than 1 m off 2.27 -> 2.15 %; with the
+# believed mount turned 5 or 10 deg no worse (13.1 -> 12.1 %, 28.9 -> 29.0 % more than 1 m
+# off). From 5 corners, the 4 left fit a distant gate's blur: 36 % of such fixes beyond 10 m
+# came out worse by 0.3 m or more.
+OUTLIER_ABOVE_PX = 6.0
+OUTLIER_KEEP_BELOW_FRAC = 0.5
+OUTLIER_MIN_CORNERS = 6
 
 
 def plain_pnp(object_points: np.ndarray, normalized: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:
@@ -78,7 +90,8 @@ ALL_CORNERS, INNER_CORNERS, NO_CORNERS = _flags([True] * 8), _flags([False] * 4 
 
 def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.ndarray, use: np.ndarray,
           roll_rad: float, pitch_rad: float, predicted_ned_m: np.ndarray, predicted_yaw_rad: float,
-          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None, hold_yaw: bool = False) -> GateMeasurement:
+          mask_shows: str = "silhouette", silhouette_corners: np.ndarray | None = None, hold_yaw: bool = False,
+          drop_outlier: bool = True) -> GateMeasurement:
     """A GateMeasurement from the usable corners; raises GeometryError when there is none.
 
     roll/pitch: the attitude estimate at the frame time; predicted_*: the state estimate, the
@@ -88,7 +101,8 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     silhouette rounds, its corners are the near face's. `silhouette_corners` (8 bools)
     overrides which corners the rounds move: those a network shows where the silhouette's
     are whatever its masks were meant to mark. `hold_yaw`: the yaw held at the predicted one
-    (HELD_YAW_PRIOR_WEIGHT)."""
+    (HELD_YAW_PRIOR_WEIGHT). `drop_outlier`: one wrong corner left out (OUTLIER_ABOVE_PX); the
+    mount's sample is then not taken, as plain PnP solved with the outlier in."""
     corners_px = np.ascontiguousarray(corners_px, dtype=float)
     obj, normalized, used, start = pnp_inputs(corners_px, np.asarray(use, dtype=bool), gate.near_corners_gate_m, camera.lens)
     if len(normalized) < 3:
@@ -97,10 +111,12 @@ def solve(t_frame_s: float, gate: Gate, camera: FisheyeCamera, corners_px: np.nd
     opencv = None if plain is None else (plain[0], plain[1], gate.world_from_gate, gate.center_ned_m)
     if silhouette_corners is None:
         silhouette_corners = ALL_CORNERS if mask_shows == "silhouette" else NO_CORNERS
-    body, yaw, rms, n_used, plain_body, distance_m = gate_fix(
+    outlier = (OUTLIER_ABOVE_PX / camera.fx_px, OUTLIER_KEEP_BELOW_FRAC, OUTLIER_MIN_CORNERS) if drop_outlier else None
+    body, yaw, rms, n_used, plain_body, distance_m, dropped, rms_all = gate_fix(
         corners_px, used, gate.near_corners_ned_m, gate.far_corners_ned_m, roll_rad, pitch_rad, camera.body_from_camera, camera.camera_in_body_m,
         camera.lens, predicted_ned_m, predicted_yaw_rad, opencv, yaw_prior_weight=HELD_YAW_PRIOR_WEIGHT if hold_yaw else YAW_PRIOR_WEIGHT,
-        silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners)
-    mount_yaw = math.nan if plain is None else mount_yaw_sample(cv2.Rodrigues(np.asarray(plain[0], dtype=float))[0], gate.world_from_gate,
+        silhouette_rounds=SILHOUETTE_ROUNDS, silhouette_corners=silhouette_corners, drop_outlier=outlier)
+    mount_yaw = math.nan if plain is None or dropped is not None else mount_yaw_sample(cv2.Rodrigues(np.asarray(plain[0], dtype=float))[0], gate.world_from_gate,
                                                                camera.body_from_camera, roll_rad, pitch_rad)
-    return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m, mount_yaw)
+    return GateMeasurement(t_frame_s, gate.index, body, yaw, wrap_angle(yaw - gate.yaw_rad), n_used, rms * camera.fx_px, plain_body, distance_m, mount_yaw,
+                           dropped_corner=dropped, residual_all_px=None if dropped is None else rms_all * camera.fx_px)

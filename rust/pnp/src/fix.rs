@@ -9,10 +9,14 @@
 //! which corners are the silhouette's: all for a silhouette mask; the inner four for a
 //! network that marks the face's band outside but the frame's inner sides too (the opening
 //! it sees is the silhouette's); none for an exact face mask.
+//!
+//! One wrong corner (a snake-gate run that slid onto a gate behind, a board edge) pulls the
+//! whole solution: `drop_outlier` re-solves a fix whose residual is high with each corner
+//! left out in turn and keeps the best subset when it fits far better (`OutlierDrop`).
 
 use fisheye::Fisheye;
 
-use crate::{refine_position_yaw_with_prior, rz, Mat3, PnpError, Vec3};
+use crate::{refine_position_yaw_with_prior, rz, Mat3, PnpError, Solution, Vec3};
 
 /// Where the camera sits on the body.
 #[derive(Debug, Clone, Copy)]
@@ -86,6 +90,21 @@ pub struct GateFixProblem<'a> {
     /// Which corners the rounds move (the others are taken as the near face's).
     pub silhouette_corners: [bool; 8],
     pub max_iter: usize,
+    pub drop_outlier: Option<OutlierDrop>,
+}
+
+/// When and how one corner is left out (ours). A mount or focal error raises every corner's
+/// residual alike, and leaving one out then fits barely better; one wrong corner leaves the
+/// others fitting well once it is out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutlierDrop {
+    /// Fixes with an RMS residual above this (normalised image units) are tried without each corner.
+    pub above_rms: f64,
+    /// The best subset is kept when its RMS is below this fraction of the whole set's.
+    pub keep_below_frac: f64,
+    /// Only fixes from at least this many corners, and never fewer than 5: the 4 left fix the 4
+    /// unknowns twice over (3 corners fit almost any 4 unknowns, so a subset of 3 always looks better).
+    pub min_corners: usize,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -100,6 +119,11 @@ pub struct GateFix {
     pub opencv_body_world_m: Option<Vec3>,
     /// From the body to the gate's centre (the middle of its 16 corners).
     pub distance_m: f64,
+    /// The corner left out as an outlier (drop_outlier), if one was.
+    pub dropped: Option<usize>,
+    /// The RMS with every corner in (`rms` when none was left out): a fix the estimator would
+    /// refuse for its residual is no better for a corner left out.
+    pub rms_all: f64,
 }
 
 fn matmul(a: &Mat3, b: &Mat3) -> Mat3 {
@@ -187,25 +211,20 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
             ([q[0] + off[0], q[1] + off[1], q[2] + off[2]], p.predicted_yaw_rad, None)
         }
     };
-    let mut s = refine_position_yaw_with_prior(&pts, &obs, &rest, cam0, yaw0, p.max_iter, p.yaw_prior)?;
+    let s = refine_position_yaw_with_prior(&pts, &obs, &rest, cam0, yaw0, p.max_iter, p.yaw_prior)?;
     let rounds = if p.silhouette_corners.iter().any(|&c| c) { p.silhouette_rounds } else { 0 };
-    'rounds: for _ in 0..rounds {
-        let wfc = matmul(&rz(s.yaw_rad), &rest);
-        let (Some(near), Some(far)) = (project8(&p.camera, &wfc, s.position, p.near_world_m), project8(&p.camera, &wfc, s.position, p.far_world_m)) else {
-            break;
-        };
-        let off = gate_prior::silhouette_offsets(&near, &far);
-        let mut moved = Vec::with_capacity(obs.len());
-        for i in (0..8).filter(|&i| used[i]) {
-            let o = if p.silhouette_corners[i] { off[i] } else { [0.0, 0.0] };
-            match p.camera.normalized([p.corners_px[i][0] - o[0], p.corners_px[i][1] - o[1]]) {
-                Some(n) => moved.push(n),
-                None => break 'rounds,
-            }
-        }
-        match refine_position_yaw_with_prior(&pts, &moved, &rest, s.position, s.yaw_rad, p.max_iter, p.yaw_prior) {
-            Ok(s2) if s2.position.iter().all(|v| v.is_finite()) && s2.yaw_rad.is_finite() => s = s2,
-            _ => break,
+    let (mut s, mut obs) = silhouette_rounds(p, &rest, &used, &pts, s, obs, rounds);
+    let (mut dropped, rms_all) = (None, s.rms);
+    if let Some(rule) = p.drop_outlier.filter(|r| s.rms > r.above_rms && pts.len() >= r.min_corners.max(5)) {
+        let better = best_without_one(p, &rest, &pts, &obs, &s).filter(|(_, b)| b.rms < rule.keep_below_frac * s.rms);
+        // k indexes the used corners in order
+        if let Some((k, best, corner)) = better.and_then(|(k, b)| Some((k, b, (0..8).filter(|&i| used[i]).nth(k)?))) {
+            used[corner] = false;
+            pts.remove(k);
+            obs.remove(k);
+            // the silhouette's offsets again, at the pose the outlier no longer pulls
+            (s, _) = silhouette_rounds(p, &rest, &used, &pts, best, obs, rounds.min(1));
+            dropped = Some(corner);
         }
     }
     let off = mul(&matmul(&rz(s.yaw_rad), &tilt), p.mount.camera_in_body_m);
@@ -218,7 +237,52 @@ pub fn gate_fix(p: &GateFixProblem<'_>) -> Result<GateFix, PnpError> {
     if !(distance_m <= crate::MAX_FIX_DISTANCE_M) {
         return Err(PnpError::TooFar { distance_m });
     }
-    Ok(GateFix { body_world_m: body, yaw_rad: s.yaw_rad, rms: s.rms, used, opencv_body_world_m: opencv_body, distance_m })
+    Ok(GateFix { body_world_m: body, yaw_rad: s.yaw_rad, rms: s.rms, used, opencv_body_world_m: opencv_body, distance_m, dropped, rms_all })
+}
+
+/// `rounds` times: the `used` corners moved from the silhouette to where the near face would
+/// be at the solution, and solved again. Returns the last solution and the normalised points
+/// it was solved on (the points as given where no round succeeded).
+fn silhouette_rounds(p: &GateFixProblem<'_>, rest: &Mat3, used: &[bool; 8], pts: &[Vec3], mut s: Solution, mut obs: Vec<[f64; 2]>, rounds: usize) -> (Solution, Vec<[f64; 2]>) {
+    'rounds: for _ in 0..rounds {
+        let wfc = matmul(&rz(s.yaw_rad), rest);
+        let (Some(near), Some(far)) = (project8(&p.camera, &wfc, s.position, p.near_world_m), project8(&p.camera, &wfc, s.position, p.far_world_m)) else {
+            break;
+        };
+        let off = gate_prior::silhouette_offsets(&near, &far);
+        let mut moved = Vec::with_capacity(obs.len());
+        for i in (0..8).filter(|&i| used[i]) {
+            let o = if p.silhouette_corners[i] { off[i] } else { [0.0, 0.0] };
+            match p.camera.normalized([p.corners_px[i][0] - o[0], p.corners_px[i][1] - o[1]]) {
+                Some(n) => moved.push(n),
+                None => break 'rounds,
+            }
+        }
+        match refine_position_yaw_with_prior(pts, &moved, rest, s.position, s.yaw_rad, p.max_iter, p.yaw_prior) {
+            Ok(s2) if s2.position.iter().all(|v| v.is_finite()) && s2.yaw_rad.is_finite() => (s, obs) = (s2, moved),
+            _ => break,
+        }
+    }
+    (s, obs)
+}
+
+/// The best solution with one of the points left out, started at `s`: (its index, solution).
+fn best_without_one(p: &GateFixProblem<'_>, rest: &Mat3, pts: &[Vec3], obs: &[[f64; 2]], s: &Solution) -> Option<(usize, Solution)> {
+    let mut best: Option<(usize, Solution)> = None;
+    let (mut sub_pts, mut sub_obs) = (Vec::with_capacity(pts.len()), Vec::with_capacity(pts.len()));
+    for k in 0..pts.len() {
+        sub_pts.clear();
+        sub_obs.clear();
+        sub_pts.extend(pts.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, q)| *q));
+        sub_obs.extend(obs.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, q)| *q));
+        let Ok(t) = refine_position_yaw_with_prior(&sub_pts, &sub_obs, rest, s.position, s.yaw_rad, p.max_iter, p.yaw_prior) else {
+            continue;
+        };
+        if t.position.iter().all(|v| v.is_finite()) && t.yaw_rad.is_finite() && best.as_ref().is_none_or(|(_, b)| t.rms < b.rms) {
+            best = Some((k, t));
+        }
+    }
+    best
 }
 
 #[cfg(test)]
@@ -272,6 +336,7 @@ mod tests {
             silhouette_rounds: rounds,
             silhouette_corners: [true; 8],
             max_iter: 50,
+            drop_outlier: None,
         }
     }
 
@@ -349,6 +414,37 @@ mod tests {
         assert_eq!(f3.used, [true, false, true, true, false, false, false, false]);
         assert!((0..3).all(|k| (f3.body_world_m[k] - body[k]).abs() < 1e-5), "{:?}", f3);
         assert!(matches!(gate_fix(&problem(&few, &[true, true, false, false, false, false, false, false], &g, roll, pitch, 0)), Err(PnpError::TooFewPoints { got: 1 })));
+    }
+
+    #[test]
+    fn one_wrong_corner_is_left_out_and_a_turned_mount_leaves_all_in() {
+        let g = gate();
+        let (body, roll, pitch, yaw) = ([0.3, 0.4, -1.8], 0.1, -0.15, 0.12);
+        let usable = [true; 8];
+        let rule = OutlierDrop { above_rms: 6.0 / CAM.fx, keep_below_frac: 0.5, min_corners: 5 };
+        let err = |f: &GateFix| ((0..3).map(|k| (f.body_world_m[k] - body[k]).powi(2)).sum::<f64>()).sqrt();
+        let mut corners = seen(body, roll, pitch, yaw, &g.0);
+        corners[5][0] += 30.0; // snake-gate slid along a side
+        let mut pr = problem(&corners, &usable, &g, roll, pitch, 0);
+        let kept = gate_fix(&pr).unwrap();
+        pr.drop_outlier = Some(rule);
+        let fixed = gate_fix(&pr).unwrap();
+        assert!(kept.dropped.is_none() && kept.rms * CAM.fx > 6.0 && err(&kept) > 0.05, "{kept:?}");
+        assert_eq!(fixed.dropped, Some(5));
+        assert!(!fixed.used[5] && fixed.used.iter().filter(|&&u| u).count() == 7 && fixed.rms_all == kept.rms && kept.rms_all == kept.rms);
+        assert!(err(&fixed) < 1e-5 && fixed.rms < 1e-8, "{fixed:?}");
+        // below the trigger nothing is tried
+        pr.drop_outlier = Some(OutlierDrop { above_rms: 1.1 * kept.rms, ..rule });
+        assert!(gate_fix(&pr).unwrap().dropped.is_none());
+        // a mount turned 10 deg about the body's z, banked 35 deg: every corner is off a little
+        // and leaving one out fits barely better, so all stay in
+        let (roll, yaw) = (0.6, 0.1);
+        let corners = seen(body, roll, pitch, yaw, &g.0);
+        let mut pr = problem(&corners, &usable, &g, roll, pitch, 0);
+        pr.mount.body_from_camera = matmul(&rz(10f64.to_radians()), &MOUNT.body_from_camera);
+        pr.drop_outlier = Some(OutlierDrop { above_rms: 0.0, ..rule });
+        let turned = gate_fix(&pr).unwrap();
+        assert!(turned.rms * CAM.fx > 1.0 && turned.dropped.is_none(), "{turned:?}");
     }
 
     #[test]

@@ -10,7 +10,7 @@
 
 pub mod fix;
 pub mod planar;
-pub use fix::{gate_fix, rodrigues, GateFix, GateFixProblem, Mount, OpenCvPose};
+pub use fix::{gate_fix, rodrigues, GateFix, GateFixProblem, Mount, OpenCvPose, OutlierDrop};
 pub use planar::{planar_start, rotation_vector};
 
 pub type Vec3 = [f64; 3];
