@@ -38,15 +38,12 @@ YAW_PRIOR_WEIGHT = 0.02
 # as the gyroscope's heading is far better than 3 corners' yaw
 HELD_YAW_PRIOR_WEIGHT = 1.0
 SILHOUETTE_ROUNDS = 1  # ours: re-solves with the corners moved from silhouette to near face (one is enough: the offsets vary slowly with the pose)
-# ours: a fix from 6 or more corners whose residual is above OUTLIER_ABOVE_PX is solved again
-# without each corner in turn, and the best subset kept when its residual is below
-# OUTLIER_KEEP_BELOW_FRAC of the whole set's (rust/pnp OutlierDrop); the estimator still judges
-# the fix by the whole set's residual. Re-solved so offline from 14391 logged fixes' corners
-# (austin on vision, seeds 100-131, at the true attitude): 11 % lose a corner; fixes more than
-# 0.4 m off among those buffered 17.7 -> 12.4 %, more than 1 m off 2.27 -> 2.15 %; with the
-# believed mount turned 5 or 10 deg no worse (13.1 -> 12.1 %, 28.9 -> 29.0 % more than 1 m
-# off). From 5 corners, the 4 left fit a distant gate's blur: 36 % of such fixes beyond 10 m
-# came out worse by 0.3 m or more.
+# ours: a fix from OUTLIER_MIN_CORNERS or more corners whose residual is above OUTLIER_ABOVE_PX
+# is solved again without each corner in turn, and the best subset kept when its residual is
+# below OUTLIER_KEEP_BELOW_FRAC of the whole set's (rust/pnp OutlierDrop): one wrong corner pulls
+# a fix by metres, while a turned mount raises every corner's residual alike. The estimator
+# still judges the fix by every corner's residual. From 5 corners the 4 left fit a distant
+# gate's blur instead of the gate.
 OUTLIER_ABOVE_PX = 6.0
 OUTLIER_KEEP_BELOW_FRAC = 0.5
 OUTLIER_MIN_CORNERS = 6
