@@ -20,16 +20,15 @@ import numpy as np
 from racer._native import frame_silhouette_px
 from racer.camera import load_camera_set
 from racer.control.tuning import load_tuning
+from racer.errors import GeometryError
 from racer.estimation.params import EstimatorParams
 from racer.flight.onboard import OnboardRecorder
-from racer.geometry import matrix_from_quat
+from racer.geometry import euler_from_matrix, matrix_from_quat
 from racer.messages import POS, QUAT, T
 from racer.sim.scenery import environment, track_hall
 from racer.sim.vehicle import load_vehicle
 from racer.simflight import fly_sim
 from racer.track import load_track, track_from_text
-from racer.errors import GeometryError
-from racer.geometry import euler_from_matrix
 from racer.trackgen import KINDS, generate
 from racer.vision.gate_prior import flags_from_bits
 from racer.vision.pipeline import PerceptionPipeline

@@ -6,7 +6,8 @@ use pyo3::prelude::*;
 use crate::arrays::{fisheye, fixed, flags, vec3, Lens};
 use crate::errors::NativeError;
 
-/// (body position (3,), yaw, rms, corners used, OpenCV's body position (3,) or None, distance to the gate).
+/// (body position (3,), yaw, rms, corners used, OpenCV's body position (3,) or None, distance to the gate,
+/// the corner left out or None, the rms with every corner in).
 type Fix<'py> = (Bound<'py, PyArray1<f64>>, f64, f64, usize, Option<Bound<'py, PyArray1<f64>>>, f64, Option<usize>, f64);
 
 /// (rvec (3, 1), tvec (3, 1)) as OpenCV takes them.
@@ -70,7 +71,8 @@ pub fn pnp_inputs<'py>(
 /// units, the number of corners used, OpenCV's body position or None, the distance from the
 /// body to the gate's centre, the corner left out as an outlier or None, the rms with every
 /// corner in). `drop_outlier` = (above_rms, keep_below_frac, min_corners) tries the fix
-/// without each corner when its rms is above `above_rms` (rust/pnp OutlierDrop). Raises GeometryError when there is no solution.
+/// without each corner when its rms is above `above_rms` (rust/pnp OutlierDrop). Raises
+/// GeometryError when there is no solution.
 #[pyfunction]
 #[pyo3(signature = (corners_px, usable, near_world, far_world, roll_rad, pitch_rad, body_from_camera, camera_in_body_m, lens, predicted_body_world, predicted_yaw_rad, opencv=None, yaw_prior_weight=0.0, silhouette_rounds=1, silhouette_corners=None, max_iter=30, drop_outlier=None))]
 #[allow(clippy::too_many_arguments)]

@@ -403,7 +403,7 @@ def test_a_face_network_s_opening_is_solved_as_the_silhouette_s(world):
 
 def test_the_pnp_leaves_out_one_wrong_corner_and_keeps_a_fix_that_fits(world):
     """A corner snake-gate put 25 px off (slid onto a board edge, a gate behind) pulls a fix
-    from all 8 by decimetres; left out, the other 7 fix the drone exactly, and the estimator
+    from all 8 by up to two decimetres; left out, the other 7 fix the drone exactly, and the estimator
     still judges the fix by all 8's residual. Corners a little off all alike (noise) are all
     kept, and a fix from 5 corners keeps them all (the 4 left would fit a distant gate's blur)."""
     cam, track, r, crop = world
