@@ -30,7 +30,6 @@ from racer.sim.vehicle import load_vehicle
 from racer.simflight import fly_sim
 from racer.track import load_track, track_from_text
 from racer.trackgen import KINDS, generate
-from racer.vision.gate_prior import flags_from_bits
 from racer.vision.pipeline import PerceptionPipeline
 from racer.vision.pnp import solve
 from racer.vision.runtime import GateNetRuntime
@@ -110,12 +109,11 @@ def resolve(rec: Collect, track, cameras, runtime) -> list[tuple]:  # noqa: ANN0
     for (name, t, *_), result in zip(rec.frames, rec.results):
         pos, wfb = truth_at(rows, t)
         roll, pitch, yaw = euler_from_matrix(wfb)
-        held = ref.solve_without_corrected and result.corrected_bits and result.accepted_bits.bit_count() >= 3
-        usable = flags_from_bits(result.accepted_bits) if held else np.asarray(result.usable, dtype=bool)
+        usable, hold_yaw = ref.pnp_corners(result.usable, result.accepted_bits, result.corrected_bits)
         gate = track.gates[result.measurement.gate_index]
         try:
             m = [solve(t, gate, cameras.camera(name), result.corners_px, usable, roll, pitch, pos, yaw, ref.mask_shows, ref.silhouette_corners,
-                       hold_yaw=bool(held and ref.hold_yaw_without_corrected), drop_outlier=drop) for drop in (False, True)]
+                       hold_yaw=hold_yaw, drop_outlier=drop) for drop in (False, True)]
         except GeometryError:
             continue
         out.append((m[1].distance_m, *(float(np.linalg.norm(f.position_ned_m[:2] - pos[:2])) for f in m), m[1].dropped_corner is not None))

@@ -145,6 +145,14 @@ class PerceptionPipeline:
             return ALL_CORNERS
         return INNER_CORNERS if self.face_opening_is_silhouette else NO_CORNERS
 
+    def pnp_corners(self, usable: np.ndarray, accepted_bits: int, corrected_bits: int) -> tuple[np.ndarray, bool]:
+        """Which corners the PnP solves on (8 bools) and whether it holds the yaw: the accepted
+        ones alone where the gate-prior replaced some and 3 or more accepted remain
+        (solve_without_corrected), else every usable one."""
+        if self.solve_without_corrected and corrected_bits and accepted_bits.bit_count() >= 3:
+            return flags_from_bits(accepted_bits), self.hold_yaw_without_corrected
+        return np.asarray(usable, dtype=bool), False
+
     def gate_mask(self, frame_rgb: np.ndarray) -> tuple[np.ndarray, float, float]:
         """GateNet's mask of a frame (see `gate_mask`)."""
         return gate_mask(self.runtime, frame_rgb)
@@ -194,13 +202,10 @@ class PerceptionPipeline:
         if usable.sum() < 3:
             reason = f"{int(usable.sum())} usable corners (3 needed)"
         else:
+            use, hold_yaw = self.pnp_corners(usable, accepted, corrected)
             try:
-                if self.solve_without_corrected and corrected and accepted.bit_count() >= 3:
-                    measurement = solve(t_frame_s, gate, self.camera, corners, flags_from_bits(accepted), roll, pitch, predicted_ned_m, yaw, self.mask_shows,
-                                        self.silhouette_corners, hold_yaw=self.hold_yaw_without_corrected, drop_outlier=self.drop_outlier)
-                else:
-                    measurement = solve(t_frame_s, gate, self.camera, corners, usable, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners,
-                                        drop_outlier=self.drop_outlier)
+                measurement = solve(t_frame_s, gate, self.camera, corners, use, roll, pitch, predicted_ned_m, yaw, self.mask_shows, self.silhouette_corners,
+                                    hold_yaw=hold_yaw, drop_outlier=self.drop_outlier)
             except GeometryError as exc:
                 reason = f"PnP: {exc}"
             t3 = time.perf_counter()
